@@ -1,0 +1,184 @@
+"""`rigkit fit`: depth for the mono camera from a RealSense frame, with any registered method."""
+
+from __future__ import annotations
+
+import argparse
+
+DESCRIPTION = """\
+Fit a depth map for the mono camera, at its full resolution, from a RealSense colour + depth
+frame. Methods:
+  reproject  calibrated: back-project the RealSense depth and z-buffer it into the mono camera
+             (needs --rig from 'rigkit calibrate').
+  feature    calibration-free: match features between the two colour images and fill SLIC
+             superpixels with the matched depths (the paper's method; --preset paper|robust).
+
+--image, --color, --depth and --out may each name a folder; frames pair by file-name stem.
+Depth PNGs are 16-bit in units of --depth-scale metres (RealSense: 0.001); .npy is float metres.
+
+example:
+  rigkit fit --method reproject --rig rig.yaml --image mono.png --depth rs_depth.png \\
+             --out mono_depth.png --preview preview.png
+"""
+
+METHODS = ("feature", "reproject")  # listed statically so --help needs no heavy import
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--method", required=True, choices=METHODS, help="depth-fitting method")
+    p.add_argument("--rig", help="rig file (YAML); required by 'reproject'")
+    p.add_argument("--image", required=True, help="mono image, or folder of them")
+    p.add_argument("--color", help="RealSense colour image or folder (needed by 'feature')")
+    p.add_argument(
+        "--depth",
+        required=True,
+        help="RealSense depth aligned to its colour (.png/.npy/.pfm) or folder",
+    )
+    p.add_argument(
+        "--out", required=True, help="output depth .png (16-bit mm) or .npy (float m), or a folder"
+    )
+    p.add_argument(
+        "--depth-scale",
+        type=float,
+        default=0.001,
+        metavar="M",
+        help="metres per unit of 16-bit depth PNGs (default 0.001 = mm)",
+    )
+    p.add_argument("--mono", default="mono", metavar="NAME", help="mono camera's name in the rig")
+    p.add_argument(
+        "--realsense",
+        default="realsense",
+        metavar="NAME",
+        help="RealSense colour camera's name in the rig",
+    )
+    p.add_argument("--preset", help="named configuration of the method (feature: paper, robust)")
+    p.add_argument(
+        "--fill",
+        action="store_true",
+        default=None,
+        help="fill holes guided by the mono image (marked as filled in support)",
+    )
+    p.add_argument(
+        "--set",
+        action="append",
+        metavar="KEY=VALUE",
+        help="override one option of the method (repeatable)",
+    )
+    p.add_argument("--preview", metavar="PNG", help="write a picture of the result (or a folder)")
+    p.add_argument("--out-support", metavar="PNG", help="write the support codes as an 8-bit PNG")
+
+
+def run(args) -> int:
+    import logging
+
+    import numpy as np
+    import yaml
+
+    from .. import io
+    from ..errors import RigkitError
+    from ..fit import FITTERS
+    from ..fit.base import rig_for_fit
+    from ..rig import Rig
+    from ._common import output_path, parse_sets, progress
+
+    log = logging.getLogger("rigkit.fit")
+    options = parse_sets(args.set)
+    if args.preset is not None:
+        options["preset"] = args.preset
+    if args.fill:
+        options["fill"] = True
+    fitter = FITTERS[args.method](**options)
+    rig = None
+    if args.rig:
+        rig = rig_for_fit(Rig.load(args.rig), args.mono, args.realsense)
+    elif getattr(fitter, "needs_rig", False):
+        raise RigkitError(f"method '{args.method}' needs --rig (make one with 'rigkit calibrate')")
+
+    inputs = {
+        "image": io.list_files(args.image, io.images.IMAGE_EXTS),
+        "depth": io.list_files(args.depth, io.depth.DEPTH_EXTS),
+    }
+    if args.color:
+        inputs["color"] = io.list_files(args.color, io.images.IMAGE_EXTS)
+    elif getattr(fitter, "needs_color", False):
+        raise RigkitError(f"method '{args.method}' needs --color, the RealSense colour image")
+    frames = io.pair_by_stem(inputs)
+    many = len(frames) > 1
+    written = []
+    for fr in progress(frames, desc=f"fit {args.method}"):
+        stem = fr["image"].stem
+        mono = io.read_image(fr["image"])
+        depth = io.read_depth(fr["depth"], scale=args.depth_scale)
+        color = io.read_image(fr["color"]) if "color" in fr else None
+        check_sizes(mono, color, depth, rig, fr)
+        result = fitter.fit(mono, color, depth, rig)
+        out = output_path(args.out, stem, many, ".png")
+        io.write_depth(out, result.depth)
+        written.append(out)
+        if args.out_support:
+            io.write_image(
+                output_path(args.out_support, stem, many, ".png"), result.support.astype(np.uint8)
+            )
+        if args.preview:
+            io.write_image(
+                output_path(args.preview, stem, many, ".png"),
+                fitter.preview(result, mono, color, depth),
+            )
+        known = np.isfinite(result.depth)
+        log.debug("%s: %.1f%% of pixels have depth", stem, 100 * known.mean())
+    conf_path = (
+        written[0].with_suffix(".conf.yaml")
+        if not many
+        else written[0].parent / "rigkit-fit.conf.yaml"
+    )
+    record = {
+        "method": args.method,
+        "conf": _plain(fitter.conf),
+        "rig": args.rig,
+        "depth_scale": args.depth_scale,
+        "frames": len(frames),
+    }
+    io.atomic_write_text(conf_path, yaml.safe_dump(record, sort_keys=False))
+    print(
+        f"wrote {len(written)} depth map(s) ({written[0] if not many else written[0].parent}); "
+        f"configuration in {conf_path}"
+    )
+    return 0
+
+
+def check_sizes(mono, color, depth, rig, names) -> None:
+    """Refuse frames whose sizes disagree with each other or with the rig, in one sentence."""
+    from ..errors import RigkitError
+
+    if color is not None and color.shape[:2] != depth.shape[:2]:
+        raise RigkitError(
+            f"{names['depth'].name} is {depth.shape[1]}x{depth.shape[0]} but the colour image "
+            f"{names['color'].name} is {color.shape[1]}x{color.shape[0]}; the depth must be "
+            "aligned to the RealSense colour image"
+        )
+    if rig is None:
+        return
+    for key, img, cam in (("depth", depth, "realsense"), ("image", mono, "mono")):
+        w, h = rig[cam].size
+        if img.shape[:2] != (h, w):
+            raise RigkitError(
+                f"{names[key].name} is {img.shape[1]}x{img.shape[0]} but the rig's {cam} camera is "
+                f"{w}x{h}; give images at the calibrated resolution"
+            )
+
+
+def _plain(conf: dict) -> dict:
+    """The configuration with numpy values turned into plain Python, for YAML."""
+    import numpy as np
+
+    def conv(v):
+        if isinstance(v, dict):
+            return {k: conv(x) for k, x in v.items()}
+        if isinstance(v, (list, tuple)):
+            return [conv(x) for x in v]
+        if isinstance(v, np.generic):
+            return v.item()
+        if isinstance(v, np.ndarray):
+            return v.tolist()
+        return v
+
+    return conv(conf)

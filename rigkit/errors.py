@@ -1,0 +1,14 @@
+"""The one exception type whose message is shown to users as it is.
+
+Anything a user can cause (a missing file, a malformed rig file, a board that is not in view)
+raises :class:`RigkitError` with one plain sentence. The CLI prints that sentence and exits
+non-zero; other exceptions are bugs and get a short "internal error" line instead.
+"""
+
+
+class RigkitError(Exception):
+    """A problem with the user's input or environment, described in one sentence."""
+
+
+class InputError(RigkitError, ValueError):
+    """Bad input data (wrong shape, dtype, size or value). Also a ValueError for API callers."""

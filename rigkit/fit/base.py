@@ -1,0 +1,158 @@
+"""The one interface every depth-fitting method implements, and its result type."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from enum import IntEnum
+from typing import Any, ClassVar, Protocol, runtime_checkable
+
+import numpy as np
+
+from ..errors import InputError
+from ..rig import Rig
+
+
+class Support(IntEnum):
+    """How a pixel of ``DepthResult.depth`` got its value (stored as uint8 in ``support``)."""
+
+    UNKNOWN = 0  # no depth
+    OBSERVED = 1  # measured: reprojected from the RealSense, or a feature match
+    FILLED = 2  # inferred: hole filling, superpixel fill, interpolation
+    OCCLUDED = 3  # seen by the mono camera, hidden from the RealSense (no depth)
+    OUTSIDE = 4  # outside the RealSense field of view (no depth)
+
+
+@dataclass
+class DepthResult:
+    """Depth for the mono camera.
+
+    depth: H x W float32 metres at the mono camera's full resolution, NaN unknown.
+    support: H x W uint8 :class:`Support` codes.
+    info: counts, timings (seconds) and the resolved configuration under ``"conf"``.
+    """
+
+    depth: np.ndarray
+    support: np.ndarray
+    info: dict = field(default_factory=dict)
+
+    def __post_init__(self):
+        if self.depth.dtype != np.float32 or self.depth.ndim != 2:
+            raise InputError(
+                f"depth must be H x W float32, got {self.depth.dtype} {self.depth.shape}"
+            )
+        if self.support.shape != self.depth.shape:
+            raise InputError("support must have the same shape as depth")
+
+
+@runtime_checkable
+class DepthFitter(Protocol):
+    """A method that turns a RealSense frame into depth for the mono camera.
+
+    ``fit(mono, rs_color, rs_depth, rig)``: mono H x W x 3 uint8 BGR at full resolution;
+    rs_color h x w x 3 uint8 BGR (may be None for methods that do not need it); rs_depth h x w
+    float32 metres aligned to rs_color, NaN unknown; rig the calibrated Rig or None.
+    """
+
+    name: ClassVar[str]
+    default_conf: ClassVar[dict]
+    conf: dict
+
+    def fit(
+        self,
+        mono: np.ndarray,
+        rs_color: np.ndarray | None,
+        rs_depth: np.ndarray,
+        rig: Rig | None = None,
+    ) -> DepthResult: ...
+
+
+def merge_conf(default: dict, options: dict[str, Any], method: str) -> dict:
+    """Merge user ``options`` over ``default``; an unknown key is an error naming it."""
+    unknown = sorted(set(options) - set(default))
+    if unknown:
+        raise InputError(
+            f"unknown option(s) {', '.join(unknown)} for method {method!r}; "
+            f"known: {', '.join(sorted(default))}"
+        )
+    return {**default, **options}
+
+
+class FitterBase:
+    """Shared plumbing for fitters: option merging over ``default_conf``, presets, a preview.
+
+    A subclass sets ``default_conf`` (and optionally ``presets``: name -> partial conf, applied
+    under the user's options), then implements ``fit``. ``needs_rig`` / ``needs_color`` let the
+    CLI say what is missing before any work starts.
+    """
+
+    name: ClassVar[str] = "?"
+    default_conf: ClassVar[dict] = {}
+    presets: ClassVar[dict[str, dict]] = {}
+    needs_rig: ClassVar[bool] = False
+    needs_color: ClassVar[bool] = False
+
+    def __init__(self, **options):
+        preset = options.pop("preset", None)
+        base = dict(self.default_conf)
+        if preset is not None:
+            if preset not in self.presets:
+                known = ", ".join(sorted(self.presets)) or "none"
+                raise InputError(
+                    f"unknown preset {preset!r} for method {self.name!r}; known: {known}"
+                )
+            base.update(self.presets[preset])
+        self.conf = merge_conf(base, options, self.name)
+        if preset is not None:
+            self.conf["preset"] = preset
+
+    def preview(self, result: DepthResult, mono, rs_color, rs_depth) -> np.ndarray:
+        """Side-by-side picture: mono image | fitted depth | support codes (H x W x 3 uint8)."""
+        return side_by_side([mono, colorize(result.depth), support_image(result.support)])
+
+
+SUPPORT_COLOURS = {  # BGR
+    Support.UNKNOWN: (0, 0, 0),
+    Support.OBSERVED: (80, 200, 80),
+    Support.FILLED: (220, 160, 40),
+    Support.OCCLUDED: (40, 40, 220),
+    Support.OUTSIDE: (110, 110, 110),
+}
+
+
+def support_image(support: np.ndarray) -> np.ndarray:
+    """Colour-code an H x W support map (legend: SUPPORT_COLOURS)."""
+    lut = np.zeros((256, 3), np.uint8)
+    for code, col in SUPPORT_COLOURS.items():
+        lut[int(code)] = col
+    return lut[support.astype(np.uint8)]
+
+
+def colorize(depth: np.ndarray) -> np.ndarray:
+    from ..io.depth import colorize_depth
+
+    return colorize_depth(depth)
+
+
+def side_by_side(images, height: int = 360) -> np.ndarray:
+    """Resize each H x W (x 3) uint8 image to ``height`` and concatenate them left to right."""
+    import cv2
+
+    tiles = []
+    for img in images:
+        if img.ndim == 2:
+            img = cv2.cvtColor(img, cv2.COLOR_GRAY2BGR)
+        w = max(1, round(img.shape[1] * height / img.shape[0]))
+        tiles.append(cv2.resize(img, (w, height), interpolation=cv2.INTER_AREA))
+    return np.concatenate(tiles, axis=1)
+
+
+def rig_for_fit(rig: Rig, mono: str = "mono", realsense: str = "realsense") -> Rig:
+    """The two cameras a fitter uses, renamed to ``mono`` (reference) and ``realsense``."""
+    if mono == realsense:
+        raise InputError("--mono and --realsense must name two different cameras")
+    T = rig.transform(mono, realsense)
+    return Rig(
+        {"mono": rig[mono], "realsense": rig[realsense]},
+        {"realsense": (T[:3, :3], T[:3, 3])},
+        reference="mono",
+    )

@@ -1,0 +1,38 @@
+"""File I/O: images, depth (png16 / npy / pfm), disparity, point clouds, calibration files.
+
+Unit conversion happens here and only here: everything returned is float32 metres (depth) or
+float32 pixels (disparity) with NaN for unknown. Every write is atomic.
+"""
+
+from .atomic import atomic_path, atomic_write, atomic_write_text
+from .calibfile import read_opencv_camera, write_opencv_camera
+from .depth import (
+    colorize_depth,
+    read_depth,
+    read_disparity,
+    read_pfm,
+    write_depth,
+    write_disparity,
+    write_pfm,
+)
+from .images import read_image, write_image
+from .pairing import list_files, pair_by_stem
+
+__all__ = [
+    "atomic_path",
+    "atomic_write",
+    "atomic_write_text",
+    "colorize_depth",
+    "list_files",
+    "pair_by_stem",
+    "read_depth",
+    "read_disparity",
+    "read_image",
+    "read_opencv_camera",
+    "read_pfm",
+    "write_depth",
+    "write_disparity",
+    "write_image",
+    "write_opencv_camera",
+    "write_pfm",
+]

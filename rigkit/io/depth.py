@@ -1,0 +1,191 @@
+"""Depth and disparity files.
+
+On disk: ``.png`` is 16-bit integer depth in units of ``scale`` metres (default 1 mm, the
+RealSense and TUM convention) with 0 unknown; ``.npy`` is float32 metres with NaN unknown;
+``.pfm`` is Middlebury's little-endian float32 with ``inf`` unknown. In memory depth is always
+H x W float32 metres with NaN unknown, and disparity is float32 pixels with NaN unknown.
+"""
+
+from __future__ import annotations
+
+import logging
+import re
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from .. import _check
+from ..errors import RigkitError
+from .atomic import atomic_write
+
+log = logging.getLogger(__name__)
+DEPTH_EXTS = (".png", ".npy", ".pfm")
+
+
+def read_pfm(path) -> np.ndarray:
+    """Read a PFM file as float32 (H x W, or H x W x 3), top row first, ``inf`` kept as is.
+
+    Parsed with numpy: cv2.imread multiplies PFM values by 255 (it applies the header scale).
+    """
+    path = Path(path)
+    with open(path, "rb") as f:
+        header = f.readline().strip()
+        if header not in (b"Pf", b"PF"):
+            raise RigkitError(f"{path} is not a PFM file (header {header[:8]!r})")
+        dims = f.readline()
+        while dims.startswith(b"#"):
+            dims = f.readline()
+        m = re.match(rb"^\s*(\d+)\s+(\d+)\s*$", dims)
+        if not m:
+            raise RigkitError(f"{path}: malformed PFM size line {dims[:40]!r}")
+        w, h = int(m.group(1)), int(m.group(2))
+        scale = float(f.readline().strip())
+        endian = "<" if scale < 0 else ">"
+        ch = 3 if header == b"PF" else 1
+        data = np.fromfile(f, dtype=endian + "f4", count=w * h * ch)
+    if data.size != w * h * ch:
+        raise RigkitError(f"{path}: PFM file is truncated")
+    shape = (h, w, 3) if ch == 3 else (h, w)
+    return np.ascontiguousarray(np.flipud(data.reshape(shape)).astype(np.float32))
+
+
+def write_pfm(path, arr: np.ndarray) -> Path:
+    """Write an H x W float32 array as little-endian PFM (NaN written as ``inf``)."""
+    a = np.asarray(arr, dtype=np.float32)
+    if a.ndim != 2:
+        raise RigkitError(f"write_pfm needs an H x W array, got shape {a.shape}")
+    a = np.where(np.isnan(a), np.inf, a).astype("<f4")
+    head = f"Pf\n{a.shape[1]} {a.shape[0]}\n-1.0\n".encode()
+    return atomic_write(path, lambda p: p.write_bytes(head + np.flipud(a).tobytes()))
+
+
+def read_depth(path, scale: float = 0.001) -> np.ndarray:
+    """Read a depth map as H x W float32 metres with NaN unknown.
+
+    path: ``.png`` (16-bit, value * ``scale`` metres, 0 unknown), ``.npy`` (float metres, NaN or
+    0 unknown) or ``.pfm`` (float metres, inf unknown). scale: metres per PNG unit, e.g. the
+    RealSense ``depth_units`` (default 0.001).
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise RigkitError(f"depth file {path} does not exist")
+    ext = path.suffix.lower()
+    if ext == ".png":
+        raw = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+        if raw is None:
+            raise RigkitError(f"cannot read {path} as a PNG image")
+        if raw.dtype != np.uint16 or raw.ndim != 2:
+            raise RigkitError(
+                f"{path} is a {raw.dtype} image with shape {raw.shape}; a depth PNG must be "
+                "single-channel 16-bit (millimetres by default)"
+            )
+        depth = raw.astype(np.float32) * np.float32(scale)
+        depth[raw == 0] = np.nan
+    elif ext == ".npy":
+        try:
+            depth = np.load(path, allow_pickle=False)
+        except ValueError as exc:
+            raise RigkitError(f"cannot read {path} as a numpy array: {exc}") from None
+        if depth.ndim != 2 or not np.issubdtype(depth.dtype, np.floating):
+            raise RigkitError(
+                f"{path} must hold an H x W float array, got {depth.dtype} {depth.shape}"
+            )
+        depth = depth.astype(np.float32)
+    elif ext == ".pfm":
+        depth = read_pfm(path)
+        if depth.ndim != 2:
+            raise RigkitError(f"{path} holds a colour PFM; depth must be single-channel")
+    else:
+        raise RigkitError(f"unknown depth format {ext!r} for {path}; use .png, .npy or .pfm")
+    depth[~np.isfinite(depth) | (depth <= 0)] = np.nan
+    return depth
+
+
+def write_depth(path, depth: np.ndarray, scale: float = 0.001) -> Path:
+    """Write H x W float32 metres (NaN unknown) as ``.png`` (uint16 units of ``scale``),
+    ``.npy`` or ``.pfm``, atomically. Depth beyond the PNG range is written as unknown."""
+    depth = _check.depth(depth, "depth")
+    path = Path(path)
+    ext = path.suffix.lower()
+    if ext == ".png":
+        units = np.round(np.nan_to_num(depth, nan=0.0) / scale)
+        over = units > 65535
+        if np.any(over):
+            log.warning(
+                "%d pixels lie beyond %.1f m, the 16-bit PNG range; written as unknown (0)",
+                int(over.sum()),
+                65535 * scale,
+            )
+        units[over | (units < 0)] = 0
+        png = units.astype(np.uint16)
+        return atomic_write(path, lambda p: cv2.imwrite(str(p), png))
+    if ext == ".npy":
+        return atomic_write(path, lambda p: np.save(p, depth.astype(np.float32)))
+    if ext == ".pfm":
+        return write_pfm(path, depth)
+    raise RigkitError(f"unknown depth format {ext!r} for {path}; use .png, .npy or .pfm")
+
+
+def read_disparity(path, scale: float = 1.0) -> np.ndarray:
+    """Read a disparity map as float32 pixels with NaN unknown.
+
+    ``.pfm``/``.npy`` hold pixels (inf/NaN unknown); a ``.png`` holds disparity * (1/scale)
+    with 0 unknown (Middlebury 2003: scale 1/4, 2005: 1/3).
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise RigkitError(f"disparity file {path} does not exist")
+    ext = path.suffix.lower()
+    if ext == ".pfm":
+        d = read_pfm(path)
+    elif ext == ".npy":
+        d = np.load(path, allow_pickle=False).astype(np.float32)
+    elif ext == ".png":
+        raw = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+        if raw is None or raw.ndim != 2:
+            raise RigkitError(f"cannot read {path} as a single-channel disparity PNG")
+        d = raw.astype(np.float32) * np.float32(scale)
+        d[raw == 0] = np.nan
+    else:
+        raise RigkitError(f"unknown disparity format {ext!r} for {path}; use .pfm, .npy or .png")
+    d[~np.isfinite(d)] = np.nan
+    return d
+
+
+def write_disparity(path, disp: np.ndarray) -> Path:
+    """Write float32 disparity (pixels, NaN unknown) as ``.npy`` or ``.pfm``, atomically."""
+    disp = np.asarray(disp, dtype=np.float32)
+    ext = Path(path).suffix.lower()
+    if ext == ".npy":
+        return atomic_write(path, lambda p: np.save(p, disp))
+    if ext == ".pfm":
+        return write_pfm(path, disp)
+    raise RigkitError(f"unknown disparity format {ext!r} for {path}; use .npy or .pfm")
+
+
+def colorize_depth(
+    depth: np.ndarray,
+    near: float | None = None,
+    far: float | None = None,
+    colormap: int = cv2.COLORMAP_TURBO,
+) -> np.ndarray:
+    """Turn H x W float32 metres into an H x W x 3 uint8 BGR picture; unknown is black.
+
+    near/far fix the colour range in metres so that two pictures compare; by default they are the
+    2nd and 98th percentiles of the known values. Near is red, far is blue (inverse depth spreads
+    colour evenly over the scene).
+    """
+    depth = np.asarray(depth, dtype=np.float32)
+    known = np.isfinite(depth) & (depth > 0)
+    if near is None or far is None:
+        vals = depth[known]
+        lo, hi = np.percentile(vals, [2, 98]) if vals.size else (0.5, 5.0)
+        near = float(lo) if near is None else near
+        far = float(hi) if far is None else far
+    far = max(far, near * 1.0001 + 1e-6)
+    inv = np.zeros_like(depth)
+    inv[known] = (1.0 / np.clip(depth[known], near, far) - 1.0 / far) / (1.0 / near - 1.0 / far)
+    img = cv2.applyColorMap(np.round(inv * 255).astype(np.uint8), colormap)
+    img[~known] = 0
+    return img
