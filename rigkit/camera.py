@@ -14,7 +14,7 @@ from . import _check
 from .errors import InputError
 
 _DIST_LENGTHS = (0, 4, 5, 8, 12, 14)
-# undistortPointsIter stops on whichever comes first; 1e-12 in normalised units is far below
+# undistortPoints stops on whichever comes first; 1e-12 in normalised units is far below
 # a thousandth of a pixel for any real lens, and 100 iterations converge for |k1| up to ~0.5.
 _UNDISTORT_CRITERIA = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 100, 1e-12)
 
@@ -111,8 +111,10 @@ class Camera:
             x = (p[:, 0] - self.cx - self.K[0, 1] * (p[:, 1] - self.cy) / self.fy) / self.fx
             y = (p[:, 1] - self.cy) / self.fy
             return np.stack([x, y], axis=1)
-        n = cv2.undistortPointsIter(
-            p.reshape(-1, 1, 2), self.K, self.dist, None, None, _UNDISTORT_CRITERIA
+        # OpenCV 5 folded undistortPointsIter into undistortPoints(criteria=...); without the
+        # criteria it runs a fixed 5 iterations, visibly off in the corners of a strong lens.
+        n = cv2.undistortPoints(
+            p.reshape(-1, 1, 2), self.K, self.dist, criteria=_UNDISTORT_CRITERIA
         )
         return n.reshape(-1, 2).astype(np.float64)
 
