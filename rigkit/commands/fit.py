@@ -86,20 +86,17 @@ def run(args) -> int:
         options["preset"] = args.preset
     if args.fill:
         options["fill"] = True
-    fitter = FITTERS[args.method](**options)
-    rig = None
-    if args.rig:
-        rig = rig_for_fit(Rig.load(args.rig), args.mono, args.realsense)
-    elif getattr(fitter, "needs_rig", False):
-        raise RigkitError(f"method '{args.method}' needs --rig (make one with 'rigkit calibrate')")
-
+    rig = rig_for_fit(Rig.load(args.rig), args.mono, args.realsense) if args.rig else None
     inputs = {
         "image": io.list_files(args.image, io.images.IMAGE_EXTS),
         "depth": io.list_files(args.depth, io.depth.DEPTH_EXTS),
     }
     if args.color:
         inputs["color"] = io.list_files(args.color, io.images.IMAGE_EXTS)
-    elif getattr(fitter, "needs_color", False):
+    fitter = FITTERS[args.method](**options)
+    if rig is None and getattr(fitter, "needs_rig", False):
+        raise RigkitError(f"method '{args.method}' needs --rig (make one with 'rigkit calibrate')")
+    if "color" not in inputs and getattr(fitter, "needs_color", False):
         raise RigkitError(f"method '{args.method}' needs --color, the RealSense colour image")
     frames = io.pair_by_stem(inputs)
     many = len(frames) > 1
