@@ -22,5 +22,5 @@ def data_root() -> Path:
     if root is None:
         if os.environ.get("CI"):
             pytest.fail("../shared/data is missing, but CI must run every real-data test")
-        pytest.skip("../shared/data is not present (it ships with the dev environment, not the repo)")
+        pytest.skip("../shared/data is not present (it comes with the dev setup, not the repo)")
     return root

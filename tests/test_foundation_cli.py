@@ -1,0 +1,122 @@
+"""The command line: fast help, version, one-sentence errors with non-zero exits, libusb."""
+
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from rigkit.cli import main
+
+
+def run(*args, **kw):
+    return subprocess.run(
+        [sys.executable, "-m", "rigkit", *args], capture_output=True, text=True, timeout=120, **kw
+    )
+
+
+def test_help_lists_every_command_and_imports_no_heavy_module():
+    code = (
+        "import sys, rigkit.cli as c; c.build_parser();"
+        "print(any(m in sys.modules for m in ('open3d', 'pyrealsense2')))"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert out.stdout.strip() == "False"
+    r = run("--help")
+    assert r.returncode == 0
+    for cmd in ("calibrate", "fit", "stereo", "eval", "board", "demo"):
+        assert cmd in r.stdout
+
+
+def test_version():
+    r = run("--version")
+    assert r.returncode == 0 and r.stdout.startswith("rigkit 0.")
+
+
+def test_missing_input_file_is_one_sentence_without_traceback(tmp_path):
+    r = run(
+        "fit",
+        "--method",
+        "reproject",
+        "--rig",
+        str(tmp_path / "rig.yaml"),
+        "--image",
+        "x.png",
+        "--depth",
+        "y.png",
+        "--out",
+        str(tmp_path / "o.png"),
+    )
+    assert r.returncode != 0
+    assert "Traceback" not in r.stderr
+    assert r.stderr.strip().count("\n") == 0 and "does not exist" in r.stderr
+
+
+def test_empty_rig_file_is_refused_clearly(tmp_path, capsys):
+    (tmp_path / "rig.yaml").write_text("")
+    code = main(
+        [
+            "fit",
+            "--method",
+            "reproject",
+            "--rig",
+            str(tmp_path / "rig.yaml"),
+            "--image",
+            "x.png",
+            "--depth",
+            "y.png",
+            "--out",
+            str(tmp_path / "o.png"),
+        ]
+    )
+    assert code == 2
+    assert "empty" in capsys.readouterr().err
+    assert not (tmp_path / "o.png").exists()
+
+
+def test_debug_flag_shows_the_traceback(tmp_path):
+    r = run(
+        "fit",
+        "--debug",
+        "--method",
+        "feature",
+        "--image",
+        str(tmp_path / "none.png"),
+        "--depth",
+        "d.png",
+        "--out",
+        "o.png",
+    )
+    assert r.returncode != 0 and "Traceback" in r.stderr
+
+
+def test_unknown_option_for_a_method_names_it(tmp_path, capsys):
+    import cv2
+
+    cv2.imwrite(str(tmp_path / "m.png"), np.zeros((8, 8, 3), np.uint8))
+    cv2.imwrite(str(tmp_path / "d.png"), np.ones((8, 8), np.uint16))
+    code = main(
+        [
+            "fit",
+            "--method",
+            "feature",
+            "--set",
+            "bogus=3",
+            "--image",
+            str(tmp_path / "m.png"),
+            "--depth",
+            str(tmp_path / "d.png"),
+            "--out",
+            str(tmp_path / "o.png"),
+        ]
+    )
+    err = capsys.readouterr().err
+    assert code == 2 and ("bogus" in err or "not yet available" in err)
+
+
+@pytest.mark.parametrize("module", ["pyrealsense2", "open3d"])
+def test_heavy_dependencies_import_without_a_system_libusb(module):
+    # rigkit._deps preloads the libusb-package copy when the system has no libusb-1.0.so.0
+    code = f"import rigkit._deps as d; d.ensure_libusb(); import {module}; print('ok')"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert out.stdout.strip() == "ok", out.stderr[-500:]
