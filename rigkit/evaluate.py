@@ -81,3 +81,58 @@ def bad_pixel_rate(pred_disp, gt_disp, threshold: float = 2.0, mask=None) -> dic
     have = ev & np.isfinite(pred)
     bad = ev & ~(have & (np.abs(pred - gt) <= threshold))
     return {"bad": float(bad.sum() / n), "invalid": float((ev & ~have).sum() / n), "n": n}
+
+
+METRIC_COLUMNS = [  # (key, header, format)
+    ("coverage", "coverage", "{:8.1%}"),
+    ("abs_rel", "AbsRel", "{:8.4f}"),
+    ("rmse", "RMSE[m]", "{:8.4f}"),
+    ("median_rel", "MedRel", "{:8.4f}"),
+    ("delta1", "d<1.25", "{:8.1%}"),
+    ("good_rate", "good", "{:8.1%}"),
+]
+
+
+def evaluate_files(
+    frames, scale: float = 0.001, gt_scale: float | None = None, good_threshold: float = 0.05
+) -> dict:
+    """Metrics for paired files. frames: iterable of dicts with "pred", "gt" and optional "mask"
+    paths. Returns {"frames": {stem: metrics}, "overall": metrics over all pixels pooled}."""
+    from .io import read_depth, read_image
+
+    per, preds, gts, masks = {}, [], [], []
+    for fr in frames:
+        pred = read_depth(fr["pred"], scale=scale)
+        gt = read_depth(fr["gt"], scale=gt_scale or scale)
+        if pred.shape != gt.shape:
+            raise InputError(
+                f"{fr['pred'].name} is {pred.shape[1]}x{pred.shape[0]} but its ground truth "
+                f"{fr['gt'].name} is {gt.shape[1]}x{gt.shape[0]}"
+            )
+        mask = read_image(fr["mask"], grey=True) > 0 if "mask" in fr else None
+        if mask is not None and mask.shape != gt.shape:
+            raise InputError(f"mask {fr['mask'].name} does not have the depth map's size")
+        per[fr["pred"].stem] = depth_metrics(pred, gt, mask, good_threshold)
+        preds.append(pred.ravel())
+        gts.append(gt.ravel())
+        masks.append(np.ones(gt.size, bool) if mask is None else mask.ravel())
+    overall = depth_metrics(
+        np.concatenate(preds), np.concatenate(gts), np.concatenate(masks), good_threshold
+    )
+    return {"frames": per, "overall": overall}
+
+
+def format_table(report: dict) -> str:
+    """A plain-text table: one row per frame, then the pooled overall row."""
+    head = f"{'frame':<24}" + "".join(f"{h:>9}" for _, h, _ in METRIC_COLUMNS)
+    lines = [head, "-" * len(head)]
+    rows = list(report["frames"].items())
+    if len(rows) > 1 or not rows:
+        rows.append(("overall", report["overall"]))
+    for name, m in rows:
+        cells = "".join(
+            " " + (fmt.format(m[k]) if np.isfinite(m[k]) else f"{'-':>8}")
+            for k, _, fmt in METRIC_COLUMNS
+        )
+        lines.append(f"{name[:24]:<24}{cells}")
+    return "\n".join(lines)

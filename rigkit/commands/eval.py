@@ -1,13 +1,75 @@
-"""`rigkit eval` (being built; see its issue)."""
+"""`rigkit eval`: compare predicted depth maps with ground truth."""
 
 from __future__ import annotations
 
+DESCRIPTION = """\
+Compare predicted depth maps with ground truth, overall and per frame. --pred and --gt are each
+a file or a folder (frames pair by file-name stem); any depth format rigkit reads (.png 16-bit in
+units of --depth-scale, .npy float metres, .pfm). --mask is an image (non-zero = evaluate) or a
+folder of them.
 
-def add_arguments(parser) -> None:
-    parser.add_argument("rest", nargs="*", help="(not yet available)")
+Metrics, over pixels where the ground truth is known (and the mask is set):
+  coverage    share that got a predicted depth
+  AbsRel      mean |pred - gt| / gt over covered pixels
+  RMSE        root mean square error in metres, covered pixels
+  MedRel      median |pred - gt| / gt, covered pixels
+  d<1.25      share of covered pixels with max(pred/gt, gt/pred) < 1.25
+  good        share of ALL evaluated pixels within 5% of the truth (missing counts as not good)
+
+example:
+  rigkit eval --pred out/ --gt groundtruth/ --json metrics.json
+"""
+
+
+def add_arguments(p) -> None:
+    p.add_argument("--pred", required=True, help="predicted depth file or folder")
+    p.add_argument("--gt", required=True, help="ground-truth depth file or folder")
+    p.add_argument("--mask", help="mask image or folder (non-zero pixels are evaluated)")
+    p.add_argument(
+        "--depth-scale",
+        type=float,
+        default=0.001,
+        metavar="M",
+        help="metres per unit of 16-bit PNG depth, for both pred and gt (default 0.001)",
+    )
+    p.add_argument(
+        "--gt-depth-scale",
+        type=float,
+        metavar="M",
+        help="a different scale for the ground truth's PNGs",
+    )
+    p.add_argument(
+        "--good-threshold",
+        type=float,
+        default=0.05,
+        metavar="REL",
+        help="relative error counted as good (default 0.05 = 5%%)",
+    )
+    p.add_argument("--json", metavar="PATH", help="also write the metrics as JSON")
 
 
 def run(args) -> int:
-    from ..errors import RigkitError
+    import json
 
-    raise RigkitError("'rigkit eval' is not yet available in this version of rigkit")
+    from .. import io
+    from ..evaluate import evaluate_files, format_table
+    from ._common import progress
+
+    inputs = {
+        "pred": io.list_files(args.pred, io.depth.DEPTH_EXTS),
+        "gt": io.list_files(args.gt, io.depth.DEPTH_EXTS),
+    }
+    if args.mask:
+        inputs["mask"] = io.list_files(args.mask, io.images.IMAGE_EXTS)
+    frames = io.pair_by_stem(inputs)
+    report = evaluate_files(
+        progress(frames, desc="eval"),
+        scale=args.depth_scale,
+        gt_scale=args.gt_depth_scale or args.depth_scale,
+        good_threshold=args.good_threshold,
+    )
+    print(format_table(report))
+    if args.json:
+        io.atomic_write_text(args.json, json.dumps(report, indent=2) + "\n")
+        print(f"wrote {args.json}")
+    return 0
