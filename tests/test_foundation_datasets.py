@@ -53,3 +53,12 @@ def test_motorcycle_uses_its_real_calibration(data_root):
     d = s.disp_left[300, 400]
     assert s.depth_left[300, 400] == pytest.approx(999.421 * 0.193001 / (d + 32.778), rel=1e-5)
     assert s.nocc_left.dtype == bool and 0.5 < s.nocc_left.mean() < 1.0
+
+
+def test_bundled_motorcycle_equals_the_shared_copy(data_root):
+    from rigkit.datasets import bundled_scene
+
+    a, b = bundled_scene(), load_scene("motorcycle", data_root)
+    np.testing.assert_array_equal(a.left, b.left)
+    np.testing.assert_array_equal(a.depth_right, b.depth_right)
+    assert a.doffs == b.doffs

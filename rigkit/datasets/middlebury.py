@@ -93,11 +93,12 @@ def load_scene(name: str, root: Path | None = None) -> StereoScene:
 
 
 def load_middlebury(folder) -> StereoScene:
-    """Load one Middlebury scene folder (its dataset is recognised from the parent's name)."""
+    """Load one Middlebury scene folder; its layout (2003, 2005, 2014) is recognised from the
+    file names, so a copied scene (such as the bundled Motorcycle) loads the same way."""
     folder = Path(folder)
-    ds = folder.parent.name
-    if ds not in _LAYOUT:
-        raise RigkitError(f"{folder} is not inside a known Middlebury set ({', '.join(_LAYOUT)})")
+    ds = next((k for k, v in _LAYOUT.items() if (folder / v[0]).is_file()), None)
+    if ds is None:
+        raise RigkitError(f"{folder} does not hold a Middlebury scene (imL/view1/im0 images)")
     li, ri, ld, rd, scale = _LAYOUT[ds]
     left, right = read_image(folder / li), read_image(folder / ri)
     dl = read_disparity(folder / ld, scale=scale)
@@ -139,6 +140,11 @@ def load_middlebury(folder) -> StereoScene:
         nocc_r,
         {"dataset": ds, "path": str(folder)},
     )
+
+
+def bundled_scene() -> StereoScene:
+    """The Middlebury 2014 Motorcycle pair shipped inside the package (for ``rigkit demo``)."""
+    return load_middlebury(Path(__file__).resolve().parents[1] / "data" / "motorcycle")
 
 
 def _read_calib(path: Path) -> dict:
