@@ -1,0 +1,145 @@
+"""Run every method on one frame and compare them: shared by `rigkit demo`, the comparison
+example (examples/compare_methods.py) and the benchmarks.
+
+A Middlebury pair becomes a mono + RealSense rig: the left view is the mono camera at full size,
+and the right view plays the RealSense, its colour downsampled (default half size) and its depth
+taken from the right view's ground truth, optionally through the RealSense-like degradation.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import cv2
+import numpy as np
+
+from .datasets import StereoScene
+from .rig import Rig
+from .synthetic import degrade_depth
+
+
+@dataclass
+class RigFrame:
+    """One frame of a mono + RealSense rig with ground truth for the mono camera.
+
+    mono: H x W x 3 uint8; rs_color: h x w x 3 uint8; rs_depth: h x w float32 m (NaN unknown);
+    gt: H x W float32 m; mask: H x W bool (pixels to score); rig: cameras mono / realsense.
+    """
+
+    name: str
+    mono: np.ndarray
+    rs_color: np.ndarray
+    rs_depth: np.ndarray
+    gt: np.ndarray
+    mask: np.ndarray
+    rig: Rig
+    scene: StereoScene | None = None
+    meta: dict = field(default_factory=dict)
+
+
+def realsense_view(
+    scene: StereoScene, scale: float = 0.5, degrade: bool = False, seed: int = 0
+) -> RigFrame:
+    """Turn a rectified pair into a mono + RealSense frame (see the module docstring).
+
+    The RealSense depth is the right view's ground truth sampled at the pixel centres of the
+    downsampled grid (nearest: never blend across an edge). ``degrade`` adds noise, quantisation
+    and holes (:func:`rigkit.synthetic.degrade_depth`). The mask is the left view's
+    non-occluded pixels where the set has them, else every pixel with ground truth.
+    """
+    h, w = scene.depth_right.shape
+    rw, rh = max(1, round(w * scale)), max(1, round(h * scale))
+    rs_cam = scene.rig["right"].scaled(rw, rh)
+    rs_color = cv2.resize(scene.right, (rw, rh), interpolation=cv2.INTER_AREA)
+    # the centre of small pixel u sits at full-size (u + 0.5) / scale - 0.5
+    xs = np.clip(np.round((np.arange(rw) + 0.5) * w / rw - 0.5), 0, w - 1).astype(int)
+    ys = np.clip(np.round((np.arange(rh) + 0.5) * h / rh - 0.5), 0, h - 1).astype(int)
+    rs_depth = scene.depth_right[np.ix_(ys, xs)].astype(np.float32)
+    if degrade:
+        rs_depth = degrade_depth(rs_depth, seed=seed)
+    T = scene.rig.transform("left", "right")
+    rig = Rig(
+        {"mono": scene.rig["left"], "realsense": rs_cam},
+        {"realsense": (T[:3, :3], T[:3, 3])},
+        reference="mono",
+    )
+    gt = scene.depth_left
+    mask = np.isfinite(gt) if scene.nocc_left is None else (scene.nocc_left & np.isfinite(gt))
+    return RigFrame(
+        scene.name,
+        scene.left,
+        rs_color,
+        rs_depth,
+        gt,
+        mask,
+        rig,
+        scene,
+        {"scale": scale, "degrade": degrade, "seed": seed},
+    )
+
+
+# method label -> (FITTERS name, options)
+METHODS = {
+    "reproject": ("reproject", {}),
+    "feature-paper": ("feature", {"preset": "paper"}),
+    "feature-robust": ("feature", {"preset": "robust"}),
+}
+
+
+def run_fitters(frame: RigFrame, methods: dict | None = None) -> dict[str, dict]:
+    """Run each method on the frame: label -> {"depth", "support", "seconds", "info"}."""
+    from .fit import FITTERS
+
+    out = {}
+    for label, (name, options) in (methods or METHODS).items():
+        fitter = FITTERS[name](**options)
+        t0 = time.perf_counter()
+        res = fitter.fit(frame.mono, frame.rs_color, frame.rs_depth, frame.rig)
+        out[label] = {
+            "depth": res.depth,
+            "support": res.support,
+            "seconds": time.perf_counter() - t0,
+            "info": res.info,
+        }
+    return out
+
+
+def error_map(pred: np.ndarray, gt: np.ndarray, limit: float = 0.10) -> np.ndarray:
+    """H x W x 3 uint8 picture of |pred - gt| / gt: black 0, bright up to ``limit`` (10%);
+    missing prediction blue, no ground truth grey."""
+    rel = np.abs(pred - gt) / gt
+    img = cv2.applyColorMap(
+        np.round(np.clip(np.nan_to_num(rel) / limit, 0, 1) * 255).astype(np.uint8),
+        cv2.COLORMAP_INFERNO,
+    )
+    img[~np.isfinite(pred)] = (160, 60, 0)
+    img[~np.isfinite(gt)] = (90, 90, 90)
+    return img
+
+
+def label(img: np.ndarray, text: str) -> np.ndarray:
+    """A copy of ``img`` with a caption bar on top."""
+    bar = np.full((28, img.shape[1], 3), 255, np.uint8)
+    cv2.putText(bar, text, (6, 20), cv2.FONT_HERSHEY_SIMPLEX, 0.55, (0, 0, 0), 1, cv2.LINE_AA)
+    return np.concatenate([bar, img], axis=0)
+
+
+def figure_grid(rows: list[list[tuple[str, np.ndarray]]], tile_height: int = 180) -> np.ndarray:
+    """Labelled tiles in rows (each tile resized to ``tile_height``), padded to one width."""
+    built = []
+    for row in rows:
+        tiles = []
+        for text, img in row:
+            if img.ndim == 2:
+                img = cv2.cvtColor(img, cv2.COLOR_GRAY2BGR)
+            w = max(1, round(img.shape[1] * tile_height / img.shape[0]))
+            tiles.append(
+                label(cv2.resize(img, (w, tile_height), interpolation=cv2.INTER_AREA), text)
+            )
+        built.append(np.concatenate(tiles, axis=1))
+    width = max(r.shape[1] for r in built)
+    padded = [
+        np.pad(r, ((0, 0), (0, width - r.shape[1]), (0, 0)), constant_values=255) for r in built
+    ]
+    return np.concatenate(padded, axis=0)
