@@ -1,13 +1,299 @@
-"""Placeholder: the 'feature' method is being built (see its issue). It registers the name so the
-CLI lists it, and says clearly that it is not available yet."""
+"""The calibration-free ``feature`` method: depth for the mono camera from feature matches.
 
+Preset ``paper`` follows section 2.2 of the paper (Steps 1-4): resize the mono image to the
+RealSense colour resolution, SLIC superpixels of it, match features (ratio test + RANSAC on a
+fundamental matrix), put the RealSense depth at each match into a sparse map, fill every
+superpixel with the mean of its matches (nothing where it has none) and enlarge to full size.
+
+Preset ``robust`` (the default) keeps only the changes that measured better on the Middlebury
+transfer benchmark (docs/feature.md has the ablation): it self-calibrates a projective mapping
+from the matches (``feature_transfer``) and carries every RealSense depth pixel across, then
+fills holes per superpixel. Without enough matches (a blank wall) the result is all unknown
+with a warning: this method never makes up depth it did not see.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+
+import cv2
+import numpy as np
+
+from .. import _check
 from ..errors import RigkitError
+from . import _superpixel as sp
 from . import register
+from .base import DepthResult, FitterBase, Support, colorize, side_by_side
+from .feature_match import match_features, resize_to, sample_depth
+from .feature_transfer import resect, transfer_depth
+
+log = logging.getLogger("rigkit.fit.feature")
+
+PAPER = {
+    "detector": "sift",  # Figure 5's dense, blob-like keypoints; scale-invariant across cameras
+    "n_features": 0,  # all SIFT finds
+    "ratio": 0.75,  # Lowe's ratio test, the OpenCV tutorial value
+    "ransac": "fundamental",  # a 3-D scene seen from two places; a homography assumes a plane
+    "ransac_px": 3.0,  # cv2.findFundamentalMat's default
+    "unique": False,
+    "work_scale": 1.0,  # Step 1: the mono image at exactly the RealSense colour resolution
+    "keep_aspect": False,  # the paper stretches; we refuse aspect ratios that differ (>2%)
+    "resize": "linear",  # eq. (1) is cv2.resize with its default interpolation
+    "superpixels": 300,  # SLIC region count; the paper gives none (docs/feature.md)
+    "slic_algorithm": "slico",  # cv2.ximgproc.createSuperpixelSLIC's default
+    "slic_iterations": 10,  # the OpenCV documentation's suggested count
+    "slic_scale": 1.0,
+    "edge_jump": None,  # keep every match, wherever its depth comes from
+    "aggregate": "mean",  # eq. (5)
+    "fill_colour": None,  # superpixels without matches stay empty ("0")
+    "transfer": "none",  # only the matched pixels carry depth
+    "min_matches": 8,  # the fundamental matrix needs 8
+    "transfer_px": 2.0,  # (robust only) RANSAC threshold of the resection
+}
+
+ROBUST = {
+    **PAPER,
+    "detector": "orb",
+    "n_features": 3000,
+    "unique": True,
+    "keep_aspect": True,
+    "resize": "fast",
+    "superpixels": 600,
+    "slic_algorithm": "slic",
+    "slic_iterations": 3,
+    "slic_scale": 0.5,
+    "edge_jump": 0.03,
+    "aggregate": "median",
+    "fill_colour": 12.0,
+    "transfer": "projective",
+    "min_matches": 12,
+}
 
 
 @register("feature")
-class _NotYet:
-    default_conf: dict = {}
+class FeatureFitter(FitterBase):
+    """Calibration-free depth transfer by feature matching and superpixels (see module doc).
 
-    def __init__(self, **options):
-        raise RigkitError("method 'feature' is not yet available in this version of rigkit")
+    fit(mono H x W x 3 uint8 BGR, rs_color h x w x 3 uint8 BGR, rs_depth h x w float32 metres
+    NaN unknown, rig ignored) -> DepthResult at H x W; support OBSERVED where a match (paper) or
+    a carried RealSense pixel (robust) gave the depth, FILLED where a superpixel did, else
+    UNKNOWN. ``info`` holds counts, per-stage timings (s) and ``diagnostics`` for the preview.
+    """
+
+    default_conf = {**ROBUST, "preset": "robust"}
+    presets = {"paper": PAPER, "robust": ROBUST}
+    needs_color = True
+
+    def fit(self, mono, rs_color, rs_depth, rig=None) -> DepthResult:
+        c = self.conf
+        mono = _check.bgr(mono, "mono")
+        if rs_color is None:
+            raise RigkitError("method 'feature' needs the RealSense colour image")
+        rs_color = _check.bgr(rs_color, "rs_color")
+        rs_depth = _check.depth(rs_depth, "rs_depth", (rs_color.shape[1], rs_color.shape[0]))
+        H, W = mono.shape[:2]
+        t = {}
+        t0 = time.perf_counter()
+        ww, wh = working_size((W, H), rs_color.shape[1::-1], c["work_scale"], c["keep_aspect"])
+        interp = {"linear": cv2.INTER_LINEAR, "area": cv2.INTER_AREA}.get(c["resize"])
+        small = resize_to(mono, (ww, wh), fast=c["resize"] == "fast", interp=interp)
+        g1 = cv2.cvtColor(small, cv2.COLOR_BGR2GRAY)
+        g2 = cv2.cvtColor(rs_color, cv2.COLOR_BGR2GRAY)
+        t["resize"] = time.perf_counter() - t0
+
+        t0 = time.perf_counter()
+        m = match_features(
+            g1,
+            g2,
+            c["detector"],
+            c["n_features"],
+            c["ratio"],
+            c["ransac"],
+            c["ransac_px"],
+            c["min_matches"],
+            c["unique"],
+        )
+        z = sample_depth(rs_depth, m.rs, c["edge_jump"])
+        good = np.isfinite(z) & (z > 0)
+        t["match"] = time.perf_counter() - t0
+        info = {
+            "conf": dict(c),
+            "working_size": (ww, wh),
+            "keypoints": m.n_keypoints,
+            "matches_ratio": m.n_ratio,
+            "matches_ransac": m.n_ransac,
+            "matches_with_depth": int(good.sum()),
+            "timings": t,
+        }
+        if good.sum() < c["min_matches"]:
+            log.warning(
+                "feature: only %d usable matches (need %d): the images share too little texture; "
+                "the result is all unknown",
+                int(good.sum()),
+                c["min_matches"],
+            )
+            info["diagnostics"] = {"mono_small": small, "mono_pts": m.mono, "rs_pts": m.rs}
+            return _unknown((W, H), info)
+
+        t0 = time.perf_counter()
+        labels, n = sp.slic(
+            small,
+            c["superpixels"],
+            c["slic_algorithm"],
+            c["slic_iterations"],
+            scale=c["slic_scale"],
+        )
+        t["superpixels"] = time.perf_counter() - t0
+
+        t0 = time.perf_counter()
+        mp = m.mono[good]
+        xi = np.clip(np.round(mp[:, 0]).astype(np.int64), 0, ww - 1)
+        yi = np.clip(np.round(mp[:, 1]).astype(np.int64), 0, wh - 1)
+        idx, zs = yi * ww + xi, z[good]
+        observed = np.zeros((wh, ww), bool)
+        observed.ravel()[idx] = True
+        dense = None
+        if c["transfer"] == "projective":
+            res = resect(m.mono[good], m.rs[good], z[good], c["transfer_px"])
+            if res is None:
+                log.warning(
+                    "feature: the matches do not determine the camera geometry (too few, or a "
+                    "flat scene); falling back to the superpixel fill of the matches"
+                )
+            else:
+                dense = fill_cracks(transfer_depth(res.P, rs_depth, (ww, wh)))
+                info["resection_inliers"] = int(res.inliers.sum())
+                info["resection_rms_px"] = res.rms
+        if dense is not None:
+            observed = np.isfinite(dense)
+            idx = np.flatnonzero(observed)
+            zs = dense.ravel()[idx]
+        t["transfer"] = time.perf_counter() - t0
+
+        t0 = time.perf_counter()
+        filled = fill_superpixels(labels, n, idx, zs, small, c)
+        if dense is not None:
+            work = np.where(observed, dense, filled)
+        else:
+            work = filled
+        support = np.full((wh, ww), Support.UNKNOWN, np.uint8)
+        support[np.isfinite(work)] = Support.FILLED
+        support[observed & np.isfinite(work)] = Support.OBSERVED
+        t["fill"] = time.perf_counter() - t0
+
+        t0 = time.perf_counter()
+        depth = cv2.resize(work, (W, H), interpolation=cv2.INTER_NEAREST)
+        support = cv2.resize(support, (W, H), interpolation=cv2.INTER_NEAREST)
+        t["upsample"] = time.perf_counter() - t0
+        t["total"] = sum(t.values())
+        info["diagnostics"] = {
+            "mono_small": small,
+            "mono_pts": m.mono,
+            "rs_pts": m.rs,
+            "labels": labels,
+        }
+        return DepthResult(depth, support, info)
+
+    def preview(self, result, mono, rs_color, rs_depth) -> np.ndarray:
+        """Figure 5 of the paper, in one picture: matches | superpixels | result | RealSense depth."""
+        d = result.info.get("diagnostics", {})
+        small = d.get("mono_small", cv2.resize(mono, rs_color.shape[1::-1]))
+        tiles = [draw_matches(small, rs_color, d.get("mono_pts"), d.get("rs_pts"))]
+        if "labels" in d:
+            tiles.append(draw_superpixels(small, d["labels"]))
+        tiles += [colorize(result.depth), colorize(rs_depth)]
+        return side_by_side(tiles)
+
+
+def working_size(mono_size, rs_size, scale: float = 1.0, keep_aspect: bool = True):
+    """The size (w, h) at which the mono image is matched: the RealSense colour size times
+    ``scale``; with ``keep_aspect`` the mono's own aspect ratio at the same pixel count, else an
+    aspect ratio that differs by over 2% is refused (stretching would distort the matches)."""
+    (W, H), (w, h) = mono_size, rs_size
+    if keep_aspect:
+        s = scale * np.sqrt(w * h / (W * H))
+        return max(16, round(W * s)), max(16, round(H * s))
+    if abs((W / H) / (w / h) - 1) > 0.02:
+        raise RigkitError(
+            f"the mono image ({W}x{H}) and the RealSense colour image ({w}x{h}) have different "
+            "aspect ratios; the paper preset needs equal ones (use --preset robust)"
+        )
+    return max(16, round(w * scale)), max(16, round(h * scale))
+
+
+def fill_superpixels(labels, n, idx, z, small, c) -> np.ndarray:
+    """Working-size depth with each superpixel given the mean/median/plane of its samples
+    (flat indices ``idx``, metres ``z``), empty ones optionally from similar neighbours."""
+    agg = c["aggregate"]
+    if agg == "mean":
+        val, _ = sp.region_mean(labels, n, idx, z)
+    elif agg in ("median", "plane"):
+        val, _ = sp.region_median(labels, n, idx, z)
+    else:
+        raise RigkitError(f"unknown aggregate {agg!r}; choose mean, median or plane")
+    if c["fill_colour"]:
+        cols = sp.mean_colours(labels, n, small)
+        val, _ = sp.fill_from_neighbours(val, cols, sp.adjacency(labels), c["fill_colour"])
+    out = val[labels]
+    if agg == "plane":
+        coef, _ = sp.region_planes(labels, n, idx, z)
+        lo, hi = sp.region_range(labels, n, idx, z)
+        pl = sp.eval_planes(labels, coef, lo, hi)
+        out = np.where(np.isfinite(pl), pl, out)
+    return out.astype(np.float32)
+
+
+def fill_cracks(depth: np.ndarray, max_jump: float = 0.03) -> np.ndarray:
+    """Fill the one-pixel cracks a forward warp leaves: an unknown pixel with 4+ known
+    neighbours in 3 x 3 that agree within ``max_jump`` (relative) gets their mean. Depth edges
+    are left alone, so nothing is invented across them."""
+    known = np.isfinite(depth)
+    z0 = np.where(known, depth, 0).astype(np.float32)
+    k = np.ones((3, 3), np.uint8)
+    cnt = cv2.boxFilter(known.astype(np.float32), -1, (3, 3), normalize=False)
+    s = cv2.boxFilter(z0, -1, (3, 3), normalize=False)
+    hi = cv2.dilate(z0, k)
+    lo = cv2.erode(np.where(known, depth, np.inf).astype(np.float32), k)
+    fill = ~known & (cnt >= 4) & (hi <= lo * (1 + max_jump))
+    out = depth.copy()
+    out[fill] = s[fill] / cnt[fill]
+    return out
+
+
+def _unknown(size, info) -> DepthResult:
+    W, H = size
+    info["timings"]["total"] = sum(info["timings"].values())
+    return DepthResult(
+        np.full((H, W), np.nan, np.float32), np.full((H, W), Support.UNKNOWN, np.uint8), info
+    )
+
+
+def draw_matches(a, b, pa, pb, max_lines: int = 300) -> np.ndarray:
+    """The two images side by side (same height) with a line per match (random colours)."""
+    hb = a.shape[0]
+    sb = cv2.resize(b, (max(1, round(b.shape[1] * hb / b.shape[0])), hb))
+    f = hb / b.shape[0]
+    canvas = np.concatenate([a, sb], axis=1).copy()
+    if pa is None or len(pa) == 0:
+        return canvas
+    rng = np.random.default_rng(0)
+    step = max(1, len(pa) // max_lines)
+    for p, q in zip(pa[::step], pb[::step], strict=True):
+        col = tuple(int(v) for v in rng.integers(60, 256, 3))
+        p1 = (round(float(p[0])), round(float(p[1])))
+        p2 = (round(float(q[0]) * f) + a.shape[1], round(float(q[1]) * f))
+        cv2.line(canvas, p1, p2, col, 1, cv2.LINE_AA)
+        cv2.circle(canvas, p1, 2, col, -1)
+        cv2.circle(canvas, p2, 2, col, -1)
+    return canvas
+
+
+def draw_superpixels(img, labels) -> np.ndarray:
+    """The image with superpixel boundaries drawn in yellow."""
+    edge = np.zeros(labels.shape, bool)
+    edge[:, 1:] |= labels[:, 1:] != labels[:, :-1]
+    edge[1:, :] |= labels[1:, :] != labels[:-1, :]
+    out = img.copy()
+    out[edge] = (0, 255, 255)
+    return out

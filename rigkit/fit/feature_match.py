@@ -1,0 +1,132 @@
+"""Feature matching between the (resized) mono image and the RealSense colour image.
+
+Step 2 of the paper's method: detect feature points in both images, match them, reject bad matches
+(Lowe's ratio test, then RANSAC on a fundamental matrix), and read the RealSense depth at each
+match. Free functions on arrays; the fitter in ``feature.py`` chains them.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+
+@dataclass
+class Matches:
+    """Matched points. mono, rs: N x 2 float32 pixel coordinates (x, y) in the working mono image
+    and in the RealSense colour image; n_keypoints: (mono, rs) keypoint counts; n_ratio: matches
+    that passed the ratio test; n_ransac: that also passed RANSAC."""
+
+    mono: np.ndarray
+    rs: np.ndarray
+    n_keypoints: tuple[int, int] = (0, 0)
+    n_ratio: int = 0
+    n_ransac: int = 0
+
+    def __len__(self) -> int:
+        return len(self.mono)
+
+
+def resize_to(img: np.ndarray, size: tuple[int, int], fast: bool = False, interp=None):
+    """Resize an image to ``size`` = (width, height).
+
+    fast=False uses ``interp`` (default INTER_AREA, the anti-aliased reduction). fast=True first
+    subsamples with INTER_LINEAR to about twice the target, then INTER_AREA: the same look for
+    feature matching at a tenth of the cost for a 4384x3288 source (INTER_AREA reads every pixel).
+    """
+    w, h = size
+    if fast and img.shape[1] > 4 * w and img.shape[0] > 4 * h:
+        img = cv2.resize(img, (2 * w, 2 * h), interpolation=cv2.INTER_LINEAR)
+        return cv2.resize(img, (w, h), interpolation=cv2.INTER_AREA)
+    return cv2.resize(img, (w, h), interpolation=cv2.INTER_AREA if interp is None else interp)
+
+
+def _detector(name: str, n_features: int):
+    if name == "sift":
+        return cv2.SIFT_create(nfeatures=n_features), cv2.NORM_L2
+    if name == "orb":
+        # FAST threshold 10 (OpenCV's 20 finds too few corners in soft, low-contrast images)
+        return cv2.ORB_create(nfeatures=n_features, fastThreshold=10), cv2.NORM_HAMMING
+    if name == "akaze":
+        return cv2.AKAZE_create(), cv2.NORM_HAMMING
+    raise ValueError(f"unknown detector {name!r}; choose sift, orb or akaze")
+
+
+def match_features(
+    mono_grey: np.ndarray,
+    rs_grey: np.ndarray,
+    detector: str = "sift",
+    n_features: int = 0,
+    ratio: float = 0.75,
+    ransac: str = "fundamental",
+    ransac_px: float = 3.0,
+    min_matches: int = 8,
+    unique: bool = False,
+) -> Matches:
+    """Detect, match and filter feature points between two grey uint8 images.
+
+    Matching is exact brute force (FLANN would only approximate it, and not repeatably), keeping a
+    match when its best distance is below ``ratio`` times the second best. ``ransac`` is
+    "fundamental" (any static 3-D scene seen from two positions), "homography" (a plane, or a
+    pure rotation) or "none". Returns :class:`Matches` (possibly empty, never raises for
+    textureless input). ``unique`` keeps only the closest of several mono points matched to one
+    RealSense pixel.
+    """
+    det, norm = _detector(detector, n_features)
+    k1, d1 = det.detectAndCompute(mono_grey, None)
+    k2, d2 = det.detectAndCompute(rs_grey, None)
+    nk = (len(k1), len(k2))
+    empty = np.zeros((0, 2), np.float32)
+    if d1 is None or d2 is None or len(k1) < 2 or len(k2) < 2:
+        return Matches(empty, empty, nk)
+    knn = cv2.BFMatcher(norm).knnMatch(d1, d2, k=2)
+    good = [m[0] for m in knn if len(m) == 2 and m[0].distance < ratio * m[1].distance]
+    if not good:
+        return Matches(empty, empty, nk)
+    p1 = np.float32([k1[m.queryIdx].pt for m in good])
+    p2 = np.float32([k2[m.trainIdx].pt for m in good])
+    n_ratio = len(good)
+    if unique:  # one RealSense point may attract several mono points: keep the closest
+        order = np.argsort([m.distance for m in good], kind="stable")
+        _, first = np.unique(np.round(p2[order]).astype(np.int32), axis=0, return_index=True)
+        keep = np.sort(order[first])
+        p1, p2 = p1[keep], p2[keep]
+    if ransac != "none":
+        if len(p1) < max(min_matches, 8):
+            return Matches(empty, empty, nk, n_ratio)
+        if ransac == "fundamental":
+            _, inl = cv2.findFundamentalMat(p1, p2, cv2.FM_RANSAC, ransac_px, 0.99)
+        elif ransac == "homography":
+            _, inl = cv2.findHomography(p1, p2, cv2.RANSAC, ransac_px)
+        else:
+            raise ValueError(f"unknown ransac model {ransac!r}")
+        if inl is None:
+            return Matches(empty, empty, nk, n_ratio)
+        inl = inl.ravel().astype(bool)
+        p1, p2 = p1[inl], p2[inl]
+    return Matches(p1, p2, nk, n_ratio, len(p1))
+
+
+def sample_depth(
+    rs_depth: np.ndarray, pts: np.ndarray, edge_jump: float | None = None, radius: int = 2
+) -> np.ndarray:
+    """RealSense depth (float32 metres, NaN unknown) at N x 2 pixel points, nearest pixel.
+
+    With ``edge_jump`` set, a point whose (2 radius + 1)^2 neighbourhood spans a relative depth
+    range above it, or holds a hole, gets NaN: a corner on an object's outline often reads the
+    depth of the surface behind it, so its depth is not to be trusted.
+    """
+    h, w = rs_depth.shape
+    xi = np.clip(np.round(pts[:, 0]).astype(np.int64), 0, w - 1)
+    yi = np.clip(np.round(pts[:, 1]).astype(np.int64), 0, h - 1)
+    z = rs_depth[yi, xi].astype(np.float32)
+    if edge_jump is not None and len(z):
+        k = np.ones((2 * radius + 1, 2 * radius + 1), np.uint8)
+        known = np.isfinite(rs_depth)
+        hi = cv2.dilate(np.where(known, rs_depth, 0).astype(np.float32), k)
+        lo = cv2.erode(np.where(known, rs_depth, np.inf).astype(np.float32), k)
+        bad = ~(hi[yi, xi] <= lo[yi, xi] * (1 + edge_jump))
+        z[bad] = np.nan
+    return z

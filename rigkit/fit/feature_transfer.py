@@ -1,0 +1,141 @@
+"""Calibration-free dense transfer: self-calibrate the rig from the feature matches.
+
+Each match gives a mono pixel x = (u, v) and a RealSense pixel x' = (u', v') with its depth z'.
+Whatever the two cameras' intrinsics and relative pose, the point X~ = (u' z', v' z', z', 1) is a
+fixed linear function of the 3-D point in the RealSense frame, so the mono pixel is
+x ~ P X~ for one 3 x 4 matrix P (a pinhole camera "resected" against the RealSense's 3-D points).
+P is found from six or more matches by the DLT inside RANSAC, without any calibration. Then every
+RealSense depth pixel, not just the matched ones, can be carried into the mono image with a
+z-buffer, and the third row of P gives the depth in the mono camera's own frame.
+
+The absolute depth scale is not observable from images alone; we fix it with the paper's own
+assumption (the two cameras see the same depth), as the median ratio over the inlier matches.
+A near-planar scene does not determine P; then ``resect`` returns None and the caller falls back.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass
+class Resection:
+    """P: 3 x 4 float64 mapping X~ = (u' z', v' z', z', 1) to mono pixels (homogeneous), scaled
+    so that its third row gives the mono depth in metres. inliers: N bool. rms: inlier
+    reprojection error in pixels."""
+
+    P: np.ndarray
+    inliers: np.ndarray
+    rms: float
+
+
+def _normaliser(pts: np.ndarray, per_axis: bool = False) -> np.ndarray:
+    """Hartley normalisation: centre the points, mean distance sqrt(dim); ``per_axis`` scales
+    each axis to unit spread instead (u' z' and z' differ by two orders of magnitude)."""
+    d = pts.shape[1]
+    c = pts.mean(0)
+    if per_axis:
+        s = 1.0 / np.maximum(pts.std(0), 1e-12)
+    else:
+        s = np.full(d, np.sqrt(d) / max(np.mean(np.linalg.norm(pts - c, axis=1)), 1e-12))
+    T = np.eye(d + 1)
+    T[:d, :d] = np.diag(s)
+    T[:d, d] = -s * c
+    return T
+
+
+def _dlt_rows(X: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """The 2 N x 12 DLT system for homogeneous X (..., N, 4) and pixels x (..., N, 2)."""
+    z = np.zeros_like(X)
+    r1 = np.concatenate([X, z, -x[..., :1] * X], -1)
+    r2 = np.concatenate([z, X, -x[..., 1:] * X], -1)
+    return np.concatenate([r1, r2], -2)
+
+
+def _project(P: np.ndarray, X: np.ndarray) -> np.ndarray:
+    """P (..., 3, 4) applied to X (N, 4): pixels (..., N, 2)."""
+    q = X @ np.swapaxes(P, -1, -2)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return q[..., :2] / q[..., 2:3]
+
+
+def resect(
+    mono_pts: np.ndarray,
+    rs_pts: np.ndarray,
+    rs_z: np.ndarray,
+    threshold_px: float = 2.0,
+    iterations: int = 300,
+    min_inliers: int = 12,
+    seed: int = 0,
+) -> Resection | None:
+    """Robustly fit P with x_mono ~ P (u' z', v' z', z', 1).
+
+    mono_pts, rs_pts: N x 2 pixels; rs_z: N float32 metres (finite). Returns None when there are
+    too few inliers or the inlier 3-D points are nearly coplanar (P is then not determined).
+    """
+    ok = np.isfinite(rs_z) & (rs_z > 0)
+    x2 = mono_pts[ok].astype(np.float64)
+    z = rs_z[ok].astype(np.float64)
+    X3 = np.column_stack([rs_pts[ok, 0] * z, rs_pts[ok, 1] * z, z])
+    n = len(z)
+    if n < max(min_inliers, 6):
+        return None
+    T2, T3 = _normaliser(x2), _normaliser(X3, per_axis=True)
+    xn = x2 * T2[0, 0] + T2[:2, 2]
+    Xn = np.column_stack([X3 * np.diag(T3)[:3] + T3[:3, 3], np.ones(n)])
+    thr = threshold_px * T2[0, 0]  # the threshold in normalised units
+    rng = np.random.default_rng(seed)
+    idx = np.argsort(rng.random((iterations, n)), axis=1)[:, :6]
+    A = _dlt_rows(Xn[idx], xn[idx])  # (it, 12, 12)
+    Ps = np.linalg.svd(A)[2][:, -1].reshape(iterations, 3, 4)
+    err = np.linalg.norm(_project(Ps, Xn) - xn, axis=-1)  # (it, n)
+    score = np.sum(np.nan_to_num(err, nan=np.inf) < thr, axis=1)
+    inl = err[int(np.argmax(score))] < thr
+    for _ in range(3):  # refit on all inliers, then re-select them
+        if inl.sum() < max(min_inliers, 6):
+            return None
+        P = np.linalg.svd(_dlt_rows(Xn[inl], xn[inl]))[2][-1].reshape(3, 4)
+        e = np.linalg.norm(_project(P, Xn) - xn, axis=-1)
+        inl = np.nan_to_num(e, nan=np.inf) < thr
+    if inl.sum() < max(min_inliers, 6):
+        return None
+    # coplanar inliers leave P undetermined off their plane
+    ev = np.linalg.eigvalsh(np.cov(Xn[inl, :3].T))
+    if ev[0] < 1e-3 * ev[-1]:
+        return None
+    P = np.linalg.inv(T2) @ P @ T3
+    w3 = np.column_stack([X3, np.ones(n)]) @ P[2]
+    scale = np.median(w3[inl] / z[inl])  # fixes the sign too
+    if not np.isfinite(scale) or scale == 0:
+        return None
+    P = P / scale
+    inliers = np.zeros(len(rs_z), bool)
+    inliers[np.flatnonzero(ok)[inl]] = True
+    rms = float(np.sqrt(np.mean((e[inl] / T2[0, 0]) ** 2)))
+    return Resection(P, inliers, rms)
+
+
+def transfer_depth(P: np.ndarray, rs_depth: np.ndarray, size: tuple[int, int]) -> np.ndarray:
+    """Carry every RealSense depth pixel into the mono image through P, nearest surface winning.
+
+    rs_depth: h x w float32 metres, NaN unknown; size: (W, H) of the mono image P maps into.
+    Returns H x W float32 mono depth in metres, NaN where nothing landed.
+    """
+    W, H = size
+    v, u = np.nonzero(np.isfinite(rs_depth) & (rs_depth > 0))
+    z = rs_depth[v, u].astype(np.float32)
+    Pf = P.astype(np.float32)
+    X = np.stack([u * z, v * z, z], 0).astype(np.float32)
+    q = Pf[:, :3] @ X + Pf[:, 3:4]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        x = np.round(q[0] / q[2])
+        y = np.round(q[1] / q[2])
+    zm = q[2]
+    keep = (zm > 0) & (x >= 0) & (x < W) & (y >= 0) & (y < H)
+    flat = (y[keep] * W + x[keep]).astype(np.int64)
+    buf = np.full(W * H, np.inf, np.float32)
+    np.minimum.at(buf, flat, zm[keep])
+    buf[np.isinf(buf)] = np.nan
+    return buf.reshape(H, W)
