@@ -1,13 +1,173 @@
-"""`rigkit stereo` (being built; see its issue)."""
+"""`rigkit stereo`: depth from two cameras of a rig (rectify, SGBM, LR check, fill / WLS)."""
 
 from __future__ import annotations
 
+import argparse
 
-def add_arguments(parser) -> None:
-    parser.add_argument("rest", nargs="*", help="(not yet available)")
+DESCRIPTION = """\
+Depth for the left camera from a stereo pair of any two rig cameras (two mono cameras, the mono
+camera with the RealSense colour camera, or the RealSense's two IR imagers).
+
+The pair is rectified with the rig's calibration (maps computed once per run), matched with
+StereoSGBM (3-way), checked left-right and filtered; disparity, depth and the point cloud lie on
+the rectified left grid (its K and Q go into the .conf.yaml written beside the outputs).
+With --rectified (Middlebury, RealSense IR) rectification is skipped: disparity is
+x_left - x_right on the input grid and depth uses the rig's K, baseline and cx difference.
+
+Presets: fast (half resolution), balanced (default), quality (right matcher, full-res fill).
+The disparity range comes from --near/--far and the rig (or --set num_disparities=N
+--set min_disparity=M in pixels). --left and --right may name folders; frames pair by file stem.
+
+example:
+  rigkit stereo --rig rig.yaml --left left.png --right right.png --near 0.5 --far 8 \\
+                --out-depth depth.png --out-cloud cloud.ply --preview preview.png
+"""
+
+PRESETS = ("fast", "balanced", "quality")  # listed statically so --help needs no heavy import
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--rig", required=True, help="rig file (YAML) holding both cameras")
+    p.add_argument("--left", required=True, help="left image, or a folder of them")
+    p.add_argument("--right", required=True, help="right image, or a folder of them")
+    p.add_argument("--left-camera", metavar="NAME", help="left camera in the rig (default: ref.)")
+    p.add_argument("--right-camera", metavar="NAME", help="right camera in the rig")
+    p.add_argument("--rectified", action="store_true", help="the input is already rectified")
+    p.add_argument("--preset", default="balanced", choices=PRESETS, help="(default: balanced)")
+    p.add_argument("--near", type=float, metavar="M", help="nearest depth searched (default 0.3)")
+    p.add_argument("--far", type=float, metavar="M", help="farthest depth searched (default 10)")
+    p.add_argument("--set", action="append", metavar="KEY=VALUE", help="override one option")
+    p.add_argument("--out-disparity", metavar="D", help="disparity .npy or .pfm (or a folder)")
+    p.add_argument("--out-depth", metavar="Z", help="depth .png (16-bit) or .npy (or a folder)")
+    p.add_argument("--out-cloud", metavar="C", help="coloured point cloud .ply (or a folder)")
+    p.add_argument("--preview", metavar="P", help="picture of image + depth .png (or a folder)")
+    p.add_argument(
+        "--depth-scale",
+        type=float,
+        default=0.001,
+        metavar="M",
+        help="metres per unit of 16-bit depth PNGs (default 0.001 = mm)",
+    )
 
 
 def run(args) -> int:
+    import logging
+
+    import numpy as np
+
+    from .. import io
+    from ..errors import RigkitError
+    from ..io.cloud import write_ply
+    from ..rig import Rig
+    from ..stereo import StereoPipeline, point_cloud
+    from ._common import output_path, parse_sets, progress
+
+    log = logging.getLogger("rigkit.stereo")
+    outputs = [args.out_disparity, args.out_depth, args.out_cloud, args.preview]
+    if not any(outputs):
+        raise RigkitError(
+            "give at least one of --out-disparity, --out-depth, --out-cloud, --preview"
+        )
+    rig = Rig.load(args.rig)
+    left_cam, right_cam = _camera_names(rig, args.left_camera, args.right_camera)
+    options = parse_sets(args.set)
+    for key in ("near", "far"):
+        if getattr(args, key) is not None:
+            options[key] = getattr(args, key)
+    pipe = StereoPipeline(rig, left_cam, right_cam, args.rectified, args.preset, options)
+    frames = io.pair_by_stem(
+        {
+            "left": io.list_files(args.left, io.images.IMAGE_EXTS),
+            "right": io.list_files(args.right, io.images.IMAGE_EXTS),
+        }
+    )
+    many = len(frames) > 1
+    written = []
+    for fr in progress(frames, desc=f"stereo {args.preset}"):
+        stem = fr["left"].stem
+        res = pipe.process(io.read_image(fr["left"]), io.read_image(fr["right"]))
+        if args.out_disparity:
+            written.append(
+                io.write_disparity(
+                    output_path(args.out_disparity, stem, many, ".npy"), res.disparity
+                )
+            )
+        if args.out_depth:
+            written.append(
+                io.write_depth(
+                    output_path(args.out_depth, stem, many, ".png"), res.depth, args.depth_scale
+                )
+            )
+        if args.out_cloud:
+            pts, cols = point_cloud(res.disparity, res.rect.Q, res.left_rect, res.rect.R_left)
+            written.append(write_ply(output_path(args.out_cloud, stem, many, ".ply"), pts, cols))
+        if args.preview:
+            pic = np.hstack([res.left_rect, io.colorize_depth(res.depth)])
+            written.append(io.write_image(output_path(args.preview, stem, many, ".png"), pic))
+        log.debug(
+            "%s: %.1f%% of pixels have depth, %.0f ms",
+            stem,
+            100 * np.isfinite(res.depth).mean(),
+            1000 * res.info["total_s"],
+        )
+    conf_path = written[0].parent / "rigkit-stereo.conf.yaml" if many else None
+    conf_path = conf_path or written[0].with_suffix(".conf.yaml")
+    _write_record(conf_path, args, pipe, left_cam, right_cam, len(frames))
+    where = written[0].parent if many else ", ".join(str(p) for p in written)
+    print(f"wrote {len(written)} file(s) for {len(frames)} pair(s) ({where}); conf in {conf_path}")
+    return 0
+
+
+def _camera_names(rig, left: str | None, right: str | None) -> tuple[str, str]:
+    """Left defaults to 'left' if the rig has it, else the reference; right to 'right' or the
+    only other camera."""
     from ..errors import RigkitError
 
-    raise RigkitError("'rigkit stereo' is not yet available in this version of rigkit")
+    names = list(rig.cameras)
+    if left is None:
+        left = "left" if "left" in names else rig.reference
+    if right is None:
+        others = [n for n in names if n != left]
+        if "right" in others:
+            right = "right"
+        elif len(others) == 1:
+            right = others[0]
+        else:
+            raise RigkitError(
+                f"the rig has cameras {', '.join(names)}; name the second one with --right-camera"
+            )
+    for n in (left, right):
+        if n not in names:
+            raise RigkitError(f"the rig has no camera named {n!r}; it has {', '.join(names)}")
+    if left == right:
+        raise RigkitError("--left-camera and --right-camera must differ")
+    return left, right
+
+
+def _write_record(path, args, pipe, left_cam: str, right_cam: str, n: int) -> None:
+    """Save what reproduces the outputs: the resolved conf and the rectified geometry."""
+    import yaml
+
+    from .. import io
+
+    rect = pipe.rectification
+    record = {
+        "preset": args.preset,
+        "rig": args.rig,
+        "left_camera": left_cam,
+        "right_camera": right_cam,
+        "rectified_input": bool(args.rectified),
+        "frames": n,
+        "conf": {k: (v.item() if hasattr(v, "item") else v) for k, v in pipe.conf.items()},
+        "rectified_camera": {
+            "width": rect.size[0],
+            "height": rect.size[1],
+            "K": rect.K.tolist(),
+            "R_left": rect.R_left.tolist(),
+            "Q": rect.Q.tolist(),
+            "baseline_m": rect.baseline,
+            "doffs_px": rect.doffs,
+        },
+        "depth_scale": args.depth_scale,
+    }
+    io.atomic_write_text(path, yaml.safe_dump(record, sort_keys=False))
