@@ -43,7 +43,7 @@ def make_matcher(conf: dict, channels: int):
         m.setUniquenessRatio(conf["uniqueness"])
         m.setSpeckleWindowSize(conf["speckle_window"])
         m.setSpeckleRange(conf["speckle_range"])
-        m.setDisp12MaxDiff(conf["lr_max_diff"] if internal else -1)
+        m.setDisp12MaxDiff(int(np.ceil(conf["lr_max_diff"])) if internal else -1)
         m.setPreFilterCap(min(conf["prefilter_cap"], 63))
         return m
     area = channels * bs * bs  # OpenCV's sample scales P1, P2 by channels x block area

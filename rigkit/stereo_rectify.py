@@ -162,7 +162,7 @@ def stereo_rectification(
         _dist(crs),
         cl.size,
         R,
-        t,
+        t.reshape(3, 1),  # OpenCV 5 asserts on a flat (3,) translation here
         flags=cv2.CALIB_ZERO_DISPARITY,
         alpha=alpha,
     )
