@@ -107,9 +107,7 @@ def board_from_dict(data, source: str = "board file") -> BoardSpec:
         raise RigkitError(f"{source} is empty or not a YAML mapping")
     unknown = [k for k in data if k not in _KEYS]
     if unknown:
-        raise RigkitError(
-            f"{source}: unknown key {unknown[0]!r} (the keys are {', '.join(_KEYS)})"
-        )
+        raise RigkitError(f"{source}: unknown key {unknown[0]!r} (the keys are {', '.join(_KEYS)})")
     kind = data.get("type", "charuco")
     if kind not in ("charuco", "chessboard"):
         raise RigkitError(f"{source}: type must be 'charuco' or 'chessboard', got {kind!r}")
@@ -229,7 +227,9 @@ def write_board(spec: BoardSpec, path, dpi: float = 300.0, margin_mm: float = 10
         return atomic_write(path, lambda p: pil.save(p, fmt, dpi=(dpi, dpi), resolution=dpi))
     if ext in (".jpg", ".jpeg", ".bmp"):
         return atomic_write(path, lambda p: cv2.imwrite(str(p), img))
-    raise RigkitError(f"cannot write a board as {ext or 'a file without extension'}; use .png or .pdf")
+    raise RigkitError(
+        f"cannot write a board as {ext or 'a file without extension'}; use .png or .pdf"
+    )
 
 
 def _pillow():

@@ -102,7 +102,9 @@ def _find_chessboard(grey: np.ndarray, pattern: tuple[int, int]) -> np.ndarray |
         ok, corners = cv2.findChessboardCornersSB(grey, pattern, flags=flags)
         if ok:
             return corners.reshape(-1, 2).astype(np.float32)
-    ok, corners = cv2.findChessboardCorners(grey, pattern, flags=cv2.CALIB_CB_ADAPTIVE_THRESH | norm)
+    ok, corners = cv2.findChessboardCorners(
+        grey, pattern, flags=cv2.CALIB_CB_ADAPTIVE_THRESH | norm
+    )
     if not ok:
         return None
     crit = (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 50, 1e-3)
@@ -226,7 +228,9 @@ def timestamp_keys(csv_path, views: dict[str, CameraViews], sources: dict[str, s
         raise RigkitError(f"timestamps file {path} needs the columns {', '.join(sorted(need))}")
     by_cam: dict[int, list[tuple[int, int]]] = {}
     for r in rows:
-        by_cam.setdefault(int(r["cam_id"]), []).append((int(r["frame_index"]), int(r["sync_index"])))
+        by_cam.setdefault(int(r["cam_id"]), []).append(
+            (int(r["frame_index"]), int(r["sync_index"]))
+        )
     out = {}
     for name, cv in views.items():
         m = re.search(r"(\d+)$", Path(str(sources[name])).stem) or re.search(r"(\d+)$", name)

@@ -88,14 +88,31 @@ def _stereo(obs, ca: Camera, cb: Camera, flags: int, R=None, t=None):
     t0 = np.zeros((3, 1)) if t is None else t.reshape(3, 1)
     try:
         out = cv2.stereoCalibrateExtended(
-            obj, ia, ib, ca.K.copy(), da.copy(), cb.K.copy(), db.copy(), ca.size, R0.copy(),
-            t0.copy(), flags=flags, criteria=_CRITERIA,
+            obj,
+            ia,
+            ib,
+            ca.K.copy(),
+            da.copy(),
+            cb.K.copy(),
+            db.copy(),
+            ca.size,
+            R0.copy(),
+            t0.copy(),
+            flags=flags,
+            criteria=_CRITERIA,
         )
     except cv2.error as exc:
         raise RigkitError(f"OpenCV could not solve the stereo calibration ({exc.err})") from None
     rms, K1, d1, K2, d2, R, T = out[:7]
     per_view = np.sqrt(np.mean(np.asarray(out[-1]) ** 2, axis=1))
-    return rms, Camera(*ca.size, K1, d1.ravel()), Camera(*cb.size, K2, d2.ravel()), R, T.ravel(), per_view
+    return (
+        rms,
+        Camera(*ca.size, K1, d1.ravel()),
+        Camera(*cb.size, K2, d2.ravel()),
+        R,
+        T.ravel(),
+        per_view,
+    )
 
 
 def calibrate_pair(
@@ -132,20 +149,50 @@ def calibrate_pair(
         keys = [k for k in keys if k not in bad]
         obs = {k: obs[k] for k in keys}
         rms0, _, _, R, t, pv = _stereo(obs.values(), cam_parent, cam_child, cv2.CALIB_FIX_INTRINSIC)
-    result = PairResult(parent, child, R, t, rms0, rms0, False, cam_parent, cam_child, keys,
-                        dict(zip(keys, map(float, pv), strict=True)), rejected)
+    result = PairResult(
+        parent,
+        child,
+        R,
+        t,
+        rms0,
+        rms0,
+        False,
+        cam_parent,
+        cam_child,
+        keys,
+        dict(zip(keys, map(float, pv), strict=True)),
+        rejected,
+    )
     if not refine or len(keys) < 3:
         return result
     flags = cv2.CALIB_USE_INTRINSIC_GUESS | cv2.CALIB_USE_EXTRINSIC_GUESS | MODELS[model][0]
     rms1, ca, cb, R1, t1, pv1 = _stereo(obs.values(), cam_parent, cam_child, flags, R, t)
-    moved = max(abs(ca.fx / cam_parent.fx - 1), abs(cb.fx / cam_child.fx - 1),
-                abs(ca.fy / cam_parent.fy - 1), abs(cb.fy / cam_child.fy - 1))
+    moved = max(
+        abs(ca.fx / cam_parent.fx - 1),
+        abs(cb.fx / cam_child.fx - 1),
+        abs(ca.fy / cam_parent.fy - 1),
+        abs(cb.fy / cam_child.fy - 1),
+    )
     if rms1 < rms0 and moved < 0.02:
-        result = PairResult(parent, child, R1, t1, rms1, rms0, True, ca, cb, keys,
-                            dict(zip(keys, map(float, pv1), strict=True)), rejected)
+        result = PairResult(
+            parent,
+            child,
+            R1,
+            t1,
+            rms1,
+            rms0,
+            True,
+            ca,
+            cb,
+            keys,
+            dict(zip(keys, map(float, pv1), strict=True)),
+            rejected,
+        )
     else:
         why = "did not lower the RMS" if rms1 >= rms0 else f"moved a focal length {moved:.1%}"
-        log.info(f"pair {parent}-{child}: kept the fixed-intrinsics solution (joint refinement {why})")
+        log.info(
+            f"pair {parent}-{child}: kept the fixed-intrinsics solution (joint refinement {why})"
+        )
     return result
 
 

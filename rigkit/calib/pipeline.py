@@ -129,8 +129,11 @@ def calibrate_views(
             cross[n] = cross_validate(n, intr[n], v.detections, model, min_corners)
     # pose estimation runs on pairing keys, over the views each camera kept
     by_pair = {
-        n: {pairing[n][k]: d for k, d in _clean(views[n].detections, intr[n]).items()
-            if k in pairing[n]}
+        n: {
+            pairing[n][k]: d
+            for k, d in _clean(views[n].detections, intr[n]).items()
+            if k in pairing[n]
+        }
         for n in names
     }
     cams = {n: intr[n].camera for n in names}
@@ -140,8 +143,9 @@ def calibrate_views(
         for p, c in edges:
             ref = refine and p not in fixed and c not in fixed
             pairs.append(
-                calibrate_pair(p, c, cams[p], cams[c], by_pair[p], by_pair[c], model, ref,
-                               min_corners)
+                calibrate_pair(
+                    p, c, cams[p], cams[c], by_pair[p], by_pair[c], model, ref, min_corners
+                )
             )
         joint = [pr for pr in pairs if pr.joint]
         if len(names) == 2 and joint:
@@ -153,8 +157,17 @@ def calibrate_views(
             for pr in joint:
                 cams[pr.child] = pr.cam_child
             pairs = [
-                calibrate_pair(pr.parent, pr.child, cams[pr.parent], cams[pr.child],
-                               by_pair[pr.parent], by_pair[pr.child], model, False, min_corners)
+                calibrate_pair(
+                    pr.parent,
+                    pr.child,
+                    cams[pr.parent],
+                    cams[pr.child],
+                    by_pair[pr.parent],
+                    by_pair[pr.child],
+                    model,
+                    False,
+                    min_corners,
+                )
                 for pr in pairs
             ]
             for pr, j in zip(pairs, was_joint, strict=True):

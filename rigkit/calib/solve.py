@@ -128,8 +128,11 @@ def calibrate_intrinsics(
         trial, note, corner_drop = None, None, {}
         if len(keep) > min_views and view_rms[worst] > max(view_factor * med, min_outlier_px):
             trial = {k: d for k, d in keep.items() if k != keys[worst]}
-            note = (keys[worst], f"view RMS {view_rms[worst]:.2f} px, {view_rms[worst] / med:.1f}"
-                    f" x the median {med:.2f} px")
+            note = (
+                keys[worst],
+                f"view RMS {view_rms[worst]:.2f} px, {view_rms[worst] / med:.1f}"
+                f" x the median {med:.2f} px",
+            )
         else:
             limit = max(corner_factor * rms, min_outlier_px)
             trial = {}
