@@ -71,6 +71,7 @@ DEFAULT_CONF: dict = {
     "min_disparity": None,  # px; None = from near/far and the rig
     "num_disparities": None,  # px, multiple of 16; None = from near/far and the rig
     "rectify_alpha": 0.0,  # stereoRectify alpha: 0 only valid pixels, 1 all source pixels
+    "min_confidence": 0.0,  # NaN where confidence is lower (1.0 keeps only measured pixels)
 }
 
 PRESETS: dict[str, dict] = {
@@ -193,8 +194,16 @@ def match(left: np.ndarray, right: np.ndarray, conf: dict) -> StereoResult:
             confidence = np.isfinite(disp).astype(np.float32)
         info["filter_s"] = time.perf_counter() - t1
     drop_outside(disp, confidence)
+    _apply_min_confidence(disp, confidence, conf["min_confidence"])
     info["valid"] = float(np.isfinite(disp).mean())
     return StereoResult(disp, confidence, info)
+
+
+def _apply_min_confidence(disp: np.ndarray, confidence: np.ndarray, threshold: float) -> None:
+    if threshold > 0:
+        low = confidence < threshold
+        disp[low] = np.nan
+        confidence[low] = 0.0
 
 
 def _match_downscaled(left, right, conf: dict, s: int) -> StereoResult:
@@ -213,6 +222,7 @@ def _match_downscaled(left, right, conf: dict, s: int) -> StereoResult:
     disp = (cv2.resize(d, (w, h), interpolation=interp) * np.float32(sx)).astype(np.float32)
     confidence = cv2.resize(small.confidence, (w, h), interpolation=cv2.INTER_NEAREST)
     drop_outside(disp, confidence)
+    _apply_min_confidence(disp, confidence, conf["min_confidence"])
     info = dict(small.info, conf=dict(conf), valid=float(np.isfinite(disp).mean()))
     return StereoResult(disp, confidence, info)
 

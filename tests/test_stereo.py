@@ -190,7 +190,8 @@ def test_presets_recover_depth_of_a_rectified_pair(rectified, preset):
 
 def test_wls_filter_and_no_filter_options_run(rectified):
     rig, left, right, zl = rectified
-    for opts in ({"filter": "wls"}, {"filter": "none"}, {"matcher": "bm", "block_size": 7}):
+    variants = ({"filter": "wls"}, {"filter": "none"}, {"matcher": "bm", "block_size": 7})
+    for opts in (*variants, {"min_confidence": 1.0}):
         frame = StereoPipeline(rig, rectified=True, options={"near": 1, "far": 4, **opts}).process(
             left, right
         )
