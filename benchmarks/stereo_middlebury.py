@@ -166,7 +166,10 @@ def speed(reps: int) -> None:
     cam = Camera(*size, K, [-0.02, 0.005, 0, 0, 0])
     rig = Rig({"left": cam, "right": cam}, {"right": (np.eye(3), [-0.193, 0, 0])}, "left")
     nd = 128
-    pipe = StereoPipeline(rig, options={"min_disparity": 0, "num_disparities": nd})
+    opts = {"min_disparity": 0, "num_disparities": nd}
+    pipe = StereoPipeline(rig, options=opts)
+    fast = StereoPipeline(rig, preset="fast", options=opts, cache=pipe.cache)
+    quality = StereoPipeline(rig, preset="quality", options=opts, cache=pipe.cache)
     bare5 = cv2.StereoSGBM_create(
         0, nd, 5, 8 * 3 * 25, 32 * 3 * 25, mode=cv2.StereoSGBM_MODE_SGBM_3WAY
     )
@@ -177,6 +180,8 @@ def speed(reps: int) -> None:
         "bare SGBM_3WAY bs5": lambda: bare5.compute(left, right),
         "bare SGBM_3WAY bs3": lambda: bare3.compute(left, right),
         "balanced (rectify + disparity + filter)": lambda: pipe.process(left, right),
+        "fast (whole pipeline)": lambda: fast.process(left, right),
+        "quality (whole pipeline)": lambda: quality.process(left, right),
     }
     for fn in fns.values():
         fn()

@@ -128,7 +128,7 @@ def fill_invalid(
     """
     h, w = disp.shape
     valid = np.isfinite(disp)
-    src = cv2.merge([np.where(valid, disp, 0).astype(np.float32), valid.astype(np.float32)])
+    src = cv2.merge([np.nan_to_num(disp, nan=0.0), valid.astype(np.float32)])
     g = guide
     if scale != 1.0:
         size = (max(1, round(w * scale)), max(1, round(h * scale)))
@@ -137,13 +137,15 @@ def fill_invalid(
     out = cv2.ximgproc.fastGlobalSmootherFilter(g, src, lam, sigma)
     if scale != 1.0:
         out = cv2.resize(out, (w, h), interpolation=cv2.INTER_LINEAR)
-    num, den = out[:, :, 0], out[:, :, 1]
-    supported = den > 1e-3  # under 0.1% support the ratio is numerical noise: leave it unknown
-    filled = np.full((h, w), np.nan, np.float32)
-    np.divide(num, den, out=filled, where=supported)
-    filled = np.where(valid, disp, filled).astype(np.float32)
-    conf = np.where(valid, 1.0, np.clip(den, 0.0, 0.999)).astype(np.float32)
-    conf[~np.isfinite(filled)] = 0.0
+    num, den = cv2.split(out)
+    holes = ~valid
+    filled = disp.copy()
+    conf = valid.astype(np.float32)
+    # under 0.1% support the ratio is numerical noise: leave such pixels unknown
+    dh = den[holes]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        filled[holes] = np.where(dh > 1e-3, num[holes] / dh, np.nan)
+    conf[holes] = np.where(dh > 1e-3, np.clip(dh, 0.0, 0.999), 0.0)
     return filled, conf
 
 
