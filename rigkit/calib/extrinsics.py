@@ -206,11 +206,12 @@ def spanning_tree(detections: dict[str, dict[str, Detection]], reference: str, m
         for b in names[i + 1 :]:
             n = len(common_views(detections[a], detections[b], min_corners))
             counts[(a, b)] = counts[(b, a)] = n
-    done, edges = {reference}, []
+    done, edges = [reference], []
     while len(done) < len(names):
+        # most common views first; on a tie a direct link to the reference (no chaining)
         best = max(
             ((p, c) for p in done for c in names if c not in done),
-            key=lambda e: counts[e],
+            key=lambda e: (counts[e], e[0] == reference),
         )
         if counts[best] == 0:
             lost = [c for c in names if c not in done]
@@ -219,7 +220,7 @@ def spanning_tree(detections: dict[str, dict[str, Detection]], reference: str, m
                 f"{', '.join(sorted(done))}, so it cannot be placed in the rig"
             )
         edges.append(best)
-        done.add(best[1])
+        done.append(best[1])
     return edges, counts
 
 

@@ -55,7 +55,7 @@ class Intrinsics:
 def usable(d: Detection, min_corners: int) -> str | None:
     """Why a view cannot constrain a calibration, or None when it can."""
     if len(d) < min_corners:
-        return f"only {len(d)} corners (at least {min_corners} needed)"
+        return f"too few corners ({len(d)}, at least {min_corners} needed)"
     p = d.object_points[:, :2].astype(np.float64)
     s = np.linalg.svd(p - p.mean(axis=0), compute_uv=False)
     if s[1] < 0.05 * s[0]:

@@ -1,0 +1,234 @@
+"""The calibration report: a JSON file for programs, a text summary and a coverage PNG for people.
+
+Coverage: the image is cut into a grid; a cell is covered when a corner of a used view fell in
+it. Distortion is only measured where corners were seen, so uncovered edges get a warning.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from .. import __version__
+from .extrinsics import rotation_angle_deg
+from .pipeline import Calibration, _clean
+
+GRID = (8, 6)  # coverage cells across and down
+EDGE = 0.1  # the outer 10% of each side counts as "the edge"
+CROSS_WARN_PX = 1.0  # halves that disagree by more than this over the image get a warning
+
+
+def coverage(corners: np.ndarray, size: tuple[int, int], grid=GRID) -> dict:
+    """Where in the image corners were seen. corners: (N, 2) px; size: (width, height).
+
+    Returns counts per cell (rows x cols), the covered fraction of cells, and for each edge
+    (left, right, top, bottom) whether any corner lies in its outer 10% strip."""
+    w, h = size
+    gx, gy = grid
+    counts = np.zeros((gy, gx), int)
+    if len(corners):
+        cx = np.clip((corners[:, 0] / w * gx).astype(int), 0, gx - 1)
+        cy = np.clip((corners[:, 1] / h * gy).astype(int), 0, gy - 1)
+        np.add.at(counts, (cy, cx), 1)
+    x = corners[:, 0] if len(corners) else np.zeros(0)
+    y = corners[:, 1] if len(corners) else np.zeros(0)
+    edges = {
+        "left": bool(np.any(x < EDGE * w)),
+        "right": bool(np.any(x > (1 - EDGE) * w)),
+        "top": bool(np.any(y < EDGE * h)),
+        "bottom": bool(np.any(y > (1 - EDGE) * h)),
+    }
+    return {
+        "grid": [gx, gy],
+        "cells": counts.tolist(),
+        "covered_fraction": float(np.mean(counts > 0)),
+        "edges_covered": edges,
+    }
+
+
+def _used_corners(cal: Calibration, name: str) -> np.ndarray:
+    dets = _clean(cal.views[name].detections, cal.intrinsics[name])
+    return np.concatenate([d.corners for d in dets.values()]) if dets else np.zeros((0, 2))
+
+
+def report_dict(cal: Calibration) -> dict:
+    """Everything the report holds, as plain JSON types."""
+    warnings = []
+    cams = {}
+    for n, v in cal.views.items():
+        it = cal.intrinsics[n]
+        cov = coverage(_used_corners(cal, n), v.size)
+        missing = [e for e, ok in cov["edges_covered"].items() if not ok]
+        if missing:
+            warnings.append(
+                f"camera {n}: no corner was seen near the {', '.join(missing)} edge(s); the "
+                "distortion there is extrapolated, so capture views with the board near them"
+            )
+        cross = cal.cross.get(n, {})
+        if cross.get("max_px", 0) > CROSS_WARN_PX:
+            warnings.append(
+                f"camera {n}: calibrations on two halves of the views disagree by up to "
+                f"{cross['max_px']:.1f} px over the image; add views (edges, corners, tilts)"
+            )
+        if it.rms > 1.0:
+            warnings.append(f"camera {n}: the RMS is {it.rms:.2f} px; a good calibration is < 0.5")
+        cams[n] = {
+            **cal.rig[n].to_dict(),  # final intrinsics (after any joint refinement)
+            "fixed_intrinsics": it.fixed,
+            "refined_jointly": cal.rig[n] != it.camera,
+            "rms_px": it.rms,
+            "frames": v.n_frames,
+            "frames_with_board": len(v.detections),
+            "frames_without_board": v.missed,
+            "views_used": it.used,
+            "per_view_rms_px": it.per_view,
+            "rejected_views": it.rejected,
+            "rejected_corners": it.rejected_corners,
+            "std": it.std,
+            "coverage": cov,
+            "cross_validation": cross,
+        }
+    pairs = [
+        {
+            "parent": p.parent,
+            "child": p.child,
+            "views": len(p.views),
+            "stereo_rms_px": float(p.rms),
+            "stereo_rms_fixed_intrinsics_px": float(p.rms_fixed),
+            "joint_refinement": p.joint,
+            "baseline_m": p.baseline,
+            "rotation_deg": p.angle_deg,
+            "per_view_rms_px": p.per_view,
+            "rejected_views": p.rejected,
+        }
+        for p in cal.pairs
+    ]
+    rig = cal.rig
+    poses = {
+        n: {
+            "baseline_to_reference_m": rig.baseline(rig.reference, n),
+            "rotation_to_reference_deg": rotation_angle_deg(rig.poses[n][0]),
+        }
+        for n in rig.cameras
+        if n != rig.reference
+    }
+    return {
+        "rigkit_version": __version__,
+        "board": cal.board.to_dict(),
+        "distortion_model": cal.model,
+        "reference": rig.reference,
+        "cameras": cams,
+        "pairs": pairs,
+        "poses": poses,
+        "warnings": warnings,
+    }
+
+
+def summary_text(rep: dict) -> str:
+    """The report as a few lines for the terminal."""
+    lines = []
+    for n, c in rep["cameras"].items():
+        K = np.array(c["K"])
+        std = c["std"]
+
+        def pm(key, val, std=std):
+            return f"{val:.2f}" + (f" ±{std[key]:.2f}" if key in std else "")
+
+        lines.append(
+            f"{n} ({c['width']}x{c['height']}{', given' if c['fixed_intrinsics'] else ''}): "
+            f"fx {pm('fx', K[0, 0])}  fy {pm('fy', K[1, 1])}  cx {pm('cx', K[0, 2])}  "
+            f"cy {pm('cy', K[1, 2])}  dist [{', '.join(f'{d:.4f}' for d in c['dist'])}]"
+        )
+        cv = c["cross_validation"]
+        cross = (
+            f"cross-validation max {cv['max_px']:.2f} px (median {cv['median_px']:.2f})"
+            if "max_px" in cv
+            else f"cross-validation skipped ({cv.get('skipped', 'off')})"
+        )
+        lines.append(
+            f"  RMS {c['rms_px']:.3f} px over {len(c['views_used'])} views "
+            f"({c['frames_with_board']} of {c['frames']} frames show the board, "
+            f"{len(c['rejected_views'])} rejected); coverage "
+            f"{c['coverage']['covered_fraction']:.0%} of the image; {cross}"
+        )
+        few = [k for k, why in c["rejected_views"].items() if why.startswith("too few corners")]
+        if few:
+            shown = ", ".join(few[:8]) + (", ..." if len(few) > 8 else "")
+            lines.append(f"  rejected {len(few)} views with too few corners: {shown}")
+        for k, why in c["rejected_views"].items():
+            if k not in few:
+                lines.append(f"  rejected view {k}: {why}")
+    for p in rep["pairs"]:
+        lines.append(
+            f"{p['parent']} -> {p['child']}: baseline {p['baseline_m'] * 1000:.1f} mm, rotation "
+            f"{p['rotation_deg']:.2f} deg, stereo RMS {p['stereo_rms_px']:.3f} px over "
+            f"{p['views']} common views{' (joint refinement)' if p['joint_refinement'] else ''}"
+        )
+    for w in rep["warnings"]:
+        lines.append(f"warning: {w}")
+    return "\n".join(lines)
+
+
+def coverage_image(cal: Calibration, rep: dict, height: int = 360) -> np.ndarray:
+    """One panel per camera: covered grid cells tinted, every used corner as a dot, rejected
+    views' corners in red, and the key figures written on top. H x W x 3 uint8 BGR."""
+    panels = []
+    for n, v in cal.views.items():
+        w, h = v.size
+        s = height / h
+        W = max(int(round(w * s)), 320)
+        img = np.full((height, W, 3), 30, np.uint8)
+        c = rep["cameras"][n]
+        counts = np.array(c["coverage"]["cells"])
+        gy, gx = counts.shape
+        for i in range(gy):
+            for j in range(gx):
+                if counts[i, j]:
+                    tint = min(1.0, 0.3 + counts[i, j] / 40)
+                    p0 = (int(j * w / gx * s), int(i * h / gy * s))
+                    p1 = (int((j + 1) * w / gx * s) - 1, int((i + 1) * h / gy * s) - 1)
+                    cv2.rectangle(img, p0, p1, (40, int(40 + 60 * tint), 40), -1)
+        edge = (int(EDGE * w * s), int(EDGE * h * s))
+        cv2.rectangle(img, edge, (int(W - edge[0]), height - edge[1]), (90, 90, 90), 1)
+        rejected = set(c["rejected_views"])
+        for k, d in v.detections.items():
+            colour = (60, 60, 230) if k in rejected else (80, 230, 80)
+            for x, y in d.corners * s:
+                cv2.circle(img, (int(x), int(y)), 1, colour, -1, cv2.LINE_AA)
+        cv = c["cross_validation"]
+        text = [
+            f"{n}  {w}x{h}  RMS {c['rms_px']:.3f} px",
+            f"views {len(c['views_used'])} used / {len(rejected)} rejected",
+            f"coverage {c['coverage']['covered_fraction']:.0%}"
+            + (f"  cross-val max {cv['max_px']:.2f} px" if "max_px" in cv else ""),
+        ]
+        missing = [e for e, ok in c["coverage"]["edges_covered"].items() if not ok]
+        if missing:
+            text.append("NOT COVERED: " + ", ".join(missing))
+        for i, line in enumerate(text):
+            col = (80, 80, 255) if line.startswith("NOT") else (255, 255, 255)
+            cv2.putText(
+                img, line, (6, 18 + 18 * i), cv2.FONT_HERSHEY_SIMPLEX, 0.5, col, 1, cv2.LINE_AA
+            )
+        panels.append(img)
+    gap = np.full((height, 6, 3), 255, np.uint8)
+    row = [panels[0]]
+    for p in panels[1:]:
+        row += [gap, p]
+    return np.hstack(row)
+
+
+def write_report(cal: Calibration, path) -> tuple[Path, Path, dict]:
+    """Write ``path`` (JSON) and the coverage PNG beside it (same stem, .png), atomically.
+    Returns (json path, png path, report dict)."""
+    from ..io import atomic_write_text, write_image
+
+    path = Path(path)
+    rep = report_dict(cal)
+    atomic_write_text(path, json.dumps(rep, indent=1) + "\n")
+    png = path.with_suffix(".png")
+    write_image(png, coverage_image(cal, rep))
+    return path, png, rep
