@@ -39,11 +39,11 @@ def slic(
     sp.iterate(iterations)
     sp.enforceLabelConnectivity(25)
     labels = sp.getLabels()
+    present = np.bincount(labels.ravel()) > 0  # compact to 0..n-1 without a sort
+    labels = (np.cumsum(present) - 1).astype(np.int32)[labels]
     if labels.shape != (h, w):
         labels = cv2.resize(labels, (w, h), interpolation=cv2.INTER_NEAREST)
-    _, labels = np.unique(labels, return_inverse=True)  # compact 0..n-1
-    labels = labels.reshape(h, w).astype(np.int32)
-    return labels, int(labels.max()) + 1
+    return labels, int(present.sum())
 
 
 def region_mean(labels: np.ndarray, n: int, idx: np.ndarray, z: np.ndarray):

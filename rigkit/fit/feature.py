@@ -40,7 +40,7 @@ PAPER = {
     "work_scale": 1.0,  # Step 1: the mono image at exactly the RealSense colour resolution
     "keep_aspect": False,  # the paper stretches; we refuse aspect ratios that differ (>2%)
     "resize": "linear",  # eq. (1) is cv2.resize with its default interpolation
-    "superpixels": 300,  # SLIC region count; the paper gives none (docs/feature.md)
+    "superpixels": 100,  # SLIC regions; the paper gives none: the best of a sweep (docs)
     "slic_algorithm": "slico",  # cv2.ximgproc.createSuperpixelSLIC's default
     "slic_iterations": 10,  # the OpenCV documentation's suggested count
     "slic_scale": 1.0,
@@ -50,23 +50,25 @@ PAPER = {
     "transfer": "none",  # only the matched pixels carry depth
     "min_matches": 8,  # the fundamental matrix needs 8
     "transfer_px": 2.0,  # (robust only) RANSAC threshold of the resection
+    "denoise": 0,  # (robust only) median filter size for the carried depth, 0 = none
+    "hole_fill": "superpixel",  # (robust only) or "nearest" or "background" (see fill functions)
+    "max_gap": 0.1,  # (robust only) widest hole "background" fills, as a share of the image
 }
 
 ROBUST = {
     **PAPER,
     "detector": "orb",
-    "n_features": 3000,
-    "unique": True,
+    "n_features": 2000,
     "keep_aspect": True,
     "resize": "fast",
     "superpixels": 600,
     "slic_algorithm": "slic",
     "slic_iterations": 3,
     "slic_scale": 0.5,
-    "edge_jump": 0.03,
     "aggregate": "median",
     "fill_colour": 12.0,
     "transfer": "projective",
+    "hole_fill": "background",
     "min_matches": 12,
 }
 
@@ -163,17 +165,26 @@ class FeatureFitter(FitterBase):
                 )
             else:
                 dense = fill_cracks(transfer_depth(res.P, rs_depth, (ww, wh)))
+                if c["denoise"]:
+                    dense = median_denoise(dense, c["denoise"])
                 info["resection_inliers"] = int(res.inliers.sum())
                 info["resection_rms_px"] = res.rms
         if dense is not None:
             observed = np.isfinite(dense)
-            idx = np.flatnonzero(observed)
+            # superpixel statistics need no more than ~50k samples: take every k-th pixel
+            idx = np.flatnonzero(observed)[:: max(1, int(observed.sum()) // 50000)]
             zs = dense.ravel()[idx]
         t["transfer"] = time.perf_counter() - t0
 
         t0 = time.perf_counter()
         filled = fill_superpixels(labels, n, idx, zs, small, c)
         if dense is not None:
+            if c["hole_fill"] == "nearest":
+                filled = nearest_in_superpixel(dense, labels, filled)
+            elif c["hole_fill"] == "background":
+                e = res.P[:, 3]  # the RealSense centre seen from the mono camera: the epipole
+                along_x = abs(e[0] - e[2] * ww / 2) * wh >= abs(e[1] - e[2] * wh / 2) * ww
+                filled = background_fill(dense, filled, along_x, c["max_gap"])
             work = np.where(observed, dense, filled)
         else:
             work = filled
@@ -196,7 +207,7 @@ class FeatureFitter(FitterBase):
         return DepthResult(depth, support, info)
 
     def preview(self, result, mono, rs_color, rs_depth) -> np.ndarray:
-        """Figure 5 of the paper, in one picture: matches | superpixels | result | RealSense depth."""
+        """Figure 5 of the paper in one picture: matches | superpixels | result | RealSense depth."""
         d = result.info.get("diagnostics", {})
         small = d.get("mono_small", cv2.resize(mono, rs_color.shape[1::-1]))
         tiles = [draw_matches(small, rs_color, d.get("mono_pts"), d.get("rs_pts"))]
@@ -232,9 +243,11 @@ def fill_superpixels(labels, n, idx, z, small, c) -> np.ndarray:
         val, _ = sp.region_median(labels, n, idx, z)
     else:
         raise RigkitError(f"unknown aggregate {agg!r}; choose mean, median or plane")
-    if c["fill_colour"]:
-        cols = sp.mean_colours(labels, n, small)
-        val, _ = sp.fill_from_neighbours(val, cols, sp.adjacency(labels), c["fill_colour"])
+    if c["fill_colour"] and np.isnan(val).any():
+        # every other row and column: the same colour statistics for a quarter of the cost
+        lab2 = np.ascontiguousarray(labels[::2, ::2])
+        cols = sp.mean_colours(lab2, n, np.ascontiguousarray(small[::2, ::2]))
+        val, _ = sp.fill_from_neighbours(val, cols, sp.adjacency(lab2), c["fill_colour"])
     out = val[labels]
     if agg == "plane":
         coef, _ = sp.region_planes(labels, n, idx, z)
@@ -255,10 +268,57 @@ def fill_cracks(depth: np.ndarray, max_jump: float = 0.03) -> np.ndarray:
     s = cv2.boxFilter(z0, -1, (3, 3), normalize=False)
     hi = cv2.dilate(z0, k)
     lo = cv2.erode(np.where(known, depth, np.inf).astype(np.float32), k)
-    fill = ~known & (cnt >= 4) & (hi <= lo * (1 + max_jump))
+    with np.errstate(over="ignore"):
+        fill = ~known & (cnt >= 4) & (hi <= lo * (1 + max_jump))
     out = depth.copy()
     out[fill] = s[fill] / cnt[fill]
     return out
+
+
+def nearest_in_superpixel(dense, labels, fallback) -> np.ndarray:
+    """Each unknown pixel of ``dense`` takes the depth of the nearest known pixel when that one
+    lies in the same superpixel (a surface continues up to its outline), else ``fallback``."""
+    known = np.isfinite(dense)
+    if not known.any():
+        return fallback
+    src = np.where(known, 0, 255).astype(np.uint8)
+    _, lab = cv2.distanceTransformWithLabels(src, cv2.DIST_L2, 5, labelType=cv2.DIST_LABEL_PIXEL)
+    # DIST_LABEL_PIXEL numbers the zero pixels 1, 2, ... in raster order
+    near = np.flatnonzero(known.ravel())[lab.ravel() - 1]
+    same = labels.ravel()[near] == labels.ravel()
+    out = np.where(same, dense.ravel()[near], fallback.ravel())
+    return out.reshape(dense.shape).astype(np.float32)
+
+
+def background_fill(dense, fallback, along_x: bool, max_gap: float) -> np.ndarray:
+    """Fill each unknown pixel with the farther of the nearest known depths on either side of it
+    along the baseline direction (rows when ``along_x``, else columns): holes beside a depth
+    edge (occlusions, and the RealSense's own edge holes) belong to the background. Gaps wider
+    than ``max_gap`` of the image, or open on one side, take ``fallback``."""
+    d = dense if along_x else dense.T
+    fb = fallback if along_x else fallback.T
+    h, w = d.shape
+    known = np.isfinite(d)
+    col = np.broadcast_to(np.arange(w), (h, w))
+    left = np.maximum.accumulate(np.where(known, col, -1), axis=1)
+    right = np.minimum.accumulate(np.where(known, col, w)[:, ::-1], axis=1)[:, ::-1]
+    rows = np.arange(h)[:, None]
+    ok = (left >= 0) & (right < w) & (right - left <= max(2, max_gap * w))
+    zl = d[rows, np.clip(left, 0, w - 1)]
+    zr = d[rows, np.clip(right, 0, w - 1)]
+    out = np.where(known, d, np.where(ok, np.fmax(zl, zr), fb)).astype(np.float32)
+    return out if along_x else np.ascontiguousarray(out.T)
+
+
+def median_denoise(depth: np.ndarray, ksize: int) -> np.ndarray:
+    """NaN-aware median filter (ksize 3 or 5): a known pixel takes the median of its window, the
+    holes counting as 0, only where most of the window is known; holes stay holes."""
+    known = np.isfinite(depth)
+    z0 = np.where(known, depth, 0).astype(np.float32)
+    med = cv2.medianBlur(z0, ksize)
+    cnt = cv2.boxFilter(known.astype(np.float32), -1, (ksize, ksize), normalize=False)
+    use = known & (cnt >= ksize * ksize - 1) & (med > 0)
+    return np.where(use, med, depth).astype(np.float32)
 
 
 def _unknown(size, info) -> DepthResult:

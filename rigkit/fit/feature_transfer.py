@@ -61,14 +61,47 @@ def _project(P: np.ndarray, X: np.ndarray) -> np.ndarray:
         return q[..., :2] / q[..., 2:3]
 
 
+def _errors(P: np.ndarray, X: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """Reprojection errors (..., N) of P (..., 3, 4); points behind the camera (the sign of the
+    third coordinate disagreeing with the majority's) get infinity."""
+    q = X @ np.swapaxes(P, -1, -2)
+    sign = np.sign(np.median(q[..., 2], axis=-1, keepdims=True))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        e = np.linalg.norm(q[..., :2] / q[..., 2:3] - x, axis=-1)
+    e[~(q[..., 2] * sign > 0) | ~np.isfinite(e)] = np.inf
+    return e
+
+
+def _refine(P, X, x, thr, min_n, rounds: int = 4):
+    """Refit P by DLT on its inliers until they stop changing. Returns (P, MSAC cost, inlier
+    mask) or (None, inf, None) when too few inliers remain."""
+    inl = _errors(P, X, x) < thr
+    for _ in range(rounds):
+        if inl.sum() < min_n:
+            return None, np.inf, None
+        A = _dlt_rows(X[inl], x[inl])
+        P = np.linalg.eigh(A.T @ A)[1][:, 0].reshape(3, 4)  # = the SVD's last right vector
+        e = _errors(P, X, x)
+        new = e < thr
+        if np.array_equal(new, inl):
+            break
+        inl = new
+    if inl.sum() < min_n:
+        return None, np.inf, None
+    return P, float(np.sum(np.minimum(e, thr) ** 2)), inl
+
+
 def resect(
     mono_pts: np.ndarray,
     rs_pts: np.ndarray,
     rs_z: np.ndarray,
     threshold_px: float = 2.0,
-    iterations: int = 300,
+    iterations: int = 500,
     min_inliers: int = 12,
     seed: int = 0,
+    lo_top: int = 5,
+    batch: int = 100,
+    min_iterations: int = 300,
 ) -> Resection | None:
     """Robustly fit P with x_mono ~ P (u' z', v' z', z', 1).
 
@@ -87,20 +120,33 @@ def resect(
     Xn = np.column_stack([X3 * np.diag(T3)[:3] + T3[:3, 3], np.ones(n)])
     thr = threshold_px * T2[0, 0]  # the threshold in normalised units
     rng = np.random.default_rng(seed)
-    idx = np.argsort(rng.random((iterations, n)), axis=1)[:, :6]
-    A = _dlt_rows(Xn[idx], xn[idx])  # (it, 12, 12)
-    Ps = np.linalg.svd(A)[2][:, -1].reshape(iterations, 3, 4)
-    err = np.linalg.norm(_project(Ps, Xn) - xn, axis=-1)  # (it, n)
-    score = np.sum(np.nan_to_num(err, nan=np.inf) < thr, axis=1)
-    inl = err[int(np.argmax(score))] < thr
-    for _ in range(3):  # refit on all inliers, then re-select them
-        if inl.sum() < max(min_inliers, 6):
-            return None
-        P = np.linalg.svd(_dlt_rows(Xn[inl], xn[inl]))[2][-1].reshape(3, 4)
-        e = np.linalg.norm(_project(P, Xn) - xn, axis=-1)
-        inl = np.nan_to_num(e, nan=np.inf) < thr
-    if inl.sum() < max(min_inliers, 6):
+    idx = rng.integers(0, n, (3 * iterations, 6))  # minimal sets: six distinct matches
+    srt = np.sort(idx, axis=1)
+    idx = idx[np.all(srt[:, 1:] != srt[:, :-1], axis=1)][:iterations]
+    # in batches, stopping once the best inlier share makes a clean sample 99.9% certain
+    # (the adaptive count of classic RANSAC); MSAC cost ranks hypotheses better than a count
+    Ps, costs, done = [], [], 0
+    for start in range(0, len(idx), batch):
+        sel = idx[start : start + batch]
+        H = np.linalg.svd(_dlt_rows(Xn[sel], xn[sel]))[2][:, -1].reshape(len(sel), 3, 4)
+        e = _errors(H, Xn, xn)
+        Ps.append(H)
+        costs.append(np.sum(np.minimum(e, thr) ** 2, axis=1))
+        done += len(sel)
+        share = np.max(np.sum(e < thr, axis=1)) / n
+        need = np.log(1e-3) / np.log(max(1e-12, 1 - share**6)) if share < 1 else 1
+        if done >= max(need, min_iterations):
+            break
+    Ps, cost = np.concatenate(Ps), np.concatenate(costs)
+    best, best_cost, inl = None, np.inf, None
+    for h in np.argsort(cost)[:lo_top]:  # local optimisation of the best few
+        P, c, m = _refine(Ps[h], Xn, xn, thr, max(min_inliers, 6))
+        if P is not None and c < best_cost:
+            best, best_cost, inl = P, c, m
+    if best is None:
         return None
+    P = best
+    e = _errors(P, Xn, xn)
     # coplanar inliers leave P undetermined off their plane
     ev = np.linalg.eigvalsh(np.cov(Xn[inl, :3].T))
     if ev[0] < 1e-3 * ev[-1]:
