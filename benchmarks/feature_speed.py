@@ -44,7 +44,7 @@ def median_ms(f, repeat: int) -> float:
 
 
 def reference_blocks(mono, color, repeat: int) -> dict:
-    """The issue's building blocks, timed now: its quoted figures are SIFT 92, SLIC 110, resize 23."""
+    """The issue's building blocks timed now (it quotes SIFT 92, SLIC 110, resize 23 ms)."""
     grey = cv2.cvtColor(color, cv2.COLOR_BGR2GRAY)
     sift = cv2.SIFT_create()
 

@@ -203,11 +203,13 @@ class FeatureFitter(FitterBase):
             "mono_pts": m.mono,
             "rs_pts": m.rs,
             "labels": labels,
+            "depth_small": work,
         }
         return DepthResult(depth, support, info)
 
     def preview(self, result, mono, rs_color, rs_depth) -> np.ndarray:
-        """Figure 5 of the paper in one picture: matches | superpixels | result | RealSense depth."""
+        """Figure 5 of the paper in one picture: matches | superpixels | result | RealSense
+        depth (H x W x 3 uint8)."""
         d = result.info.get("diagnostics", {})
         small = d.get("mono_small", cv2.resize(mono, rs_color.shape[1::-1]))
         tiles = [draw_matches(small, rs_color, d.get("mono_pts"), d.get("rs_pts"))]

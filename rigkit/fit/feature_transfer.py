@@ -134,7 +134,8 @@ def resect(
         costs.append(np.sum(np.minimum(e, thr) ** 2, axis=1))
         done += len(sel)
         share = np.max(np.sum(e < thr, axis=1)) / n
-        need = np.log(1e-3) / np.log(max(1e-12, 1 - share**6)) if share < 1 else 1
+        clean = share**6  # chance that a sample of six is all inliers
+        need = np.log(1e-3) / np.log1p(-clean) if 1e-9 < clean < 1 else (1 if clean else np.inf)
         if done >= max(need, min_iterations):
             break
     Ps, cost = np.concatenate(Ps), np.concatenate(costs)
