@@ -33,6 +33,9 @@ _MODES = {
 }
 
 
+_NO_CHECK = 1_000_000  # px: a disp12MaxDiff that never rejects
+
+
 def make_matcher(conf: dict, channels: int):
     """The OpenCV left matcher for a resolved ``conf`` (see ``rigkit.stereo.DEFAULT_CONF``)."""
     nd, md, bs = conf["num_disparities"], conf["min_disparity"], conf["block_size"]
@@ -53,7 +56,9 @@ def make_matcher(conf: dict, channels: int):
         blockSize=bs,
         P1=int(conf["p1"] * area),
         P2=int(conf["p2"] * area),
-        disp12MaxDiff=int(np.ceil(conf["lr_max_diff"])) if internal else -1,
+        # OpenCV 5.1's SGBM treats disp12MaxDiff <= 0 as 1 (measured): to switch its check off,
+        # the difference allowed must exceed any possible disparity instead
+        disp12MaxDiff=int(np.ceil(conf["lr_max_diff"])) if internal else _NO_CHECK,
         preFilterCap=conf["prefilter_cap"],
         uniquenessRatio=conf["uniqueness"],
         speckleWindowSize=conf["speckle_window"],
