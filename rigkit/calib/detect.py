@@ -159,6 +159,7 @@ def detect_views(
     if progress is not None:
         frames = progress(frames, desc=f"detect {name}", total=n)
     dets, missed, size, count = {}, [], None, 0
+    samples, stride = [], max(1, n // 12)  # a few frames to diagnose a board never found
     for key, img in frames:
         h, w = img.shape[:2]
         if size is None:
@@ -171,16 +172,36 @@ def detect_views(
         d = detector.detect(img)
         if d is None:
             missed.append(key)
+            if (count - 1) % stride == 0 and len(samples) < 12:
+                samples.append(img)
         else:
             dets[key] = d
     if count == 0:
         raise RigkitError(f"camera {name}: {spec} holds no readable frames")
     if not dets:
+        hint = _variant_hint(detector.spec, samples)
         raise RigkitError(
             f"camera {name}: the board ({detector.spec.describe()}) was not found in any of its "
-            f"{count} frames; check the board file (inverted? legacy?) and the images"
+            f"{count} frames; "
+            + (hint or "check the board file (type, squares, dictionary) and the images")
         )
     return CameraViews(name, size, dets, count, missed)
+
+
+def _variant_hint(spec: BoardSpec, samples: list[np.ndarray]) -> str | None:
+    """When a board is never found, try the variants people get wrong: the pre-4.6 pattern
+    (boards with an even number of rows changed in OpenCV 4.6) and inverted colours."""
+    from dataclasses import replace
+
+    variants = []
+    if spec.type == "charuco" and spec.squares[1] % 2 == 0:
+        variants.append((replace(spec, legacy=not spec.legacy), f"legacy: {not spec.legacy}"))
+    variants.append((replace(spec, inverted=not spec.inverted), f"inverted: {not spec.inverted}"))
+    for variant, fix in variants:
+        det = BoardDetector(variant)
+        if any(det.detect(img) is not None for img in samples):
+            return f"it is found with '{fix}' in the board file, so set that"
+    return None
 
 
 # -- pairing ----------------------------------------------------------------------------------

@@ -1,0 +1,61 @@
+"""Calibration on real recordings from ../shared/data/calib (skipped off-CI when absent).
+
+OpenCV's chessboard stereo set (its own left fx is 535.9), OpenCV's ChArUco photo, and
+caliscope's four-camera ChArUco videos (their camera_array.toml is an estimate, not the truth).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from rigkit.calib import BoardDetector, calibrate_sources, load_board
+from rigkit.calib.caliscope import read_caliscope_array
+from rigkit.calib.extrinsics import rotation_angle_deg
+from rigkit.io import read_image
+
+BOARDS = Path(__file__).resolve().parents[1] / "calib" / "boards"
+
+
+def test_opencv_chessboard_stereo_set_meets_its_reference(data_root):
+    d = data_root / "calib" / "opencv_chessboard_stereo"
+    cal = calibrate_sources(
+        load_board(BOARDS / "opencv_chessboard_9x6.yaml"),
+        {"left": str(d / "left*.jpg"), "right": str(d / "right*.jpg")},
+    )
+    assert len(cal.views["left"].detections) == 13
+    assert len(cal.views["right"].detections) == 13
+    pair = cal.pairs[0]
+    assert len(pair.views) == 13 and pair.rms <= 0.5
+    assert abs(cal.rig["left"].fx / 535.9 - 1) < 0.01
+    assert 0.075 < pair.baseline < 0.09  # ~3.3 squares of 25 mm
+
+
+def test_charuco_photo_shows_at_least_20_corners(data_root):
+    img = read_image(data_root / "calib" / "charuco_photo" / "choriginal.jpg")
+    det = BoardDetector(load_board(BOARDS / "charuco_photo_5x7.yaml")).detect(img)
+    assert det is not None and len(det) >= 20
+
+
+def test_caliscope_four_cameras_from_video_agree_with_their_estimate(data_root):
+    root = data_root / "calib" / "caliscope_4cam"
+    ext = root / "calibration" / "extrinsic"
+    theirs = read_caliscope_array(root / "camera_array.toml")
+    cal = calibrate_sources(
+        load_board(BOARDS / "caliscope_4x5_inverted.yaml"),
+        {f"cam{i}": str(ext / f"cam_{i}.mp4") for i in range(4)},
+        timestamps=str(ext / "timestamps.csv"),
+        every=2,  # half the frames keeps the test short; the benchmark uses them all
+        cross_validation=False,
+    )
+    assert set(cal.rig.cameras) == {"cam0", "cam1", "cam2", "cam3"}
+    for n in cal.rig.cameras:
+        # the videos show the board over a small part of each image, so K is loose: a few %
+        assert abs(cal.rig[n].fx / theirs[n].fx - 1) < 0.05, n
+        if n == "cam0":
+            continue
+        Ra, ta = cal.rig.poses[n]
+        Rb, tb = theirs.poses[n]
+        assert rotation_angle_deg(Ra @ Rb.T) < 6.0, n
+        assert abs(np.linalg.norm(ta) / np.linalg.norm(tb) - 1) < 0.1, n
