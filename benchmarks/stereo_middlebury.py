@@ -156,6 +156,42 @@ def accuracy(reps: int) -> None:
         )
 
 
+ABLATIONS = {
+    "balanced": {},
+    "no left padding": {"pad": False},
+    "no LR check": {"lr_check": "none"},
+    "no fill (holes stay invalid)": {"filter": "none"},
+    "fill at full resolution": {"fill_scale": 1.0},
+    "OpenCV WLS recipe instead of fill": {"filter": "wls"},
+    "mode SGBM (5 paths)": {"mode": "sgbm"},
+    "mode HH (8 paths)": {"mode": "hh"},
+    "block size 5": {"block_size": 5},
+    "block size 7": {"block_size": 7},
+}
+
+
+def ablation() -> None:
+    """One change to balanced at a time: mean bad-2 and mean absolute error over the scenes."""
+    from rigkit.stereo import match, resolve_conf
+
+    scenes = [load_scene(n) for n in DEV_SCENES]
+    masks = [
+        s.nocc_left if s.nocc_left is not None else nonoccluded_mask(s.disp_left, s.disp_right)
+        for s in scenes
+    ]
+    print("\n## Ablation: one change to balanced at a time (mean over the dev scenes)\n")
+    print("| variant | bad-2.0 | mean abs. error (px, covered) |\n|---|---|---|")
+    for label, opts in ABLATIONS.items():
+        bad, mae = [], []
+        for s, mask in zip(scenes, masks, strict=True):
+            conf = resolve_conf("balanced", {"min_disparity": 0, "num_disparities": scene_ndisp(s)})
+            d = match(s.left, s.right, {**conf, **opts}).disparity
+            bad.append(bad_pixel_rate(d, s.disp_left, 2.0, mask)["bad"])
+            cov = mask & np.isfinite(d) & np.isfinite(s.disp_left)
+            mae.append(float(np.mean(np.abs(d - s.disp_left)[cov])))
+        print(f"| {label} | {100 * statistics.mean(bad):.2f}% | {statistics.mean(mae):.2f} |")
+
+
 def speed(reps: int) -> None:
     s = load_scene("motorcycle")
     size = (640, 480)
@@ -210,9 +246,12 @@ def main() -> None:
     ap.add_argument("--reps", type=int, default=3, help="timed runs per scene and method")
     ap.add_argument("--speed-reps", type=int, default=15, help="interleaved rounds at 640x480")
     ap.add_argument("--skip-accuracy", action="store_true")
+    ap.add_argument("--ablation", action="store_true", help="also run one change at a time")
     a = ap.parse_args()
     if not a.skip_accuracy:
         accuracy(a.reps)
+    if a.ablation:
+        ablation()
     speed(a.speed_reps)
 
 
