@@ -1,0 +1,99 @@
+"""`rigkit demo`: every method on the bundled Middlebury 2014 Motorcycle pair, with pictures.
+
+The left view is the mono camera (741 x 497). The right view plays a RealSense mounted 193 mm
+to its right: colour downsampled to half size and depth from its ground truth through the
+RealSense-like degradation. Each method fits depth for the mono camera; stereo matches the
+full-size pair. Everything is scored against the left view's ground truth on its
+non-occluded pixels, from the files written, exactly as `rigkit eval` scores them.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+
+from . import io
+from .compare import METHODS, error_map, figure_grid, realsense_view, run_fitters
+from .datasets import bundled_scene
+from .evaluate import evaluate_files, format_rows
+
+
+def stereo_depth(scene, preset: str = "balanced") -> tuple[np.ndarray, float]:
+    """Depth on the left grid from the rectified pair (rigkit.stereo); returns (depth, seconds)."""
+    from .stereo import StereoPipeline
+
+    depths = scene.depth_left[np.isfinite(scene.depth_left)]
+    near, far = float(depths.min()) * 0.8, float(depths.max()) * 1.25
+    pipe = StereoPipeline(
+        scene.rig,
+        "left",
+        "right",
+        rectified=True,
+        preset=preset,
+        options={"near": near, "far": far},
+    )
+    t0 = time.perf_counter()
+    frame = pipe.process(scene.left, scene.right)
+    return frame.depth, time.perf_counter() - t0
+
+
+def run_demo(out: Path, degrade: bool = True, log=print) -> dict:
+    """Write the demo's files to ``out`` and return {method: metrics (with "seconds")}."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    scene = bundled_scene()
+    frame = realsense_view(scene, scale=0.5, degrade=degrade, seed=0)
+    log(
+        f"scene: {scene.name}, mono {frame.mono.shape[1]}x{frame.mono.shape[0]}, RealSense "
+        f"{frame.rs_color.shape[1]}x{frame.rs_color.shape[0]}, baseline "
+        f"{frame.rig.baseline('mono', 'realsense') * 1000:.0f} mm"
+    )
+
+    results = run_fitters(frame, METHODS)
+    depth, secs = stereo_depth(scene)
+    results["stereo"] = {"depth": depth, "seconds": secs}
+
+    io.write_image(out / "mono.png", frame.mono)
+    io.write_image(out / "realsense_color.png", frame.rs_color)
+    io.write_depth(out / "realsense_depth.png", frame.rs_depth)
+    io.write_depth(out / "gt_depth.png", frame.gt)
+    io.write_image(out / "mask.png", frame.mask.astype(np.uint8) * 255)
+    known = frame.gt[np.isfinite(frame.gt)]
+    near, far = float(np.percentile(known, 1)), float(np.percentile(known, 99))
+
+    metrics, depth_tiles, error_tiles = {}, [], []
+    for label, r in results.items():
+        path = io.write_depth(out / f"depth_{label}.png", r["depth"])
+        io.write_image(out / f"preview_{label}.png", io.colorize_depth(r["depth"], near, far))
+        rep = evaluate_files([{"pred": path, "gt": out / "gt_depth.png", "mask": out / "mask.png"}])
+        metrics[label] = dict(rep["overall"], seconds=r["seconds"])
+        read_back = io.read_depth(path)  # the file as written (mm), which eval also reads
+        depth_tiles.append((label, io.colorize_depth(read_back, near, far)))
+        error_tiles.append(
+            (f"{label} error", error_map(read_back, io.read_depth(out / "gt_depth.png")))
+        )
+
+    from .io.cloud import write_ply
+
+    best = results["reproject"]["depth"]
+    v, u = np.nonzero(np.isfinite(best))
+    pts = frame.rig["mono"].backproject(np.column_stack([u, v]), best[v, u])
+    write_ply(out / "cloud_reproject.ply", pts, frame.mono[v, u])
+
+    inputs = [
+        ("mono image (left view)", frame.mono),
+        ("RealSense colour (right, 1/2)", frame.rs_color),
+        ("RealSense depth", io.colorize_depth(frame.rs_depth, near, far)),
+        ("ground truth", io.colorize_depth(frame.gt, near, far)),
+    ]
+    io.write_image(out / "comparison.png", figure_grid([inputs, depth_tiles, error_tiles]))
+    io.atomic_write_text(out / "metrics.json", json.dumps(metrics, indent=2) + "\n")
+    return metrics
+
+
+def format_metrics(metrics: dict) -> str:
+    """The demo's table: one row per method, with its run time."""
+    return format_rows(list(metrics.items()), first="method", seconds=True)
