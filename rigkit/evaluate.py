@@ -145,3 +145,26 @@ def format_table(report: dict) -> str:
     if len(rows) > 1 or not rows:
         rows.append(("overall", report["overall"]))
     return format_rows(rows)
+
+
+def nonoccluded_mask(disp_left, disp_right, tol: float = 1.0) -> np.ndarray:
+    """Left-view pixels seen by both cameras, from ground truth for both views (Middlebury
+    2003/2005 ship no occlusion masks).
+
+    disp_left, disp_right: H x W float32 px, NaN unknown, ``x_right = x_left - d``. A left pixel
+    is non-occluded when its match lies inside the right image and the right map's disparity
+    there (at the nearest pixel) agrees within ``tol`` px. Returns H x W bool.
+    """
+    dl = np.asarray(disp_left, np.float32)
+    dr = np.asarray(disp_right, np.float32)
+    if dl.shape != dr.shape or dl.ndim != 2:
+        raise InputError(f"disp_left {dl.shape} and disp_right {dr.shape} must be one H x W shape")
+    h, w = dl.shape
+    with np.errstate(invalid="ignore"):
+        xr = np.round(np.arange(w, dtype=np.float32)[None, :] - dl)
+        inside = np.isfinite(dl) & (xr >= 0) & (xr <= w - 1)
+    rows = np.broadcast_to(np.arange(h)[:, None], (h, w))
+    back = np.full((h, w), np.nan, np.float32)
+    back[inside] = dr[rows[inside], xr[inside].astype(np.intp)]
+    with np.errstate(invalid="ignore"):
+        return inside & (np.abs(back - dl) <= tol)
