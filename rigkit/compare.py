@@ -105,6 +105,24 @@ def run_fitters(frame: RigFrame, methods: dict | None = None) -> dict[str, dict]
     return out
 
 
+def stereo_depth(scene, preset: str = "balanced") -> tuple[np.ndarray, float]:
+    """Depth on the left grid from the rectified pair (rigkit.stereo); returns (depth, seconds)."""
+    from .stereo import StereoPipeline
+
+    # the data set's published disparity range, as Middlebury evaluations use it
+    pipe = StereoPipeline(
+        scene.rig,
+        "left",
+        "right",
+        rectified=True,
+        preset=preset,
+        options={"min_disparity": 0, "num_disparities": scene.ndisp},
+    )
+    t0 = time.perf_counter()
+    frame = pipe.process(scene.left, scene.right)
+    return frame.depth, time.perf_counter() - t0
+
+
 def error_map(pred: np.ndarray, gt: np.ndarray, limit: float = 0.10) -> np.ndarray:
     """H x W x 3 uint8 picture of |pred - gt| / gt: black 0, bright up to ``limit`` (10%);
     missing prediction blue, no ground truth grey."""

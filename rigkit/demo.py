@@ -10,34 +10,14 @@ non-occluded pixels, from the files written, exactly as `rigkit eval` scores the
 from __future__ import annotations
 
 import json
-import time
 from pathlib import Path
 
 import numpy as np
 
 from . import io
-from .compare import METHODS, error_map, figure_grid, realsense_view, run_fitters
+from .compare import METHODS, error_map, figure_grid, realsense_view, run_fitters, stereo_depth
 from .datasets import bundled_scene
 from .evaluate import evaluate_files, format_rows
-
-
-def stereo_depth(scene, preset: str = "balanced") -> tuple[np.ndarray, float]:
-    """Depth on the left grid from the rectified pair (rigkit.stereo); returns (depth, seconds)."""
-    from .stereo import StereoPipeline
-
-    depths = scene.depth_left[np.isfinite(scene.depth_left)]
-    near, far = float(depths.min()) * 0.8, float(depths.max()) * 1.25
-    pipe = StereoPipeline(
-        scene.rig,
-        "left",
-        "right",
-        rectified=True,
-        preset=preset,
-        options={"near": near, "far": far},
-    )
-    t0 = time.perf_counter()
-    frame = pipe.process(scene.left, scene.right)
-    return frame.depth, time.perf_counter() - t0
 
 
 def run_demo(out: Path, degrade: bool = True, log=print) -> dict:

@@ -16,6 +16,7 @@ scale of depth is a convention (docs/decisions.md).
 
 from __future__ import annotations
 
+import math
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -45,7 +46,9 @@ class StereoScene:
     left, right: H x W x 3 uint8 BGR. disp_left, disp_right: H x W float32 pixels, NaN unknown.
     depth_left, depth_right: H x W float32 metres (z), NaN unknown. rig: cameras "left"
     (reference) and "right". nocc_left/right: H x W bool non-occluded masks where the set has
-    them (2014), else None. doffs: cx_right - cx_left in pixels.
+    them (2014), else None. doffs: cx_right - cx_left in pixels. ndisp: the set's published
+    disparity search range in pixels, rounded up to a multiple of 16 (64 for 2003, 80 for 2005,
+    calib.txt's ndisp for 2014).
     """
 
     name: str
@@ -57,6 +60,7 @@ class StereoScene:
     depth_right: np.ndarray
     rig: Rig
     doffs: float = 0.0
+    ndisp: int = 64
     nocc_left: np.ndarray | None = None
     nocc_right: np.ndarray | None = None
     meta: dict = field(default_factory=dict)
@@ -109,12 +113,14 @@ def load_middlebury(folder) -> StereoScene:
         calib = _read_calib(folder / "calib.txt")
         K0, K1 = calib["cam0"], calib["cam1"]
         doffs, B = calib["doffs"], calib["baseline"] / 1000.0
+        ndisp = 16 * math.ceil(calib.get("ndisp", 64) / 16)
         nocc_l = _read_mask(folder / "mask0nocc.png")
         nocc_r = _read_mask(folder / "mask1nocc.png")
     else:
         f = float(w)
         K0 = K1 = np.array([[f, 0, (w - 1) / 2], [0, f, (h - 1) / 2], [0, 0, 1]])
         doffs, B = 0.0, _UNCALIBRATED_BASELINE
+        ndisp = 64 if ds == "middlebury2003" else 80
     rig = Rig(
         {"left": Camera(w, h, K0), "right": Camera(w, h, K1)},
         {"right": (np.eye(3), np.array([-B, 0.0, 0.0]))},
@@ -127,18 +133,19 @@ def load_middlebury(folder) -> StereoScene:
     zl[~(zl > 0) | ~np.isfinite(zl)] = np.nan
     zr[~(zr > 0) | ~np.isfinite(zr)] = np.nan
     return StereoScene(
-        folder.name,
-        left,
-        right,
-        dl,
-        dr,
-        zl,
-        zr,
-        rig,
-        float(doffs),
-        nocc_l,
-        nocc_r,
-        {"dataset": ds, "path": str(folder)},
+        name=folder.name,
+        left=left,
+        right=right,
+        disp_left=dl,
+        disp_right=dr,
+        depth_left=zl,
+        depth_right=zr,
+        rig=rig,
+        doffs=float(doffs),
+        ndisp=ndisp,
+        nocc_left=nocc_l,
+        nocc_right=nocc_r,
+        meta={"dataset": ds, "path": str(folder)},
     )
 
 
