@@ -151,11 +151,15 @@ def disparity_range(
     return d_min, num
 
 
-def match(left: np.ndarray, right: np.ndarray, conf: dict) -> StereoResult:
+def match(
+    left: np.ndarray, right: np.ndarray, conf: dict, matchers: dict | None = None
+) -> StereoResult:
     """Disparity of a rectified pair with matcher, check and filter from ``conf``.
 
     left, right: H x W x 3 (or H x W) uint8, same size, rectified (epipolar lines are rows).
     conf: from :func:`resolve_conf`, with ``min_disparity`` and ``num_disparities`` set (px).
+    matchers: optional dict the caller keeps between frames, so OpenCV's matchers (and their
+    buffers) are built once.
     """
     _check.image(left, "left")
     _check.image(right, "right")
@@ -173,14 +177,14 @@ def match(left: np.ndarray, right: np.ndarray, conf: dict) -> StereoResult:
     s = conf["downscale"]
     h, w = left.shape[:2]
     if s > 1:
-        return _match_downscaled(left, right, conf, s)
+        return _match_downscaled(left, right, conf, s, matchers)
     t0 = time.perf_counter()
     info: dict = {"conf": dict(conf)}
     if conf["filter"] == "wls":
-        disp, confidence = wls_filter(left, right, conf)
+        disp, confidence = wls_filter(left, right, conf, matchers)
         info["match_s"] = time.perf_counter() - t0
     else:
-        disp, state = raw_disparity(left, right, conf)
+        disp, state = raw_disparity(left, right, conf, matchers)
         if conf["lr_check"] == "right":
             disp = right_view_check(disp, state, conf)
         t1 = time.perf_counter()
@@ -206,7 +210,7 @@ def _apply_min_confidence(disp: np.ndarray, confidence: np.ndarray, threshold: f
         confidence[low] = 0.0
 
 
-def _match_downscaled(left, right, conf: dict, s: int) -> StereoResult:
+def _match_downscaled(left, right, conf: dict, s: int, matchers: dict | None) -> StereoResult:
     """Match at 1/s resolution (range scaled to match) and bring the result back up."""
     h, w = left.shape[:2]
     ws, hs = max(1, round(w / s)), max(1, round(h / s))
@@ -215,7 +219,7 @@ def _match_downscaled(left, right, conf: dict, s: int) -> StereoResult:
     sx = w / ws
     md = math.floor(conf["min_disparity"] / sx)
     nd = 16 * math.ceil(math.ceil((conf["min_disparity"] + conf["num_disparities"]) / sx - md) / 16)
-    small = match(ls, rs, dict(conf, downscale=1, min_disparity=md, num_disparities=nd))
+    small = match(ls, rs, dict(conf, downscale=1, min_disparity=md, num_disparities=nd), matchers)
     d = small.disparity
     # linear interpolation where the map is dense; nearest keeps holes from spreading
     interp = cv2.INTER_LINEAR if np.isfinite(d).all() else cv2.INTER_NEAREST
@@ -249,9 +253,11 @@ def disparity_to_depth(disp: np.ndarray, Q: np.ndarray) -> np.ndarray:
     Q = np.asarray(Q, np.float64)
     if Q.shape != (4, 4):
         raise InputError(f"Q must be 4 x 4, got shape {Q.shape}")
-    w = Q[3, 2] * d.astype(np.float64) + Q[3, 3]
-    z = np.full(d.shape, np.nan, np.float32)
-    np.divide(Q[2, 3], w, out=z, where=np.isfinite(w) & (w > 0), casting="unsafe")
+    # float32 keeps 7 significant digits, far below stereo's own depth error
+    w = np.float32(Q[3, 2]) * d + np.float32(Q[3, 3])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        z = np.float32(Q[2, 3]) / w
+    z[~(w > 0)] = np.nan  # also NaN where d is NaN: the comparison is False there
     return z
 
 
@@ -326,6 +332,7 @@ class StereoPipeline:
 
     def __post_init__(self):
         self.conf = resolve_conf(self.preset, self.options)
+        self._matchers: dict = {}  # OpenCV matchers, reused from frame to frame
         rect = self.rectification
         given = [self.conf[k] is not None for k in ("min_disparity", "num_disparities")]
         if any(given) and not all(given):
@@ -355,7 +362,7 @@ class StereoPipeline:
         except InputError as exc:
             raise RigkitError(f"{exc}; give images at the calibrated resolution") from None
         t1 = time.perf_counter()
-        res = match(lr, rr, self.conf)
+        res = match(lr, rr, self.conf, self._matchers)
         depth = disparity_to_depth(res.disparity, rect.Q)
         info = dict(res.info, rectify_s=t1 - t0, total_s=time.perf_counter() - t0)
         return StereoFrame(res.disparity, res.confidence, depth, lr, rect, info)

@@ -36,8 +36,37 @@ _MODES = {
 _NO_CHECK = 1_000_000  # px: a disp12MaxDiff that never rejects
 
 
-def make_matcher(conf: dict, channels: int):
-    """The OpenCV left matcher for a resolved ``conf`` (see ``rigkit.stereo.DEFAULT_CONF``)."""
+_MATCHER_KEYS = (
+    "matcher",
+    "mode",
+    "block_size",
+    "p1",
+    "p2",
+    "prefilter_cap",
+    "uniqueness",
+    "speckle_window",
+    "speckle_range",
+    "lr_check",
+    "lr_max_diff",
+    "min_disparity",
+    "num_disparities",
+)
+
+
+def make_matcher(conf: dict, channels: int, cache: dict | None = None, right: bool = False):
+    """The OpenCV matcher (left, or with ``right`` its right-view twin) for a resolved ``conf``
+    (see ``rigkit.stereo.DEFAULT_CONF``).
+
+    cache: a dict the caller owns (e.g. one per pipeline). A matcher keeps its working buffers
+    (the SGBM cost volume is many MiB), so reusing it saves an allocation per frame.
+    """
+    if cache is not None:
+        key = repr((channels, right, [conf[k] for k in _MATCHER_KEYS]))
+        if key not in cache:
+            cache[key] = make_matcher(conf, channels, None, right)
+        return cache[key]
+    if right:
+        return cv2.ximgproc.createRightMatcher(make_matcher(conf, channels))
     nd, md, bs = conf["num_disparities"], conf["min_disparity"], conf["block_size"]
     internal = conf["lr_check"] == "internal"
     if conf["matcher"] == "bm":
@@ -78,7 +107,9 @@ def fixed_to_float(d16: np.ndarray, min_disparity: int) -> np.ndarray:
     return d
 
 
-def raw_disparity(left: np.ndarray, right: np.ndarray, conf: dict) -> tuple[np.ndarray, object]:
+def raw_disparity(
+    left: np.ndarray, right: np.ndarray, conf: dict, cache: dict | None = None
+) -> tuple[np.ndarray, object]:
     """Left-view disparity (float32 px, NaN invalid) of a rectified pair, and the matcher.
 
     left, right: H x W (x 3) uint8, same size. With ``conf["pad"]`` both are padded on the left so
@@ -87,19 +118,19 @@ def raw_disparity(left: np.ndarray, right: np.ndarray, conf: dict) -> tuple[np.n
     if conf["matcher"] == "bm" and left.ndim == 3:
         left = cv2.cvtColor(left, cv2.COLOR_BGR2GRAY)
         right = cv2.cvtColor(right, cv2.COLOR_BGR2GRAY)
-    m = make_matcher(conf, 1 if left.ndim == 2 else left.shape[2])
+    m = make_matcher(conf, 1 if left.ndim == 2 else left.shape[2], cache)
     pad = _pad_width(conf)
     if pad:
         left = cv2.copyMakeBorder(left, 0, 0, pad, 0, cv2.BORDER_REPLICATE)
         right = cv2.copyMakeBorder(right, 0, 0, pad, 0, cv2.BORDER_REPLICATE)
     d16 = m.compute(left, right)[:, pad:]
-    return fixed_to_float(d16, conf["min_disparity"]), (m, left, right, pad)
+    return fixed_to_float(d16, conf["min_disparity"]), (cache, left, right, pad)
 
 
 def right_view_check(disp: np.ndarray, state, conf: dict) -> np.ndarray:
     """Run the right matcher and drop left disparities it contradicts by more than
     ``conf["lr_max_diff"]`` px (NaN). Returns the checked copy; ``state`` from raw_disparity."""
-    m, lp, rp, pad = state
+    cache, lp, rp, pad = state
     if conf["matcher"] == "bm":
         raise ValueError("lr_check='right' needs the SGBM matcher")
     h, w = disp.shape
@@ -107,7 +138,8 @@ def right_view_check(disp: np.ndarray, state, conf: dict) -> np.ndarray:
     rpad = conf["min_disparity"] + conf["num_disparities"]
     lp2 = cv2.copyMakeBorder(lp[:, pad:], 0, 0, 0, rpad, cv2.BORDER_REPLICATE)
     rp2 = cv2.copyMakeBorder(rp[:, pad:], 0, 0, 0, rpad, cv2.BORDER_REPLICATE)
-    r16 = cv2.ximgproc.createRightMatcher(m).compute(rp2, lp2)[:, :w]
+    channels = 1 if lp.ndim == 2 else lp.shape[2]
+    r16 = make_matcher(conf, channels, cache, right=True).compute(rp2, lp2)[:, :w]
     dr = -r16.astype(np.float32) * np.float32(1.0 / 16.0)  # the right matcher returns -d
     dr[r16 > -conf["min_disparity"] * 16] = np.nan
     xr = np.round(np.arange(w, dtype=np.float32)[None, :] - disp)
@@ -154,18 +186,21 @@ def fill_invalid(
     return filled, conf
 
 
-def wls_filter(left: np.ndarray, right: np.ndarray, conf: dict) -> tuple[np.ndarray, np.ndarray]:
+def wls_filter(
+    left: np.ndarray, right: np.ndarray, conf: dict, cache: dict | None = None
+) -> tuple[np.ndarray, np.ndarray]:
     """OpenCV's recipe: left + right SGBM, DisparityWLSFilter with its confidence map.
 
     Returns (disparity float32 px, confidence float32 in [0, 1]). Uses the same padding.
     """
     c = dict(conf, lr_check="right", uniqueness=0, speckle_window=0)  # WLS does its own checks
-    m = make_matcher(c, 1 if left.ndim == 2 else left.shape[2])
+    channels = 1 if left.ndim == 2 else left.shape[2]
+    m = make_matcher(c, channels, cache)
     pad = _pad_width(conf)
     lp = cv2.copyMakeBorder(left, 0, 0, pad, 0, cv2.BORDER_REPLICATE) if pad else left
     rp = cv2.copyMakeBorder(right, 0, 0, pad, 0, cv2.BORDER_REPLICATE) if pad else right
     dl = m.compute(lp, rp)
-    dr = cv2.ximgproc.createRightMatcher(m).compute(rp, lp)
+    dr = make_matcher(c, channels, cache, right=True).compute(rp, lp)
     f = cv2.ximgproc.createDisparityWLSFilter(m)
     f.setLambda(conf["wls_lambda"])
     f.setSigmaColor(conf["wls_sigma"])
