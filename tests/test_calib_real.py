@@ -26,9 +26,13 @@ def test_opencv_chessboard_stereo_set_meets_its_reference(data_root):
     )
     assert len(cal.views["left"].detections) == 13
     assert len(cal.views["right"].detections) == 13
+    paired = set(cal.pairing["left"].values()) & set(cal.pairing["right"].values())
+    assert len(paired) == 13
     pair = cal.pairs[0]
-    assert len(pair.views) == 13 and pair.rms <= 0.5
+    assert len(pair.views) >= 12 and pair.rms <= 0.5
     assert abs(cal.rig["left"].fx / 535.9 - 1) < 0.01
+    # the view OpenCV's own file shows as the outlier (1.18 px against ~0.2) is rejected
+    assert "left02" in cal.intrinsics["left"].rejected
     assert 0.075 < pair.baseline < 0.09  # ~3.3 squares of 25 mm
 
 

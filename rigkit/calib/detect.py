@@ -94,21 +94,30 @@ class BoardDetector:
 
 
 def _find_chessboard(grey: np.ndarray, pattern: tuple[int, int]) -> np.ndarray | None:
-    """Inner corners (N, 2) float32 or None. The exhaustive, accurate SB search first; a
-    plain SB search next (it finds boards the exhaustive one misses in some images); last the
-    classic detector with sub-pixel refinement."""
+    """Inner corners (N, 2) float32 or None.
+
+    The SB detector finds the most boards (exhaustive search first, a plain one next: each finds
+    boards the other misses), the classic one is the last resort. SB's own corner positions
+    were 0.15-0.3 px off on rendered boards with blur (with or without CALIB_CB_ACCURACY), which
+    biased fx by ~0.8% on OpenCV's sample set; cornerSubPix brings them to 0.02-0.04 px.
+    """
     norm = cv2.CALIB_CB_NORMALIZE_IMAGE
+    corners = None
     for flags in (norm | cv2.CALIB_CB_EXHAUSTIVE | cv2.CALIB_CB_ACCURACY, norm):
-        ok, corners = cv2.findChessboardCornersSB(grey, pattern, flags=flags)
+        ok, c = cv2.findChessboardCornersSB(grey, pattern, flags=flags)
         if ok:
-            return corners.reshape(-1, 2).astype(np.float32)
-    ok, corners = cv2.findChessboardCorners(
-        grey, pattern, flags=cv2.CALIB_CB_ADAPTIVE_THRESH | norm
-    )
-    if not ok:
-        return None
+            corners = c
+            break
+    if corners is None:
+        ok, c = cv2.findChessboardCorners(grey, pattern, flags=cv2.CALIB_CB_ADAPTIVE_THRESH | norm)
+        if not ok:
+            return None
+        corners = c
+    pts = corners.reshape(pattern[1], pattern[0], 2)
+    spacing = float(np.median(np.linalg.norm(np.diff(pts, axis=1), axis=2)))
+    half = int(np.clip(0.35 * spacing, 2, 11))  # the window must stay inside one square
     crit = (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 50, 1e-3)
-    corners = cv2.cornerSubPix(grey, corners, (5, 5), (-1, -1), crit)
+    corners = cv2.cornerSubPix(grey, corners.reshape(-1, 1, 2), (half, half), (-1, -1), crit)
     return corners.reshape(-1, 2).astype(np.float32)
 
 
