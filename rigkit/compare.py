@@ -45,8 +45,9 @@ def realsense_view(
 
     The RealSense depth is the right view's ground truth sampled at the pixel centres of the
     downsampled grid (nearest: never blend across an edge). ``degrade`` adds noise, quantisation
-    and holes (:func:`rigkit.synthetic.degrade_depth`). The mask is the left view's
-    non-occluded pixels where the set has them, else every pixel with ground truth.
+    and holes (:func:`rigkit.synthetic.degrade_depth`). The mask is every left pixel with
+    ground truth: pixels the RealSense cannot see (occluded) count too, because a user needs
+    depth there as well; a method that leaves them empty pays for it in coverage.
     """
     h, w = scene.depth_right.shape
     rw, rh = max(1, round(w * scale)), max(1, round(h * scale))
@@ -65,7 +66,7 @@ def realsense_view(
         reference="mono",
     )
     gt = scene.depth_left
-    mask = np.isfinite(gt) if scene.nocc_left is None else (scene.nocc_left & np.isfinite(gt))
+    mask = np.isfinite(gt)
     return RigFrame(
         scene.name,
         scene.left,

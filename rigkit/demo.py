@@ -3,8 +3,8 @@
 The left view is the mono camera (741 x 497). The right view plays a RealSense mounted 193 mm
 to its right: colour downsampled to half size and depth from its ground truth through the
 RealSense-like degradation. Each method fits depth for the mono camera; stereo matches the
-full-size pair. Everything is scored against the left view's ground truth on its
-non-occluded pixels, from the files written, exactly as `rigkit eval` scores them.
+full-size pair. Everything is scored against the left view's ground truth on every pixel that
+has one (occluded pixels included), from the files written, exactly as `rigkit eval` scores them.
 """
 
 from __future__ import annotations

@@ -49,7 +49,7 @@ def test_demo_table_matches_rigkit_eval_on_the_same_files(demo_dir, tmp_path, ca
 
 def test_demo_methods_reach_sane_accuracy(demo_dir):
     m = json.loads((demo_dir / "metrics.json").read_text())
-    assert m["reproject"]["median_rel"] < 0.01 and m["reproject"]["coverage"] > 0.8
+    assert m["reproject"]["median_rel"] < 0.01 and m["reproject"]["coverage"] > 0.75
     assert m["stereo"]["good_rate"] > 0.8
     assert m["feature-robust"]["good_rate"] > m["feature-paper"]["good_rate"]
     assert all(np.isfinite(v["seconds"]) for v in m.values())
