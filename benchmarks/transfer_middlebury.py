@@ -10,6 +10,7 @@ counts as not good), from ``rigkit.evaluate.depth_metrics``.
 
 usage: .venv/bin/python benchmarks/transfer_middlebury.py [--scenes cones,teddy]
            [--methods feature:paper,feature:robust,reproject] [--set KEY=VALUE ...] [--json out]
+       .venv/bin/python benchmarks/transfer_middlebury.py --ablation   (docs/feature.md table)
 """
 
 from __future__ import annotations
@@ -130,6 +131,51 @@ def print_table(rows) -> None:
             print(f"  {meth}: " + ", ".join(parts))
 
 
+# One change at a time: added to ``paper``, or taken back out of ``robust`` (docs/feature.md).
+ABLATION = [
+    ("paper", "paper", {}),
+    ("paper + median", "paper", {"aggregate": "median"}),
+    ("paper + plane per superpixel", "paper", {"aggregate": "plane"}),
+    ("paper + reject edge/hole matches", "paper", {"edge_jump": 0.03}),
+    ("paper + fill from similar neighbours", "paper", {"fill_colour": 12.0}),
+    ("paper + match at 2x resolution", "paper", {"work_scale": 2.0}),
+    ("paper + ORB instead of SIFT", "paper", {"detector": "orb", "n_features": 2000}),
+    ("paper + projective transfer", "paper", {"transfer": "projective", "min_matches": 12}),
+    ("robust", "robust", {}),
+    ("robust - projective transfer", "robust", {"transfer": "none"}),
+    ("robust - background hole fill", "robust", {"hole_fill": "superpixel"}),
+    ("robust, nearest-in-segment hole fill", "robust", {"hole_fill": "nearest"}),
+    ("robust - photometric pick", "robust", {"photo_check": False}),
+    ("robust - fill from similar neighbours", "robust", {"fill_colour": None}),
+    ("robust, mean instead of median", "robust", {"aggregate": "mean"}),
+    ("robust, plane per superpixel", "robust", {"aggregate": "plane"}),
+    ("robust + reject edge/hole matches", "robust", {"edge_jump": 0.03}),
+    ("robust + match at 2x resolution", "robust", {"work_scale": 2.0}),
+    ("robust, SIFT instead of ORB", "robust", {"detector": "sift", "n_features": 0}),
+    ("robust, SLIC at full size, 10 it", "robust", {"slic_scale": 1.0, "slic_iterations": 10}),
+    ("robust + 3x3 median denoise", "robust", {"denoise": 3}),
+    ("robust, 300 superpixels", "robust", {"superpixels": 300}),
+    ("robust, F-RANSAC off", "robust", {"ransac": "none"}),
+]
+
+
+def ablation(scenes, variants=ABLATION) -> None:
+    """Print one row per variant: mean good rate (clean, degraded) and the worst per-scene ratio
+    to its starting preset."""
+    base_rows = {}
+    print("| variant | good rate clean | good rate degraded | worst scene vs start |")
+    print("| --- | ---: | ---: | ---: |")
+    for label, preset, opts in variants:
+        rows = evaluate([("feature", preset)], scenes, CONDITIONS, opts)
+        key = {(r["scene"], r["condition"]): r["good_rate"] for r in rows}
+        if not opts:
+            base_rows[preset] = key
+        base = base_rows[preset]
+        worst = min(key[k] / base[k] for k in key if base[k] > 0)
+        means = [np.mean([r["good_rate"] for r in rows if r["condition"] == c]) for c in CONDITIONS]
+        print(f"| {label} | {means[0]:.3f} | {means[1]:.3f} | {worst:.2f} |", flush=True)
+
+
 def main(argv=None) -> int:
     import yaml
 
@@ -139,7 +185,11 @@ def main(argv=None) -> int:
     p.add_argument("--conditions", default=",".join(CONDITIONS))
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     p.add_argument("--json", help="also write the rows as JSON here")
+    p.add_argument("--ablation", action="store_true", help="the feature ablation table instead")
     a = p.parse_args(argv)
+    if a.ablation:
+        ablation(a.scenes.split(","))
+        return 0
     extra = {k: yaml.safe_load(v) for k, v in (s.split("=", 1) for s in a.set)}
     rows = evaluate(method_specs(a.methods), a.scenes.split(","), a.conditions.split(","), extra)
     print_table(rows)

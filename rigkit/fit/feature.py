@@ -26,7 +26,7 @@ from . import _superpixel as sp
 from . import register
 from .base import DepthResult, FitterBase, Support, colorize, side_by_side
 from .feature_match import match_features, resize_to, sample_depth
-from .feature_transfer import resect, transfer_depth
+from .feature_transfer import photo_cost, resect_candidates, transfer_depth
 
 log = logging.getLogger("rigkit.fit.feature")
 
@@ -52,6 +52,7 @@ PAPER = {
     "transfer_px": 2.0,  # (robust only) RANSAC threshold of the resection
     "denoise": 0,  # (robust only) median filter size for the carried depth, 0 = none
     "hole_fill": "superpixel",  # (robust only) or "nearest" or "background" (see fill functions)
+    "photo_check": False,  # (robust only) pick among equally good fits by image agreement
     "max_gap": 0.1,  # (robust only) widest hole "background" fills, as a share of the image
 }
 
@@ -69,6 +70,7 @@ ROBUST = {
     "fill_colour": 12.0,
     "transfer": "projective",
     "hole_fill": "background",
+    "photo_check": True,
     "min_matches": 12,
 }
 
@@ -157,7 +159,12 @@ class FeatureFitter(FitterBase):
         observed.ravel()[idx] = True
         dense = None
         if c["transfer"] == "projective":
-            res = resect(m.mono[good], m.rs[good], z[good], c["transfer_px"])
+            cands = resect_candidates(m.mono[good], m.rs[good], z[good], c["transfer_px"])
+            res = cands[0] if cands else None
+            if c["photo_check"] and len(cands) > 1:
+                costs = [photo_cost(r.P, rs_depth, g2, g1) for r in cands]
+                res = cands[int(np.argmin(costs))]
+                info["resection_candidates"] = len(cands)
             if res is None:
                 log.warning(
                     "feature: the matches do not determine the camera geometry (too few, or a "
@@ -301,9 +308,9 @@ def background_fill(dense, fallback, along_x: bool, max_gap: float) -> np.ndarra
     fb = fallback if along_x else fallback.T
     h, w = d.shape
     known = np.isfinite(d)
-    col = np.broadcast_to(np.arange(w), (h, w))
-    left = np.maximum.accumulate(np.where(known, col, -1), axis=1)
-    right = np.minimum.accumulate(np.where(known, col, w)[:, ::-1], axis=1)[:, ::-1]
+    col = np.broadcast_to(np.arange(w, dtype=np.int32), (h, w))
+    left = np.maximum.accumulate(np.where(known, col, np.int32(-1)), axis=1)
+    right = np.minimum.accumulate(np.where(known, col, np.int32(w))[:, ::-1], axis=1)[:, ::-1]
     rows = np.arange(h)[:, None]
     ok = (left >= 0) & (right < w) & (right - left <= max(2, max_gap * w))
     zl = d[rows, np.clip(left, 0, w - 1)]

@@ -65,7 +65,7 @@ def _errors(P: np.ndarray, X: np.ndarray, x: np.ndarray) -> np.ndarray:
     """Reprojection errors (..., N) of P (..., 3, 4); points behind the camera (the sign of the
     third coordinate disagreeing with the majority's) get infinity."""
     q = X @ np.swapaxes(P, -1, -2)
-    sign = np.sign(np.median(q[..., 2], axis=-1, keepdims=True))
+    sign = np.sign(np.sum(np.sign(q[..., 2]), axis=-1, keepdims=True))
     with np.errstate(divide="ignore", invalid="ignore"):
         e = np.linalg.norm(q[..., :2] / q[..., 2:3] - x, axis=-1)
     e[~(q[..., 2] * sign > 0) | ~np.isfinite(e)] = np.inf
@@ -91,7 +91,14 @@ def _refine(P, X, x, thr, min_n, rounds: int = 4):
     return P, float(np.sum(np.minimum(e, thr) ** 2)), inl
 
 
-def resect(
+def resect(*args, **kwargs) -> Resection | None:
+    """Robustly fit P with x_mono ~ P (u' z', v' z', z', 1): the best of
+    :func:`resect_candidates` (same arguments), or None."""
+    cands = resect_candidates(*args, **kwargs)
+    return cands[0] if cands else None
+
+
+def resect_candidates(
     mono_pts: np.ndarray,
     rs_pts: np.ndarray,
     rs_z: np.ndarray,
@@ -102,11 +109,15 @@ def resect(
     lo_top: int = 5,
     batch: int = 100,
     min_iterations: int = 300,
-) -> Resection | None:
-    """Robustly fit P with x_mono ~ P (u' z', v' z', z', 1).
+) -> list[Resection]:
+    """Fit P with x_mono ~ P (u' z', v' z', z', 1) by DLT inside LO-MSAC.
 
-    mono_pts, rs_pts: N x 2 pixels; rs_z: N float32 metres (finite). Returns None when there are
-    too few inliers or the inlier 3-D points are nearly coplanar (P is then not determined).
+    mono_pts, rs_pts: N x 2 pixels; rs_z: N float32 metres (NaN allowed, ignored). Returns the
+    locally optimised results of the ``lo_top`` best hypotheses, best MSAC cost first, without
+    duplicates: when the matched depths span a narrow range, several of them fit the matches
+    equally well yet carry the rest of the depth map differently, and the caller may choose
+    with the whole image (``photo_cost``). Empty when there are too few inliers or the inlier
+    3-D points are nearly coplanar (P is then not determined off their plane).
     """
     ok = np.isfinite(rs_z) & (rs_z > 0)
     x2 = mono_pts[ok].astype(np.float64)
@@ -114,7 +125,7 @@ def resect(
     X3 = np.column_stack([rs_pts[ok, 0] * z, rs_pts[ok, 1] * z, z])
     n = len(z)
     if n < max(min_inliers, 6):
-        return None
+        return []
     T2, T3 = _normaliser(x2), _normaliser(X3, per_axis=True)
     xn = x2 * T2[0, 0] + T2[:2, 2]
     Xn = np.column_stack([X3 * np.diag(T3)[:3] + T3[:3, 3], np.ones(n)])
@@ -139,29 +150,59 @@ def resect(
         if done >= max(need, min_iterations):
             break
     Ps, cost = np.concatenate(Ps), np.concatenate(costs)
-    best, best_cost, inl = None, np.inf, None
+    out, seen = [], []
     for h in np.argsort(cost)[:lo_top]:  # local optimisation of the best few
-        P, c, m = _refine(Ps[h], Xn, xn, thr, max(min_inliers, 6))
-        if P is not None and c < best_cost:
-            best, best_cost, inl = P, c, m
-    if best is None:
-        return None
-    P = best
-    e = _errors(P, Xn, xn)
-    # coplanar inliers leave P undetermined off their plane
-    ev = np.linalg.eigvalsh(np.cov(Xn[inl, :3].T))
-    if ev[0] < 1e-3 * ev[-1]:
-        return None
-    P = np.linalg.inv(T2) @ P @ T3
-    w3 = np.column_stack([X3, np.ones(n)]) @ P[2]
-    scale = np.median(w3[inl] / z[inl])  # fixes the sign too
-    if not np.isfinite(scale) or scale == 0:
-        return None
-    P = P / scale
-    inliers = np.zeros(len(rs_z), bool)
-    inliers[np.flatnonzero(ok)[inl]] = True
-    rms = float(np.sqrt(np.mean((e[inl] / T2[0, 0]) ** 2)))
-    return Resection(P, inliers, rms)
+        P, c, inl = _refine(Ps[h], Xn, xn, thr, max(min_inliers, 6))
+        if P is None:
+            continue
+        # coplanar inliers leave P undetermined off their plane
+        ev = np.linalg.eigvalsh(np.cov(Xn[inl, :3].T))
+        if ev[0] < 1e-3 * ev[-1]:
+            continue
+        Pn = P / np.linalg.norm(P) * np.sign(P[2, 2] or 1)
+        if any(np.allclose(Pn, q, atol=1e-6) for q in seen):
+            continue
+        seen.append(Pn)
+        e = _errors(P, Xn, xn)
+        P = np.linalg.inv(T2) @ P @ T3
+        w3 = np.column_stack([X3, np.ones(n)]) @ P[2]
+        scale = np.median(w3[inl] / z[inl])  # fixes the sign too
+        if not np.isfinite(scale) or scale == 0:
+            continue
+        inliers = np.zeros(len(rs_z), bool)
+        inliers[np.flatnonzero(ok)[inl]] = True
+        rms = float(np.sqrt(np.mean((e[inl] / T2[0, 0]) ** 2)))
+        out.append((c, Resection(P / scale, inliers, rms)))
+    return [r for _, r in sorted(out, key=lambda cr: cr[0])]
+
+
+def photo_cost(
+    P: np.ndarray, rs_depth: np.ndarray, rs_grey: np.ndarray, mono_grey: np.ndarray, step: int = 2
+) -> float:
+    """How badly P carries the RealSense image onto the mono image: the mean grey difference
+    (truncated at 40 levels) over every ``step``-th RealSense pixel with depth, a pixel that
+    lands outside the mono image or behind it costing the full 40. Lower is better.
+
+    rs_depth h x w float32 metres; rs_grey h x w uint8; mono_grey H x W uint8 (P's target).
+    """
+    H, W = mono_grey.shape
+    z = rs_depth[::step, ::step].astype(np.float32)
+    g = rs_grey[::step, ::step].astype(np.float32)
+    h, w = z.shape
+    P = P.astype(np.float32)
+    uu = (step * np.arange(w, dtype=np.float32))[None, :]
+    vv = (step * np.arange(h, dtype=np.float32))[:, None]
+    q = [z * (P[i, 0] * uu + P[i, 1] * vv + P[i, 2]) + P[i, 3] for i in range(3)]
+    known = z > 0
+    with np.errstate(divide="ignore", invalid="ignore"):
+        x = np.rint(q[0] / q[2])
+        y = np.rint(q[1] / q[2])
+        inside = known & (q[2] > 0) & (x >= 0) & (x < W) & (y >= 0) & (y < H)
+    n = int(known.sum())
+    if n == 0:
+        return np.inf
+    diff = np.abs(mono_grey[y[inside].astype(np.intp), x[inside].astype(np.intp)] - g[inside])
+    return float((np.minimum(diff, 40.0).sum() + 40.0 * (n - int(inside.sum()))) / n)
 
 
 def transfer_depth(P: np.ndarray, rs_depth: np.ndarray, size: tuple[int, int]) -> np.ndarray:
@@ -171,18 +212,21 @@ def transfer_depth(P: np.ndarray, rs_depth: np.ndarray, size: tuple[int, int]) -
     Returns H x W float32 mono depth in metres, NaN where nothing landed.
     """
     W, H = size
-    v, u = np.nonzero(np.isfinite(rs_depth) & (rs_depth > 0))
-    z = rs_depth[v, u].astype(np.float32)
-    Pf = P.astype(np.float32)
-    X = np.stack([u * z, v * z, z], 0).astype(np.float32)
-    q = Pf[:, :3] @ X + Pf[:, 3:4]
+    h, w = rs_depth.shape
+    P = P.astype(np.float32)
+    uu = np.arange(w, dtype=np.float32)[None, :]
+    vv = np.arange(h, dtype=np.float32)[:, None]
+    z = rs_depth.astype(np.float32, copy=False)
+    # q = P (u z, v z, z, 1) = z (P[:, 0] u + P[:, 1] v + P[:, 2]) + P[:, 3], on the whole grid
+    # (an outer sum per row of P: far cheaper than a 3 x N matrix product)
+    q = [z * (P[i, 0] * uu + P[i, 1] * vv + P[i, 2]) + P[i, 3] for i in range(3)]
     with np.errstate(divide="ignore", invalid="ignore"):
-        x = np.round(q[0] / q[2])
-        y = np.round(q[1] / q[2])
-    zm = q[2]
-    keep = (zm > 0) & (x >= 0) & (x < W) & (y >= 0) & (y < H)
+        x = np.rint(q[0] / q[2])
+        y = np.rint(q[1] / q[2])
+        keep = (q[2] > 0) & (z > 0) & (x >= 0) & (x < W) & (y >= 0) & (y < H)
     flat = (y[keep] * W + x[keep]).astype(np.int64)
+    zm = q[2][keep]
     buf = np.full(W * H, np.inf, np.float32)
-    np.minimum.at(buf, flat, zm[keep])
+    np.minimum.at(buf, flat, zm)
     buf[np.isinf(buf)] = np.nan
     return buf.reshape(H, W)
