@@ -18,7 +18,9 @@ from .pipeline import Calibration, _clean
 
 GRID = (8, 6)  # coverage cells across and down
 EDGE = 0.1  # the outer 10% of each side counts as "the edge"
-CROSS_WARN_PX = 1.0  # halves that disagree by more than this over the image get a warning
+# Two half-data models differ by about twice the uncertainty of the full model; warn when they
+# disagree by more than 2 px over 5% of the image (the full model is then off by ~1 px there).
+CROSS_WARN_PX = 2.0
 
 
 def coverage(corners: np.ndarray, size: tuple[int, int], grid=GRID) -> dict:
@@ -68,10 +70,11 @@ def report_dict(cal: Calibration) -> dict:
                 "distortion there is extrapolated, so capture views with the board near them"
             )
         cross = cal.cross.get(n, {})
-        if cross.get("max_px", 0) > CROSS_WARN_PX:
+        if cross.get("p95_px", 0) > CROSS_WARN_PX:
             warnings.append(
-                f"camera {n}: calibrations on two halves of the views disagree by up to "
-                f"{cross['max_px']:.1f} px over the image; add views (edges, corners, tilts)"
+                f"camera {n}: calibrations on two halves of the views disagree by more than "
+                f"{cross['p95_px']:.1f} px over 5% of the image (up to {cross['max_px']:.1f} px); "
+                "add views, especially near the edges and tilted"
             )
         if it.rms > 1.0:
             warnings.append(f"camera {n}: the RMS is {it.rms:.2f} px; a good calibration is < 0.5")
@@ -144,7 +147,8 @@ def summary_text(rep: dict) -> str:
         )
         cv = c["cross_validation"]
         cross = (
-            f"cross-validation max {cv['max_px']:.2f} px (median {cv['median_px']:.2f})"
+            f"cross-validation: halves differ by {cv['median_px']:.2f} px median, "
+            f"{cv['p95_px']:.2f} p95, {cv['max_px']:.2f} max"
             if "max_px" in cv
             else f"cross-validation skipped ({cv.get('skipped', 'off')})"
         )
