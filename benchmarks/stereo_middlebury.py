@@ -22,7 +22,6 @@ filter), interleaved in one process so load from other processes hits both alike
 from __future__ import annotations
 
 import argparse
-import math
 import statistics
 import time
 from functools import partial
@@ -35,8 +34,6 @@ from rigkit.datasets import DEV_SCENES, load_scene
 from rigkit.evaluate import bad_pixel_rate, depth_metrics, nonoccluded_mask
 from rigkit.rig import Rig
 from rigkit.stereo import StereoPipeline
-
-_NDISP = {"middlebury2003": 64, "middlebury2005": 80}
 
 
 def sample_matcher(nd: int, bs: int):
@@ -62,12 +59,8 @@ def sample_disparity(m, left, right) -> np.ndarray:
 
 
 def scene_ndisp(scene) -> int:
-    ds = scene.meta["dataset"]
-    if ds in _NDISP:
-        return _NDISP[ds]
-    text = open(f"{scene.meta['path']}/calib.txt").read()
-    nd = int(next(ln.split("=")[1] for ln in text.splitlines() if ln.startswith("ndisp")))
-    return 16 * math.ceil(nd / 16)
+    """The set's published disparity range (``StereoScene.ndisp``: 64, 80, calib.txt)."""
+    return scene.ndisp
 
 
 def timed(fn, reps: int):
