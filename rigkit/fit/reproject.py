@@ -1,13 +1,233 @@
-"""Placeholder: the 'reproject' method is being built (see its issue). It registers the name so the
-CLI lists it, and says clearly that it is not available yet."""
+"""``reproject``: the calibrated route. RealSense depth, z-buffered into the mono camera.
 
-from ..errors import RigkitError
+Each RealSense pixel is lifted with the RealSense intrinsics and distortion, moved with
+``rig.transform("realsense", "mono")`` and projected with the mono camera's full OpenCV
+distortion model (radial, tangential, rational, thin prism, tilt). The depth grid is rasterised
+as triangles, two per cell of four neighbouring pixels, with ``1/z`` interpolated and the nearest
+surface winning, so a denser mono camera gets no salt holes. A triangle whose corners differ in
+depth by more than ``max_jump`` (relative) spans an occluding edge and is never drawn: the mono
+pixels behind it stay unknown and are marked OCCLUDED. Pixels at the border of the known depth
+splat their own footprint, so coverage reaches the half pixel beyond the outermost centres.
+The output is the **mono camera's** z (rs.align writes the RealSense's z instead).
+
+The kernels live in ``_raster.py`` (numba). docs/reproject.md gives the decisions and figures.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from concurrent.futures import ThreadPoolExecutor
+
+import numpy as np
+
+from .. import _check
+from ..camera import Camera
+from ..errors import InputError, RigkitError
+from ..rig import Rig
 from . import register
+from .base import DepthResult, FitterBase, Support
+
+# Points whose normalised radius exceeds this factor times the mono image's largest (at its
+# border) are dropped before distortion: the polynomial can fold them back into the image.
+_R_MARGIN = 1.5
+# A triangle wider or taller than this many source-pixel footprints in the target is a wrap
+# or a point next to the mono camera's plane, never a real surface patch.
+_MAX_SIDE_FOOTPRINTS = 24
+# Deep-interior cells are drawn in runs about this many target pixels wide (one box per run).
+_BLOCK_PX = 10.0
 
 
 @register("reproject")
-class _NotYet:
-    default_conf: dict = {}
+class ReprojectFitter(FitterBase):
+    """Calibrated z-buffered reprojection of the RealSense depth into the mono camera.
+
+    Options (``default_conf``): ``max_jump`` relative depth step between neighbouring RealSense
+    pixels above which they belong to different surfaces (0.05 = 5 %: a surface slanted more than
+    about 88.8° from the RealSense's view is cut); ``threads`` CPU threads (0: all this process
+    may use, at most 8); ``fill`` edge-aware hole filling guided by the
+    mono image (``rigkit.densify``); ``fill_reach`` how far (mono pixels) filling may reach;
+    ``fill_lambda`` / ``fill_sigma`` the smoother's strength and colour sensitivity.
+    """
+
+    default_conf = {
+        "max_jump": 0.05,
+        "threads": 0,
+        "fill": False,
+        "fill_reach": 24,
+        "fill_lambda": 64.0,
+        "fill_sigma": 8.0,
+    }
+    needs_rig = True
+    needs_color = False
 
     def __init__(self, **options):
-        raise RigkitError("method 'reproject' is not yet available in this version of rigkit")
+        super().__init__(**options)
+        jump = self.conf["max_jump"]
+        if not isinstance(jump, (int, float)) or not jump > 0:
+            raise InputError(f"max_jump must be a positive number, got {jump!r}")
+        self._rays_cache: dict = {}  # per RealSense camera: its centre and corner rays
+
+    def fit(self, mono, rs_color, rs_depth, rig: Rig | None = None) -> DepthResult:
+        """Depth for the mono camera.
+
+        mono: H x W x 3 uint8 BGR (H x W the rig's mono size; used only by ``fill``); rs_color:
+        ignored (may be None); rs_depth: h x w float32 metres, NaN unknown, in the rig's
+        ``realsense`` camera (aligned to the RealSense colour); rig: cameras ``mono`` and
+        ``realsense`` (see ``rigkit.fit.base.rig_for_fit``). Returns a DepthResult whose depth is
+        the mono camera's z (H x W float32 metres, NaN unknown) and support the Support codes.
+        """
+        t0 = time.perf_counter()
+        if rig is None:
+            raise RigkitError("method 'reproject' needs a rig (make one with 'rigkit calibrate')")
+        mono_cam, rs_cam = rig["mono"], rig["realsense"]
+        mono = _check.bgr(mono, "mono")
+        if mono.shape[:2] != (mono_cam.height, mono_cam.width):
+            raise InputError(
+                f"mono is {mono.shape[1]}x{mono.shape[0]} but the rig's mono camera is "
+                f"{mono_cam.width}x{mono_cam.height}"
+            )
+        rs_depth = _check.depth(rs_depth, "rs_depth", rs_cam.size)
+        depth, support, counts = reproject_depth(
+            rs_depth,
+            rs_cam,
+            mono_cam,
+            rig.transform("realsense", "mono"),
+            max_jump=float(self.conf["max_jump"]),
+            rays=self._rays(rs_cam),
+            threads=self.conf["threads"] or default_threads(),
+        )
+        info = {"conf": dict(self.conf), "seconds_reproject": time.perf_counter() - t0}
+        if self.conf["fill"]:
+            from ..densify import fill_holes
+
+            t1 = time.perf_counter()
+            depth, support = fill_holes(
+                depth,
+                mono,
+                support,
+                reach=int(self.conf["fill_reach"]),
+                lam=float(self.conf["fill_lambda"]),
+                sigma_color=float(self.conf["fill_sigma"]),
+            )
+            info["seconds_fill"] = time.perf_counter() - t1
+            counts = {s.name.lower(): int(np.count_nonzero(support == s)) for s in Support}
+        info["counts"] = counts
+        info["seconds"] = time.perf_counter() - t0
+        return DepthResult(depth, support, info)
+
+    def _rays(self, cam: Camera):
+        key = (cam.size, cam.K.tobytes(), cam.dist.tobytes())
+        if key not in self._rays_cache:
+            self._rays_cache.clear()  # one RealSense per fitter in practice: keep one entry
+            self._rays_cache[key] = source_rays(cam)
+        return self._rays_cache[key]
+
+
+def source_rays(cam: Camera) -> tuple[np.ndarray, np.ndarray]:
+    """Normalised rays (x/z, y/z) of a camera's pixel centres (h x w x 2) and pixel corners
+    ((h+1) x (w+1) x 2), float32. Undistorting is the costly part, so fitters cache these."""
+    centres = cam.pixel_rays().astype(np.float32)
+    u, v = np.meshgrid(np.arange(cam.width + 1) - 0.5, np.arange(cam.height + 1) - 0.5)
+    corners = cam.undistort_points(np.stack([u.ravel(), v.ravel()], axis=1))
+    return centres, corners.reshape(cam.height + 1, cam.width + 1, 2).astype(np.float32)
+
+
+def max_radius2(cam: Camera) -> float:
+    """Largest normalised radius² worth distorting for ``cam``: ``_R_MARGIN``² times that of its
+    image border (inf without distortion)."""
+    if not cam.has_distortion:
+        return float("inf")
+    n = 64
+    xs, ys = np.linspace(-0.5, cam.width - 0.5, n), np.linspace(-0.5, cam.height - 0.5, n)
+    border = np.concatenate(
+        [
+            np.stack([xs, np.full(n, -0.5)], 1),
+            np.stack([xs, np.full(n, cam.height - 0.5)], 1),
+            np.stack([np.full(n, -0.5), ys], 1),
+            np.stack([np.full(n, cam.width - 0.5), ys], 1),
+        ]
+    )
+    r2 = np.sum(cam.undistort_points(border) ** 2, axis=1)
+    return float(_R_MARGIN**2 * np.max(r2))
+
+
+def reproject_depth(
+    depth: np.ndarray,
+    src: Camera,
+    dst: Camera,
+    T: np.ndarray,
+    max_jump: float = 0.05,
+    rays: tuple[np.ndarray, np.ndarray] | None = None,
+    threads: int = 1,
+) -> tuple[np.ndarray, np.ndarray, dict]:
+    """Z-buffered reprojection of a depth map from camera ``src`` into camera ``dst``.
+
+    depth: src.height x src.width float32 metres (z along src's axis), NaN unknown. T: 4 x 4
+    mapping src-frame points into dst's frame (metres). max_jump: relative depth step that
+    separates two surfaces. rays: ``source_rays(src)`` if already computed. threads: how many
+    threads share the work (the kernels release the GIL; bands of target rows never overlap).
+    Returns (depth dst.height x dst.width float32 metres, **dst's** z, NaN unknown;
+    support uint8 Support codes: OBSERVED, OCCLUDED, UNKNOWN (a RealSense hole) or OUTSIDE;
+    counts: Support name -> number of pixels).
+    """
+    from . import _raster
+
+    depth = _check.depth(depth, "depth", src.size)
+    T = np.asarray(T, np.float64)
+    if T.shape != (4, 4) or not np.all(np.isfinite(T)):
+        raise InputError(f"T must be a finite 4x4 matrix, got shape {T.shape}")
+    centres, corners = rays if rays is not None else source_rays(src)
+    P = _raster.pack(dst.K, dst.dist, T[:3, :3], T[:3, 3], max_radius2(dst))
+    h, W, H = src.height, dst.width, dst.height
+    fill = _raster.row_fill(depth, _raster.known_mean(depth))
+    U = np.empty((h, src.width), np.float32)
+    V = np.empty_like(U)
+    IZ = np.empty_like(U)
+    buf = np.zeros((H, W), np.float32)
+    reason = np.zeros((H, W), np.uint8)
+    scale = max(dst.fx / src.fx, dst.fy / src.fy, 1e-3)
+    max_side = float(np.ceil(_MAX_SIDE_FOOTPRINTS * max(scale, 1.0)))
+    reach = float(np.ceil(scale)) + 2.0
+    block = int(np.clip(_BLOCK_PX / scale, 1, 16))
+    codes = np.array(
+        [Support.OBSERVED, Support.OCCLUDED, Support.UNKNOWN, Support.OUTSIDE], np.uint8
+    )
+    threads = max(1, int(threads))
+    rows = _splits(h, threads)
+    bands = _splits(H, 1 if threads == 1 else 4 * threads)  # more bands than threads: balance
+    with ThreadPoolExecutor(threads) as pool:
+        _each(
+            pool, lambda a, b: _raster.project_grid(depth, centres, fill, P, U, V, IZ, a, b), rows
+        )
+        full, deep = _raster.cell_flags(depth, IZ, 1.0 + max_jump)
+        lo, hi = _raster.row_span(V)
+        args = (depth, U, V, IZ, corners, P, full, deep, lo, hi, 1.0 + max_jump, max_side, reach)
+        _each(pool, lambda a, b: _raster.rasterise(*args, block, buf, reason, a, b - 1), bands)
+        fin = lambda a, b: _raster.finish(buf, reason, codes, 1.0 + max_jump, a, b)  # noqa: E731
+        counts = sum(_each(pool, fin, bands))
+    names = ("observed", "occluded", "unknown", "outside")
+    return buf, reason, {"filled": 0, **{k: int(n) for k, n in zip(names, counts, strict=True)}}
+
+
+def _splits(n: int, parts: int) -> list[tuple[int, int]]:
+    """[start, stop) ranges cutting range(n) into at most ``parts`` near-equal pieces."""
+    parts = max(1, min(parts, n))
+    edges = [n * k // parts for k in range(parts + 1)]
+    return [(a, b) for a, b in zip(edges[:-1], edges[1:], strict=True) if b > a]
+
+
+def _each(pool: ThreadPoolExecutor, fn, ranges):
+    """Run ``fn(start, stop)`` for every range (in the pool when there are several)."""
+    if len(ranges) == 1:
+        return [fn(*ranges[0])]
+    return list(pool.map(lambda r: fn(*r), ranges))
+
+
+def default_threads() -> int:
+    """Threads for the kernels: the CPUs this process may use, at most 8."""
+    try:
+        n = len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        n = os.cpu_count() or 1
+    return max(1, min(8, n))

@@ -1,0 +1,479 @@
+"""Numba kernels behind ``rigkit.fit.reproject``: project a depth grid and rasterise it z-buffered.
+
+Private module. Why numba: forward warping is a scatter with a depth test per target pixel, which
+numpy can only do with ``np.minimum.at`` (slow, and it leaves salt holes) and OpenCV offers only
+as ``registerDepth`` (4-8x slower than rs.align at 4K). One pass over the source cells in a JIT
+loop writes each target pixel about once.
+
+Conventions. The source grid is h x w (RealSense depth); the target is H x W (mono). A *cell* is
+the square between four neighbouring source pixel centres; it becomes two triangles in the target.
+The z-buffer stores ``1 / z_target``: it is affine in the target image for a planar patch, so
+linear interpolation inside a triangle is exact for planes, and "nearest wins" is "largest wins"
+with 0 meaning empty. Projection parameters travel as one float64 vector ``P`` (see ``pack``).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+# Layout of the parameter vector P.
+_FX, _FY, _CX, _CY, _SKEW = 0, 1, 2, 3, 4
+_DIST = 5  # 12 coefficients: k1 k2 p1 p2 k3 k4 k5 k6 s1 s2 s3 s4
+_TILT = 17  # 9 entries, row-major 3 x 3
+_R2MAX, _HAS_DIST, _HAS_TILT = 26, 27, 28
+_RT = 29  # 12 entries: R row-major then t
+_P_LEN = 41
+
+# Reason codes for pixels without depth (kept in a uint8 buffer; the larger code wins).
+REASON_NONE, REASON_HOLE, REASON_OCCLUDED = 0, 1, 2
+_BARY_EPS = -1e-6  # pixels on a shared edge go to both triangles: no cracks from rounding
+
+
+def tilt_matrix(tau_x: float, tau_y: float) -> np.ndarray:
+    """OpenCV's tilted-sensor matrix (computeTiltProjectionMatrix), 3 x 3 float64."""
+    cx, sx, cy, sy = np.cos(tau_x), np.sin(tau_x), np.cos(tau_y), np.sin(tau_y)
+    rot_x = np.array([[1, 0, 0], [0, cx, sx], [0, -sx, cx]])
+    rot_y = np.array([[cy, 0, -sy], [0, 1, 0], [sy, 0, cy]])
+    rxy = rot_y @ rot_x
+    proj_z = np.array([[rxy[2, 2], 0, -rxy[0, 2]], [0, rxy[2, 2], -rxy[1, 2]], [0, 0, 1]])
+    return proj_z @ rxy
+
+
+def pack(K, dist, R, t, r2max: float) -> np.ndarray:
+    """The float64 parameter vector of a target camera (K 3x3, OpenCV dist of any length) and the
+    source-to-target transform (R 3x3, t (3,) metres). Points whose normalised radius² exceeds
+    ``r2max`` are dropped (the distortion polynomial folds back far outside the image)."""
+    P = np.zeros(_P_LEN)
+    P[_FX], P[_FY], P[_CX], P[_CY], P[_SKEW] = K[0, 0], K[1, 1], K[0, 2], K[1, 2], K[0, 1]
+    d = np.zeros(14)
+    d[: len(dist)] = dist
+    P[_DIST : _DIST + 12] = d[:12]
+    P[_TILT : _TILT + 9] = tilt_matrix(d[12], d[13]).ravel()
+    P[_R2MAX] = r2max
+    P[_HAS_DIST] = float(np.any(d != 0))
+    P[_HAS_TILT] = float(np.any(d[12:] != 0))
+    P[_RT : _RT + 9] = np.asarray(R, np.float64).ravel()
+    P[_RT + 9 : _RT + 12] = np.asarray(t, np.float64).ravel()
+    return P
+
+
+@njit(cache=True, inline="always")
+def _project(x, y, z, P):
+    """Source-frame point -> (u, v, 1/z_target); 1/z = 0 when it cannot be projected."""
+    X = P[_RT] * x + P[_RT + 1] * y + P[_RT + 2] * z + P[_RT + 9]
+    Y = P[_RT + 3] * x + P[_RT + 4] * y + P[_RT + 5] * z + P[_RT + 10]
+    Z = P[_RT + 6] * x + P[_RT + 7] * y + P[_RT + 8] * z + P[_RT + 11]
+    if not Z > 1e-6:
+        return 0.0, 0.0, 0.0
+    iz = 1.0 / Z
+    a = X * iz
+    b = Y * iz
+    if P[_HAS_DIST] != 0.0:
+        r2 = a * a + b * b
+        if r2 > P[_R2MAX]:
+            return 0.0, 0.0, 0.0
+        r4 = r2 * r2
+        r6 = r4 * r2
+        k = P[_DIST:]
+        radial = (1.0 + k[0] * r2 + k[1] * r4 + k[4] * r6) / (
+            1.0 + k[5] * r2 + k[6] * r4 + k[7] * r6
+        )
+        ab2 = 2.0 * a * b
+        xd = a * radial + k[2] * ab2 + k[3] * (r2 + 2.0 * a * a) + k[8] * r2 + k[9] * r4
+        yd = b * radial + k[2] * (r2 + 2.0 * b * b) + k[3] * ab2 + k[10] * r2 + k[11] * r4
+        if P[_HAS_TILT] != 0.0:
+            m = P[_TILT:]
+            tx = m[0] * xd + m[1] * yd + m[2]
+            ty = m[3] * xd + m[4] * yd + m[5]
+            tz = m[6] * xd + m[7] * yd + m[8]
+            inv = 1.0 / tz if tz != 0.0 else 1.0
+            xd = tx * inv
+            yd = ty * inv
+        a = xd
+        b = yd
+    return P[_FX] * a + P[_SKEW] * b + P[_CX], P[_FY] * b + P[_CY], iz
+
+
+@njit(cache=True, nogil=True)
+def project_grid(depth, rays, fill, P, U, V, IZ, i0, i1):
+    """Project every source pixel. depth h x w float32 (NaN/<=0 unknown); rays h x w x 2 float32
+    normalised source rays; fill h x w float32 stand-in depth for unknown pixels (used only to
+    place them, for the hole / field-of-view mask). Writes rows [i0, i1) of u, v, iz (h x w
+    float32); iz = 0 where the pixel has no usable depth (u, v then place the stand-in)."""
+    w = depth.shape[1]
+    for i in range(i0, i1):
+        for j in range(w):
+            z = depth[i, j]
+            known = z > 0.0  # False for NaN
+            zz = z if known else fill[i, j]
+            u, v, iz = _project(rays[i, j, 0] * zz, rays[i, j, 1] * zz, zz, P)
+            if iz == 0.0:
+                U[i, j] = np.nan
+                V[i, j] = np.nan
+                continue
+            U[i, j] = u
+            V[i, j] = v
+            IZ[i, j] = iz if known else 0.0
+
+
+@njit(cache=True, inline="always")
+def _box(x0, x1, x2, x3, y0, y1, y2, y3, W, ylo, yhi, max_side):
+    """Integer pixel box of a triangle or quad, clipped to columns [0, W) and rows [ylo, yhi];
+    empty (xmin > xmax) when outside or larger than ``max_side`` (a wrap, never a surface)."""
+    fx0, fx1 = min(x0, x1, x2, x3), max(x0, x1, x2, x3)
+    fy0, fy1 = min(y0, y1, y2, y3), max(y0, y1, y2, y3)
+    if fx1 - fx0 > max_side or fy1 - fy0 > max_side:
+        return 1, 0, 1, 0
+    xmin = max(int(np.ceil(fx0)), 0)
+    xmax = min(int(np.floor(fx1)), W - 1)
+    ymin = max(int(np.ceil(fy0)), ylo)
+    ymax = min(int(np.floor(fy1)), yhi)
+    return xmin, xmax, ymin, ymax
+
+
+@njit(cache=True, nogil=True)
+def _tri(buf, ylo, yhi, x0, y0, w0, x1, y1, w1, x2, y2, w2, max_side):
+    """Rasterise one triangle into rows [ylo, yhi] of the 1/z buffer; the largest 1/z wins."""
+    xmin, xmax, ymin, ymax = _box(x0, x1, x2, x2, y0, y1, y2, y2, buf.shape[1], ylo, yhi, max_side)
+    if xmin > xmax or ymin > ymax:
+        return
+    e1x, e1y, e2x, e2y = x1 - x0, y1 - y0, x2 - x0, y2 - y0
+    area = e1x * e2y - e1y * e2x
+    if abs(area) < 1e-12:
+        return
+    ia = 1.0 / area
+    d1, d2 = w1 - w0, w2 - w0
+    for y in range(ymin, ymax + 1):
+        ya = y - y0
+        for x in range(xmin, xmax + 1):
+            xa = x - x0
+            l1 = (xa * e2y - e2x * ya) * ia
+            l2 = (e1x * ya - e1y * xa) * ia
+            if l1 >= _BARY_EPS and l2 >= _BARY_EPS and 1.0 - l1 - l2 >= _BARY_EPS:
+                iz = w0 + l1 * d1 + l2 * d2
+                if iz > buf[y, x]:
+                    buf[y, x] = iz
+
+
+@njit(cache=True, inline="always")
+def _quad(buf, ylo, yhi, ua, va, wa, ub, vb, wb, uc, vc, wc, ud, vd, wd, max_side):
+    """Rasterise the cell a b / c d as triangles (a, b, c) and (b, d, c) over one bounding box:
+    the common case, so it gets its own loop (one box, one pass, no call per triangle)."""
+    xmin, xmax, ymin, ymax = _box(ua, ub, uc, ud, va, vb, vc, vd, buf.shape[1], ylo, yhi, max_side)
+    if xmin > xmax or ymin > ymax:
+        return
+    e1x, e1y, e2x, e2y = ub - ua, vb - va, uc - ua, vc - va
+    f1x, f1y, f2x, f2y = ud - ub, vd - vb, uc - ub, vc - vb
+    area1 = e1x * e2y - e1y * e2x
+    area2 = f1x * f2y - f1y * f2x
+    if abs(area1) < 1e-12 or abs(area2) < 1e-12:
+        _tri(buf, ylo, yhi, ua, va, wa, ub, vb, wb, uc, vc, wc, max_side)
+        _tri(buf, ylo, yhi, ub, vb, wb, ud, vd, wd, uc, vc, wc, max_side)
+        return
+    i1, i2 = 1.0 / area1, 1.0 / area2
+    dw1b, dw1c, dw2d, dw2c = wb - wa, wc - wa, wd - wb, wc - wb
+    for y in range(ymin, ymax + 1):
+        ya, yb = y - va, y - vb
+        for x in range(xmin, xmax + 1):
+            xa, xb = x - ua, x - ub
+            l1 = (xa * e2y - e2x * ya) * i1  # weight of b in (a, b, c)
+            l2 = (e1x * ya - e1y * xa) * i1  # weight of c
+            if l1 >= _BARY_EPS and l2 >= _BARY_EPS and 1.0 - l1 - l2 >= _BARY_EPS:
+                iz = wa + l1 * dw1b + l2 * dw1c
+            else:
+                m1 = (xb * f2y - f2x * yb) * i2  # weight of d in (b, d, c)
+                m2 = (f1x * yb - f1y * xb) * i2  # weight of c
+                if m1 >= _BARY_EPS and m2 >= _BARY_EPS and 1.0 - m1 - m2 >= _BARY_EPS:
+                    iz = wb + m1 * dw2d + m2 * dw2c
+                else:
+                    continue
+            if iz > buf[y, x]:
+                buf[y, x] = iz
+
+
+@njit(cache=True, nogil=True)
+def _mark(reason, ylo, yhi, code, x0, y0, x1, y1, x2, y2, max_side):
+    """Raise ``reason`` to ``code`` over one triangle (no depth test)."""
+    W = reason.shape[1]
+    xmin, xmax, ymin, ymax = _box(x0, x1, x2, x2, y0, y1, y2, y2, W, ylo, yhi, max_side)
+    if xmin > xmax or ymin > ymax:
+        return
+    e1x, e1y, e2x, e2y = x1 - x0, y1 - y0, x2 - x0, y2 - y0
+    area = e1x * e2y - e1y * e2x
+    if abs(area) < 1e-12:
+        return
+    ia = 1.0 / area
+    for y in range(ymin, ymax + 1):
+        ya = y - y0
+        for x in range(xmin, xmax + 1):
+            xa = x - x0
+            l1 = (xa * e2y - e2x * ya) * ia
+            l2 = (e1x * ya - e1y * xa) * ia
+            if l1 >= _BARY_EPS and l2 >= _BARY_EPS and 1.0 - l1 - l2 >= _BARY_EPS:
+                if reason[y, x] < code:
+                    reason[y, x] = code
+
+
+@njit(cache=True, inline="always")
+def _smooth(za, zb, zc, ratio):
+    """True when three known source depths lie within a factor ``ratio`` of each other."""
+    lo = min(za, zb, zc)
+    return lo > 0.0 and max(za, zb, zc) <= lo * ratio
+
+
+@njit(cache=True, nogil=True)
+def cell_flags(depth, IZ, ratio):
+    """Per cell, padded by one on each side (so pixel (i, j)'s four cells are
+    ``full[i:i+2, j:j+2]``): ``full`` the cell has four known corners within ``ratio`` (both
+    triangles get drawn); ``deep`` it and its eight neighbours are full (the fast path)."""
+    h, w = depth.shape
+    full = np.zeros((h + 1, w + 1), np.bool_)
+    deep = np.zeros((h + 1, w + 1), np.bool_)
+    for i in range(h - 1):
+        for j in range(w - 1):
+            if IZ[i, j] > 0 and IZ[i, j + 1] > 0 and IZ[i + 1, j] > 0 and IZ[i + 1, j + 1] > 0:
+                za, zb, zc, zd = depth[i, j], depth[i, j + 1], depth[i + 1, j], depth[i + 1, j + 1]
+                full[i + 1, j + 1] = _smooth(za, zb, zc, ratio) and _smooth(zb, zd, zc, ratio)
+    for i in range(1, h):
+        for j in range(1, w):
+            deep[i, j] = (
+                full[i - 1, j - 1] and full[i - 1, j] and full[i - 1, j + 1]
+                and full[i, j - 1] and full[i, j] and full[i, j + 1]
+                and full[i + 1, j - 1] and full[i + 1, j] and full[i + 1, j + 1]
+            )  # fmt: skip
+    return full, deep
+
+
+@njit(cache=True, inline="always")
+def _block(buf, ylo, yhi, U, V, IZ, i, j, n, max_side):
+    """Fast path for ``n`` consecutive deep cells (i, j .. j+n-1): one box, 1/z from the plane
+    through three of its corners. Exact for a plane seen by a pinhole; on curved surfaces or
+    through distortion the error over a few pixels is far below a micrometre per metre. The box
+    may overlap neighbouring cells by a fraction of a pixel; they are deep too, so it only
+    writes the same surface there (nearest wins)."""
+    W = buf.shape[1]
+    fx0, fx1, fy0, fy1 = np.inf, -np.inf, np.inf, -np.inf
+    for k in range(j, j + n + 1):
+        fx0 = min(fx0, U[i, k], U[i + 1, k])
+        fx1 = max(fx1, U[i, k], U[i + 1, k])
+        fy0 = min(fy0, V[i, k], V[i + 1, k])
+        fy1 = max(fy1, V[i, k], V[i + 1, k])
+    if fx1 - fx0 > max_side or fy1 - fy0 > max_side:
+        return
+    xmin, xmax = max(int(np.ceil(fx0)), 0), min(int(np.floor(fx1)), W - 1)
+    ymin, ymax = max(int(np.ceil(fy0)), ylo), min(int(np.floor(fy1)), yhi)
+    if xmin > xmax or ymin > ymax:
+        return
+    ua, va, wa = U[i, j], V[i, j], IZ[i, j]
+    e1x, e1y, d1 = U[i, j + n] - ua, V[i, j + n] - va, IZ[i, j + n] - wa
+    e2x, e2y, d2 = U[i + 1, j] - ua, V[i + 1, j] - va, IZ[i + 1, j] - wa
+    area = e1x * e2y - e1y * e2x
+    if abs(area) < 1e-12:
+        return
+    ia = 1.0 / area
+    gx = (e2y * d1 - e1y * d2) * ia
+    gy = (e1x * d2 - e2x * d1) * ia
+    for y in range(ymin, ymax + 1):
+        r = wa + gy * (y - va) + gx * (xmin - ua)
+        for x in range(xmin, xmax + 1):
+            if r > buf[y, x]:
+                buf[y, x] = r
+            r += gx
+
+
+@njit(cache=True, nogil=True)
+def row_span(V):
+    """Per source row: the smallest and largest target row its placed pixels reach."""
+    h, w = V.shape
+    lo = np.full(h, np.inf)
+    hi = np.full(h, -np.inf)
+    for i in range(h):
+        a, b = np.inf, -np.inf
+        for j in range(w):
+            v = V[i, j]
+            if v == v:
+                a = min(a, v)
+                b = max(b, v)
+        lo[i], hi[i] = a, b
+    return lo, hi
+
+
+@njit(cache=True, inline="always")
+def _cell(buf, reason, ylo, yhi, depth, U, V, IZ, full, i, j, ratio, max_side):
+    """Draw cell (i, j): its smooth triangles, or mark what it covers as OCCLUDED / HOLE."""
+    ua, ub, uc, ud = U[i, j], U[i, j + 1], U[i + 1, j], U[i + 1, j + 1]
+    va, vb, vc, vd = V[i, j], V[i, j + 1], V[i + 1, j], V[i + 1, j + 1]
+    wa, wb, wc, wd = IZ[i, j], IZ[i, j + 1], IZ[i + 1, j], IZ[i + 1, j + 1]
+    if full[i + 1, j + 1]:
+        _quad(buf, ylo, yhi, ua, va, wa, ub, vb, wb, uc, vc, wc, ud, vd, wd, max_side)
+        return
+    za, zb, zc, zd = depth[i, j], depth[i, j + 1], depth[i + 1, j], depth[i + 1, j + 1]
+    nk = (wa > 0) + (wb > 0) + (wc > 0) + (wd > 0)
+    if nk == 4:
+        # one diagonal failed: try the other too, a corner beyond an edge spoils only its own
+        # triangles; the triangles spanning the edge mark the pixels behind it as occluded
+        if _smooth(za, zb, zc, ratio):
+            _tri(buf, ylo, yhi, ua, va, wa, ub, vb, wb, uc, vc, wc, max_side)
+        else:
+            _mark(reason, ylo, yhi, REASON_OCCLUDED, ua, va, ub, vb, uc, vc, max_side)
+        if _smooth(zb, zd, zc, ratio):
+            _tri(buf, ylo, yhi, ub, vb, wb, ud, vd, wd, uc, vc, wc, max_side)
+        else:
+            _mark(reason, ylo, yhi, REASON_OCCLUDED, ub, vb, ud, vd, uc, vc, max_side)
+        if _smooth(za, zb, zd, ratio):
+            _tri(buf, ylo, yhi, ua, va, wa, ub, vb, wb, ud, vd, wd, max_side)
+        if _smooth(za, zd, zc, ratio):
+            _tri(buf, ylo, yhi, ua, va, wa, ud, vd, wd, uc, vc, wc, max_side)
+        return
+    if nk == 3:  # the one triangle of known corners, if smooth
+        if wa == 0:
+            if _smooth(zb, zd, zc, ratio):
+                _tri(buf, ylo, yhi, ub, vb, wb, ud, vd, wd, uc, vc, wc, max_side)
+        elif wb == 0:
+            if _smooth(za, zd, zc, ratio):
+                _tri(buf, ylo, yhi, ua, va, wa, ud, vd, wd, uc, vc, wc, max_side)
+        elif wc == 0:
+            if _smooth(za, zb, zd, ratio):
+                _tri(buf, ylo, yhi, ua, va, wa, ub, vb, wb, ud, vd, wd, max_side)
+        elif _smooth(za, zb, zc, ratio):
+            _tri(buf, ylo, yhi, ua, va, wa, ub, vb, wb, uc, vc, wc, max_side)
+    if ua == ua and ub == ub and uc == uc and ud == ud:  # all placed (not NaN)
+        _mark(reason, ylo, yhi, REASON_HOLE, ua, va, ub, vb, uc, vc, max_side)
+        _mark(reason, ylo, yhi, REASON_HOLE, ub, vb, ud, vd, uc, vc, max_side)
+
+
+@njit(cache=True, inline="always")
+def _footprint(buf, ylo, yhi, depth, corners, P, U, V, IZ, i, j, inv_ratio):
+    """Splat pixel (i, j)'s footprint: the box spanned by its corner rays at its own depth.
+
+    It runs after every triangle of its band and is stored as a negative, pushed back by the
+    jump ratio: it covers the half pixel beyond the outermost centres and wins over farther
+    surfaces, but never over the triangles of its own surface, whose interpolated depth is
+    better. Footprints compare among themselves by their (pushed-back) 1/z."""
+    z = depth[i, j]
+    uc, vc = U[i, j], V[i, j]
+    u1, v1, w1 = _project(corners[i + 1, j + 1, 0] * z, corners[i + 1, j + 1, 1] * z, z, P)
+    u2, v2, w2 = _project(corners[i, j + 1, 0] * z, corners[i, j + 1, 1] * z, z, P)
+    if w1 == 0 or w2 == 0:
+        return
+    du = max(abs(u1 - uc), abs(u2 - uc))
+    dv = max(abs(v1 - vc), abs(v2 - vc))
+    H, W = buf.shape
+    xmin, xmax = max(int(np.ceil(uc - du)), 0), min(int(np.floor(uc + du)), W - 1)
+    ymin, ymax = max(int(np.ceil(vc - dv)), ylo), min(int(np.floor(vc + dv)), yhi)
+    iz = IZ[i, j] * inv_ratio
+    for y in range(ymin, ymax + 1):
+        for x in range(xmin, xmax + 1):
+            if iz > abs(buf[y, x]):
+                buf[y, x] = -iz
+
+
+@njit(cache=True, nogil=True)
+def rasterise(
+    depth, U, V, IZ, corners, P, full, deep, lo, hi, ratio, max_side, reach, block, buf, reason,
+    ylo, yhi,
+):  # fmt: skip
+    """Z-buffer the source grid into rows [ylo, yhi] of ``buf`` (H x W float32 1/z, 0 empty)
+    and ``reason``.
+
+    A cell whose triangle corners lie within ``ratio`` of each other in depth draws it. A
+    triangle spanning a larger jump is never drawn; it marks the target pixels it would cover as
+    OCCLUDED (the mono camera sees there what the RealSense could not). Cells touching unknown
+    pixels mark HOLE. A known pixel not surrounded by four fully drawn cells (a border pixel)
+    then splats its own footprint, the square between its corner rays at its depth, so the half
+    pixel beyond the outermost centres is covered as rs.align covers it. Runs of ``block`` deep
+    cells take the fast path (``_block``). corners: (h+1) x (w+1) x 2 float32 normalised rays at
+    the pixel corners; full, deep: from ``cell_flags``; lo, hi: ``row_span(V)``; reach: how far
+    (target rows) a footprint may lie from its pixel row's span.
+
+    Bands of target rows never share a pixel, so threads may run bands at once (nogil).
+    """
+    h, w = depth.shape
+    for i in range(h - 1):
+        if min(lo[i], lo[i + 1]) > yhi or max(hi[i], hi[i + 1]) < ylo:
+            continue
+        j = 0
+        while j < w - 1:
+            if deep[i + 1, j + 1]:
+                n = 1
+                while n < block and j + n < w - 1 and deep[i + 1, j + n + 1]:
+                    n += 1
+                _block(buf, ylo, yhi, U, V, IZ, i, j, n, max_side)
+                j += n
+                continue
+            _cell(buf, reason, ylo, yhi, depth, U, V, IZ, full, i, j, ratio, max_side)
+            j += 1
+    for i in range(h):
+        if lo[i] - reach > yhi or hi[i] + reach < ylo:
+            continue
+        for j in range(w):
+            if IZ[i, j] == 0:
+                continue
+            if full[i, j] and full[i, j + 1] and full[i + 1, j] and full[i + 1, j + 1]:
+                continue
+            _footprint(buf, ylo, yhi, depth, corners, P, U, V, IZ, i, j, 1.0 / ratio)
+
+
+@njit(cache=True, nogil=True)
+def finish(buf, reason, codes, ratio, y0, y1):
+    """In place on rows [y0, y1): the 1/z buffer becomes depth (float32 metres, NaN unknown;
+    footprints, stored negative and pushed back by ``ratio``, get their own depth back) and
+    ``reason`` the support codes ``codes`` = (observed, occluded, hole, outside). Returns the
+    number of pixels of each (int64, in that order). Simple loops, so LLVM vectorises them."""
+    W = buf.shape[1]
+    observed, occluded, hole, outside = codes[0], codes[1], codes[2], codes[3]
+    one, back, nan = np.float32(1.0), np.float32(-1.0 / ratio), np.float32(np.nan)
+    n_obs, n_occ, n_hole = 0, 0, 0
+    for y in range(y0, y1):
+        for x in range(W):
+            iz = buf[y, x]
+            buf[y, x] = one / iz if iz > 0 else (back / iz if iz < 0 else nan)
+        for x in range(W):
+            obs = buf[y, x] == buf[y, x]
+            r = reason[y, x]
+            n_obs += obs
+            n_occ += (r == REASON_OCCLUDED) & (not obs)
+            n_hole += (r == REASON_HOLE) & (not obs)
+            reason[y, x] = (
+                observed
+                if obs
+                else (occluded if r == REASON_OCCLUDED else (hole if r == REASON_HOLE else outside))
+            )
+    n_out = (y1 - y0) * W - n_obs - n_occ - n_hole
+    return np.array([n_obs, n_occ, n_hole, n_out], np.int64)
+
+
+@njit(cache=True, nogil=True)
+def known_mean(depth):
+    """Mean of the known (> 0) values of a depth map, or 1.0 when there are none."""
+    s = 0.0
+    n = 0
+    for v in depth.ravel():
+        if v > 0:
+            s += v
+            n += 1
+    return np.float32(s / n) if n else np.float32(1.0)
+
+
+@njit(cache=True, nogil=True)
+def row_fill(depth, fallback):
+    """A stand-in for unknown pixels: the last known value to the left in the same row (the
+    first one to the right at a row's start), or ``fallback`` for an empty row. It only places
+    holes for the support mask and never becomes output depth."""
+    h, w = depth.shape
+    out = np.empty((h, w), np.float32)
+    for i in range(h):
+        last = np.float32(0.0)
+        first = np.float32(0.0)
+        for j in range(w):
+            if depth[i, j] > 0:
+                last = depth[i, j]
+                if first == 0:
+                    first = last
+            out[i, j] = last
+        for j in range(w):
+            if out[i, j] > 0:
+                break
+            out[i, j] = first if first > 0 else fallback
+    return out
