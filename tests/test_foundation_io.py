@@ -143,3 +143,13 @@ def test_point_cloud_ply_round_trip_keeps_metres_and_colours(tmp_path):
     p, c = read_ply(write_ply(tmp_path / "c.ply", pts, cols))
     np.testing.assert_allclose(p, pts[[0, 2]], atol=1e-6)
     np.testing.assert_array_equal(c, cols[[0, 2]])
+
+
+def test_written_files_get_the_usual_permissions(tmp_path):
+    import os
+    import stat
+
+    path = write_depth(tmp_path / "d.png", sample_depth())
+    mask = os.umask(0)
+    os.umask(mask)
+    assert stat.S_IMODE(path.stat().st_mode) == 0o666 & ~mask
