@@ -113,7 +113,8 @@ def calibrate_intrinsics(
             keep[k] = d
     if len(keep) < min_views:
         raise RigkitError(
-            f"camera {name}: only {len(keep)} views show enough of the board (at least "
+            f"camera {name}: only {len(keep)} {'view shows' if len(keep) == 1 else 'views show'}"
+            f" enough of the board (at least "
             f"{min_corners} corners, not on one line); calibrating needs at least {min_views}"
         )
     dropped_corners: dict[str, list[int]] = {}
