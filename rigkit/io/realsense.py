@@ -1,0 +1,384 @@
+"""RealSense recordings and devices through pyrealsense2: frames, depth units, factory calibration.
+
+What pyrealsense2 2.59 plays (``load_device`` / ``config.enable_device_from_file`` pick the reader
+by the file extension):
+  ``.db3``  rosbag2 SQLite, what 2.59's ``rs.recorder`` and the RealSense Viewer write now.
+  ``.bag``  ROS1 bags of older RealSense tools, read by the legacy reader still built in.
+Any other extension is refused here with one sentence.
+
+Frames come out as :class:`RealSenseFrame`: BGR colour and depth in metres, paired by nearest
+timestamp (rigkit pairs them itself: the pipeline syncer's first framesets can hold colour only,
+and during playback it repeats stale frames), with depth aligned to colour by
+  "rs"      librealsense's ``rs.align`` (it writes the depth camera's z and ignores the colour
+            camera's distortion),
+  "rigkit"  rigkit's own z-buffered reprojection (``FITTERS["reproject"]``) with the factory or
+            a given rig's calibration,
+  "none"    no alignment (depth stays in the depth camera's grid),
+  "auto"    none when the depth stream is already registered to colour (same intrinsics,
+            identity extrinsics), else "rs".
+pyrealsense2 is imported only inside functions, through :func:`rigkit._deps.realsense`.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Iterator
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import RigkitError
+from ..rig import Rig
+from .realsense_calib import camera_from_intrinsics, pose_from_extrinsics
+from .realsense_frames import (
+    RealSenseFrame,
+    color_to_bgr,
+    depth_to_metres,
+    enum_name,
+    pair_nearest,
+)
+
+log = logging.getLogger(__name__)
+
+BAG_EXTS = (".db3", ".bag")
+ALIGN_MODES = ("auto", "rs", "rigkit", "none")
+# rig camera name of each (stream, index); IR index 0 is the single IR imager of SR300/L500
+CAMERA_NAMES = {
+    ("color", 0): "realsense",
+    ("depth", 0): "realsense_depth",
+    ("infrared", 0): "realsense_ir1",
+    ("infrared", 1): "realsense_ir1",
+    ("infrared", 2): "realsense_ir2",
+}
+_READ_TIMEOUT_S = 10.0  # longest silence from a playback that is not finished
+
+
+def _rs(why: str = "RealSense support"):
+    from .. import _deps
+
+    return _deps.realsense(why)
+
+
+def check_bag_path(path) -> Path:
+    """The recording path, or a RigkitError saying why pyrealsense2 cannot play it."""
+    p = Path(path)
+    if p.suffix.lower() not in BAG_EXTS:
+        raise RigkitError(
+            f"{p} is not a RealSense recording: pyrealsense2 plays .db3 (rosbag2, written by "
+            "librealsense 2.56+) and .bag (ROS1, older RealSense tools)"
+        )
+    if not p.is_file():
+        raise RigkitError(f"recording {p} does not exist")
+    return p
+
+
+def stream_profiles(device, sizes: dict | None = None) -> dict:
+    """Rig camera name -> the video stream profile to describe, for each stream a device has.
+
+    A recording has one profile per stream. A live device has many: the default one is taken,
+    or the one matching ``sizes[name] = (width, height)``.
+    """
+    found: dict = {}
+    for sensor in device.query_sensors():
+        for prof in sensor.get_stream_profiles():
+            key = (enum_name(prof.stream_type()), prof.stream_index())
+            name = CAMERA_NAMES.get(key)
+            if name is None or not prof.is_video_stream_profile():
+                continue
+            vp = prof.as_video_stream_profile()
+            want = (sizes or {}).get(name)
+            size = (vp.width(), vp.height())
+            score = (want is None or size == tuple(want), prof.is_default())
+            if name not in found or score > found[name][0]:
+                found[name] = (score, vp)
+    for name, want in (sizes or {}).items():
+        if name in found and not found[name][0][0]:
+            raise RigkitError(f"the {name} stream offers no {want[0]}x{want[1]} profile")
+    return {name: vp for name, (_, vp) in found.items()}
+
+
+def rig_from_profiles(profiles: dict, extra: dict | None = None) -> Rig:
+    """The factory calibration of ``profiles`` (name -> video stream profile) as a Rig.
+
+    The colour camera ``realsense`` is the reference when present (else the depth camera); each
+    camera's pose is the librealsense extrinsics from the reference to it
+    (``X_cam = R @ X_ref + t``, the rotation read column-major).
+    """
+    if not profiles:
+        raise RigkitError("the RealSense source has no colour, depth or infrared stream")
+    ref = "realsense" if "realsense" in profiles else next(iter(sorted(profiles)))
+    cams, poses, camera_extra = {}, {}, {}
+    for name, vp in profiles.items():
+        i = vp.get_intrinsics()
+        cam, meta = camera_from_intrinsics(
+            i.width, i.height, i.fx, i.fy, i.ppx, i.ppy, enum_name(i.model), i.coeffs
+        )
+        cams[name] = cam
+        meta["rs_stream"] = f"{enum_name(vp.stream_type())}{vp.stream_index()}"
+        meta["rs_format"] = enum_name(vp.format())
+        meta["rs_fps"] = int(vp.fps())
+        camera_extra[name] = meta
+        if name != ref:
+            e = profiles[ref].get_extrinsics_to(vp)
+            poses[name] = pose_from_extrinsics(e.rotation, e.translation)
+    order = [ref] + sorted(n for n in cams if n != ref)
+    return Rig(
+        {n: cams[n] for n in order},
+        poses,
+        reference=ref,
+        extra=dict(extra or {}),
+        camera_extra=camera_extra,
+    )
+
+
+def _device_info(rs, device) -> dict:
+    out = {}
+    for key, info in (
+        ("serial", "serial_number"),
+        ("model", "name"),
+        ("firmware", "firmware_version"),
+    ):
+        ci = getattr(rs.camera_info, info)
+        if device.supports(ci):
+            out[key] = device.get_info(ci)
+    return out
+
+
+def _depth_units(rs, device) -> float | None:
+    for sensor in device.query_sensors():
+        if sensor.supports(rs.option.depth_units):
+            return float(sensor.get_option(rs.option.depth_units))
+    return None
+
+
+class Recording:
+    """A RealSense recording (.db3 or .bag) opened for its streams, calibration and frames.
+
+    ``Recording(path)`` reads the stream list and factory calibration at once (raising one clear
+    sentence for a missing, corrupt or unsupported file); :meth:`frames` plays it back. Use as
+    a context manager, or call :meth:`close`.
+    """
+
+    def __init__(self, path):
+        self.path = check_bag_path(path)
+        rs = _rs("reading RealSense recordings")
+        self._ctx = rs.context()
+        try:
+            self._device = self._ctx.load_device(str(self.path))
+        except RuntimeError as exc:
+            raise RigkitError(f"pyrealsense2 cannot open {self.path}: {exc}") from None
+        self.info = _device_info(rs, self._device)
+        self.profiles = stream_profiles(self._device)
+        self.depth_units = _depth_units(rs, self._device)
+        self.stats: dict = {}
+
+    def __enter__(self) -> Recording:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def close(self) -> None:
+        if self._device is not None:
+            try:
+                self._ctx.unload_device(str(self.path))
+            except RuntimeError:
+                pass
+            self._device = None
+
+    @property
+    def streams(self) -> list[str]:
+        """Rig camera names of the streams recorded ("realsense", "realsense_depth", ...)."""
+        return list(self.profiles)
+
+    def rig(self) -> Rig:
+        """The factory intrinsics and extrinsics of every recorded stream, as a Rig."""
+        extra = {"source": {"recording": self.path.name, **self.info}}
+        if self.depth_units is not None:
+            extra["source"]["depth_units"] = self.depth_units
+        return rig_from_profiles(self.profiles, extra)
+
+    def depth_registered(self, tol: float = 1e-9) -> bool:
+        """True when the depth stream already lies in the colour camera's pixel grid."""
+        if not {"realsense", "realsense_depth"} <= set(self.profiles):
+            return False
+        rig = self.rig()
+        T = rig.transform("realsense_depth", "realsense")
+        return rig["realsense"] == rig["realsense_depth"] and np.abs(T - np.eye(4)).max() <= tol
+
+    def frames(
+        self, align: str = "auto", rig: Rig | None = None, max_skew_ms: float | None = None
+    ) -> Iterator[RealSenseFrame]:
+        """Play the recording once, as fast as it decodes, yielding colour + paired depth.
+
+        align: one of ALIGN_MODES (see the module docstring). rig: for align="rigkit", a rig
+        with cameras ``realsense`` and ``realsense_depth`` (default: the factory calibration).
+        max_skew_ms: drop colour frames with no depth this close in time (default: half the
+        colour frame period). Counts land in ``self.stats``.
+        """
+        if align not in ALIGN_MODES:
+            raise RigkitError(f"align must be one of {', '.join(ALIGN_MODES)}, got {align!r}")
+        for need, what in (("realsense", "colour"), ("realsense_depth", "depth")):
+            if need not in self.profiles:
+                raise RigkitError(
+                    f"{self.path.name} has no {what} stream (it has: "
+                    f"{', '.join(self.streams) or 'none'}); rigkit needs colour and depth"
+                )
+        if align == "auto":
+            align = "none" if self.depth_registered() else "rs"
+        if max_skew_ms is None:
+            max_skew_ms = 500.0 / max(1, self.profiles["realsense"].fps())
+        aligner = _make_aligner(align, self, rig)
+        self.stats = {"color": 0, "depth": 0, "pairs": 0, "align": align, "max_skew_ms": 0.0}
+        for c, d, skew in pair_nearest(self._events(), max_skew_ms):
+            depth = aligner(c, d)
+            units = d[0].get_units() if hasattr(d[0], "get_units") else self.depth_units
+            self.stats["pairs"] += 1
+            self.stats["max_skew_ms"] = max(self.stats["max_skew_ms"], abs(skew))
+            yield RealSenseFrame(
+                color=c[1],
+                depth=depth,
+                timestamp=c[0].get_timestamp(),
+                frame_number=int(c[0].get_frame_number()),
+                depth_timestamp=d[0].get_timestamp(),
+                depth_frame_number=int(d[0].get_frame_number()),
+                depth_units=float(units),
+                domain=enum_name(c[0].get_frame_timestamp_domain()),
+                aligned=align != "none",
+            )
+        self.stats["dropped"] = self.stats["color"] - self.stats["pairs"]
+
+    def _events(self):
+        """Each new colour / depth frame once, in file order: ("color"|"depth", ms, payload)."""
+        import time
+
+        rs = _rs()
+        cfg = rs.config()
+        cfg.enable_device_from_file(str(self.path), repeat_playback=False)
+        cfg.enable_stream(rs.stream.color)
+        cfg.enable_stream(rs.stream.depth)
+        pipe = rs.pipeline(self._ctx)
+        try:
+            profile = pipe.start(cfg)
+        except RuntimeError as exc:
+            raise RigkitError(f"pyrealsense2 cannot play {self.path}: {exc}") from None
+        playback = profile.get_device().as_playback()
+        playback.set_real_time(False)  # as fast as we consume, never dropping frames
+        last: dict = {}
+        units = self.depth_units or 0.001
+        quiet_since = time.monotonic()
+        try:
+            while True:
+                ok, fs = pipe.try_wait_for_frames(100)
+                if not ok:
+                    if enum_name(playback.current_status()) == "stopped":
+                        return
+                    if time.monotonic() - quiet_since > _READ_TIMEOUT_S:
+                        raise RigkitError(f"playback of {self.path} stalled")
+                    continue
+                quiet_since = time.monotonic()
+                for f in fs:
+                    kind = enum_name(f.get_profile().stream_type())
+                    stamp = (f.get_frame_number(), f.get_timestamp())
+                    if kind not in ("color", "depth") or last.get(kind) == stamp:
+                        continue  # the syncer repeats the latest frame of each stream
+                    last[kind] = stamp
+                    self.stats[kind] += 1
+                    f.keep()
+                    if kind == "color":
+                        payload = (f, color_to_bgr(f))
+                    else:
+                        payload = (f, depth_to_metres(f, f.as_depth_frame().get_units() or units))
+                    yield kind, f.get_timestamp(), payload
+        finally:
+            pipe.stop()
+
+
+def _make_aligner(mode: str, rec: Recording, rig: Rig | None):
+    """A function (colour payload, depth payload) -> depth array, for one alignment mode."""
+    if mode == "none":
+        return lambda c, d: d[1]
+    if mode == "rs":
+        return _RsAlign()
+    from ..fit import FITTERS
+    from ..fit.base import rig_for_fit
+
+    rig = rig if rig is not None and "realsense_depth" in rig.cameras else rec.rig()
+    pair = rig_for_fit(rig, "realsense", "realsense_depth")
+    fitter = FITTERS["reproject"]()
+    return lambda c, d: fitter.fit(c[1], None, d[1], pair).depth
+
+
+class _RsAlign:
+    """rs.align on a (depth, colour) pair: a processing block composes the two frames into the
+    frameset that rs.align wants, since rigkit pairs frames itself."""
+
+    def __init__(self):
+        rs = _rs()
+        self._pair: list = []
+        self._queue = rs.frame_queue(2, keep_frames=True)
+        self._composer = rs.processing_block(self._compose)
+        self._composer.start(self._queue)
+        self._align = rs.align(rs.stream.color)
+
+    def _compose(self, frame, source):
+        source.frame_ready(source.allocate_composite_frame(self._pair))
+
+    def __call__(self, c, d) -> np.ndarray:
+        self._pair = [d[0], c[0]]
+        self._composer.invoke(d[0])
+        frameset = self._queue.wait_for_frame(5000).as_frameset()
+        aligned = self._align.process(frameset).get_depth_frame()
+        return depth_to_metres(aligned, aligned.get_units())
+
+
+def list_devices() -> list[dict]:
+    """The connected RealSense devices: [{"serial", "model", "firmware"}, ...]."""
+    rs = _rs("talking to a RealSense camera")
+    return [_device_info(rs, d) for d in rs.context().query_devices()]
+
+
+def open_device(serial: str | None = None, rs=None):
+    """The connected device with ``serial`` (or the only one), else a clear RigkitError."""
+    rs = rs or _rs("talking to a RealSense camera")
+    devices = list(rs.context().query_devices())
+    if not devices:
+        raise RigkitError("no RealSense device is connected")
+    serials = [d.get_info(rs.camera_info.serial_number) for d in devices]
+    if serial is None:
+        if len(devices) > 1:
+            raise RigkitError(
+                f"{len(devices)} RealSense devices are connected ({', '.join(serials)}); "
+                "choose one with --serial"
+            )
+        return devices[0]
+    if serial not in serials:
+        raise RigkitError(
+            f"no RealSense device with serial {serial} is connected (found: {', '.join(serials)})"
+        )
+    return devices[serials.index(serial)]
+
+
+def device_rig(serial: str | None = None, sizes: dict | None = None, rs=None) -> Rig:
+    """Factory calibration of a connected device's streams (default profiles, or ``sizes``)."""
+    rs = rs or _rs("talking to a RealSense camera")
+    dev = open_device(serial, rs)
+    extra = {"source": _device_info(rs, dev)}
+    units = _depth_units(rs, dev)
+    if units is not None:
+        extra["source"]["depth_units"] = units
+    return rig_from_profiles(stream_profiles(dev, sizes), extra)
+
+
+__all__ = [
+    "ALIGN_MODES",
+    "BAG_EXTS",
+    "RealSenseFrame",
+    "Recording",
+    "check_bag_path",
+    "device_rig",
+    "list_devices",
+    "open_device",
+    "rig_from_profiles",
+    "stream_profiles",
+]

@@ -1,0 +1,160 @@
+"""Frames from librealsense into rigkit arrays, and the nearest-timestamp pairing of two streams.
+
+Pure helpers shared by bag playback (``rigkit.io.realsense``) and live capture
+(``rigkit.io.realsense_live``). They touch a librealsense frame only through ``get_data()``,
+``get_profile().format()`` and the timestamp accessors, so tests can hand them stand-ins.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from collections.abc import Iterable, Iterator
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from ..errors import RigkitError
+
+COLOR_FORMATS = ("bgr8", "rgb8", "bgra8", "rgba8", "yuyv", "uyvy", "y8")
+DEPTH_FORMATS = ("z16",)
+
+
+@dataclass
+class RealSenseFrame:
+    """One RealSense colour frame with the depth paired to it.
+
+    color: H x W x 3 uint8 BGR (None when the source has no colour stream).
+    depth: float32 metres, NaN unknown; H x W aligned to ``color`` when ``aligned``, else in the
+        depth camera's own pixel grid.
+    timestamp, frame_number: the colour frame's (milliseconds, in ``domain``'s clock).
+    depth_timestamp, depth_frame_number: those of the depth frame paired with it.
+    depth_units: metres per raw z16 unit of the depth stream.
+    domain: librealsense's timestamp domain ("hardware_clock", "system_time", "global_time").
+    host_time: milliseconds since the epoch when the frame reached rigkit (live capture only).
+    """
+
+    color: np.ndarray | None
+    depth: np.ndarray
+    timestamp: float
+    frame_number: int
+    depth_timestamp: float
+    depth_frame_number: int
+    depth_units: float
+    domain: str = "hardware_clock"
+    aligned: bool = True
+    host_time: float | None = None
+
+    @property
+    def skew_ms(self) -> float:
+        """Colour timestamp minus depth timestamp, milliseconds."""
+        return float(self.timestamp - self.depth_timestamp)
+
+
+def enum_name(value) -> str:
+    """``rs.format.bgr8`` -> ``"bgr8"`` (works on librealsense enums and plain strings)."""
+    return str(value).rsplit(".", 1)[-1]
+
+
+def color_to_bgr(frame) -> np.ndarray:
+    """A librealsense colour (or y8) video frame as a new H x W x 3 uint8 BGR array."""
+    fmt = enum_name(frame.get_profile().format())
+    data = np.asanyarray(frame.get_data())
+    if fmt == "bgr8":
+        return np.array(data, dtype=np.uint8, copy=True)
+    conv = {
+        "rgb8": cv2.COLOR_RGB2BGR,
+        "bgra8": cv2.COLOR_BGRA2BGR,
+        "rgba8": cv2.COLOR_RGBA2BGR,
+        "yuyv": cv2.COLOR_YUV2BGR_YUYV,
+        "uyvy": cv2.COLOR_YUV2BGR_UYVY,
+        "y8": cv2.COLOR_GRAY2BGR,
+    }.get(fmt)
+    if conv is None:
+        raise RigkitError(
+            f"the colour stream has format {fmt}, which rigkit cannot read "
+            f"(readable: {', '.join(COLOR_FORMATS)})"
+        )
+    if fmt in ("yuyv", "uyvy"):  # 2 bytes per pixel, which librealsense hands over as H x W x 2
+        h, w = frame.get_height(), frame.get_width()
+        data = np.ascontiguousarray(data, dtype=np.uint8).reshape(h, w, 2)
+    return cv2.cvtColor(np.ascontiguousarray(data, dtype=np.uint8), conv)
+
+
+def depth_to_metres(frame, units: float) -> np.ndarray:
+    """A z16 depth frame as a new H x W float32 array in metres (0 becomes NaN)."""
+    fmt = enum_name(frame.get_profile().format())
+    if fmt not in DEPTH_FORMATS:
+        raise RigkitError(f"the depth stream has format {fmt}, which rigkit cannot read (only z16)")
+    return z16_to_metres(np.asanyarray(frame.get_data()), units)
+
+
+def z16_to_metres(raw: np.ndarray, units: float) -> np.ndarray:
+    """H x W uint16 raw depth times ``units`` metres, as float32 with NaN where raw is 0."""
+    depth = raw.astype(np.float32) * np.float32(units)
+    depth[raw == 0] = np.nan
+    return depth
+
+
+def metres_to_z16(depth: np.ndarray, units: float) -> np.ndarray:
+    """H x W float32 metres (NaN unknown) as uint16 raw units; out of range becomes 0."""
+    raw = np.round(np.nan_to_num(depth, nan=0.0) / units)
+    raw[(raw < 0) | (raw > 65535)] = 0
+    return raw.astype(np.uint16)
+
+
+def pair_nearest(
+    events: Iterable[tuple[str, float, object]], max_skew_ms: float | None = None
+) -> Iterator[tuple[object, object, float]]:
+    """Pair each "color" event with the "depth" event nearest in time, streaming.
+
+    events: ("color" | "depth", timestamp ms, payload) in arrival order (timestamps of each kind
+    increasing). Yields (color payload, depth payload, skew ms = t_color - t_depth) in colour
+    order, as soon as no later depth can be nearer. A depth may serve several colour frames.
+    Colour frames with no depth within ``max_skew_ms`` are skipped.
+    """
+    colors: deque = deque()
+    depths: deque = deque()
+    for kind, t, payload in events:
+        (colors if kind == "color" else depths).append((float(t), payload))
+        yield from _drain(colors, depths, max_skew_ms, final=False)
+    yield from _drain(colors, depths, max_skew_ms, final=True)
+
+
+def _drain(colors: deque, depths: deque, max_skew_ms, final: bool):
+    while colors:
+        tc, c = colors[0]
+        # drop depths that a nearer later depth beats: they cannot serve this or later colours
+        while len(depths) >= 2 and abs(depths[1][0] - tc) <= abs(depths[0][0] - tc):
+            depths.popleft()
+        if not depths or (depths[-1][0] < tc and not final):
+            if final:
+                colors.popleft()
+                continue
+            return  # a nearer depth may still arrive
+        colors.popleft()
+        td, d = depths[0]
+        if max_skew_ms is None or abs(tc - td) <= max_skew_ms:
+            yield c, d, tc - td
+
+
+def pair_sorted(times_a, times_b, max_skew_ms: float | None = None) -> list[tuple[int, int, float]]:
+    """For each time in ``times_a``, the index of the nearest time in sorted ``times_b``.
+
+    Returns (index into a, index into b, skew ms = a - b) for the pairs within ``max_skew_ms``.
+    """
+    a = np.asarray(times_a, dtype=np.float64)
+    b = np.asarray(times_b, dtype=np.float64)
+    if b.size == 0:
+        return []
+    j = np.clip(np.searchsorted(b, a), 1, max(b.size - 1, 1))
+    if b.size > 1:
+        j = np.where(np.abs(a - b[j - 1]) <= np.abs(a - b[j]), j - 1, j)
+    else:
+        j = np.zeros_like(j)
+    out = []
+    for i, k in enumerate(j):
+        skew = float(a[i] - b[k])
+        if max_skew_ms is None or abs(skew) <= max_skew_ms:
+            out.append((i, int(k), skew))
+    return out
