@@ -27,6 +27,7 @@ from . import register
 from .base import DepthResult, FitterBase, Support, colorize, side_by_side
 from .feature_match import match_features, resize_to, sample_depth
 from .feature_transfer import photo_cost, resect_candidates, transfer_depth
+from .feature_upsample import upsample_edges
 
 log = logging.getLogger("rigkit.fit.feature")
 
@@ -40,7 +41,7 @@ PAPER = {
     "work_scale": 1.0,  # Step 1: the mono image at exactly the RealSense colour resolution
     "keep_aspect": False,  # the paper stretches; we refuse aspect ratios that differ (>2%)
     "resize": "linear",  # eq. (1) is cv2.resize with its default interpolation
-    "superpixels": 100,  # SLIC regions; the paper gives none: the best of a sweep (docs)
+    "superpixels": 50,  # SLIC regions; the paper gives none: the best of a sweep (docs)
     "slic_algorithm": "slico",  # cv2.ximgproc.createSuperpixelSLIC's default
     "slic_iterations": 10,  # the OpenCV documentation's suggested count
     "slic_scale": 1.0,
@@ -53,6 +54,7 @@ PAPER = {
     "denoise": 0,  # (robust only) median filter size for the carried depth, 0 = none
     "hole_fill": "superpixel",  # (robust only) or "nearest" or "background" (see fill functions)
     "photo_check": False,  # (robust only) pick among equally good fits by image agreement
+    "upsample": "nearest",  # eq. (6); "edge": colour-guided at depth edges (feature_upsample)
     "max_gap": 0.1,  # (robust only) widest hole "background" fills, as a share of the image
 }
 
@@ -71,6 +73,7 @@ ROBUST = {
     "transfer": "projective",
     "hole_fill": "background",
     "photo_check": True,
+    "upsample": "edge",
     "min_matches": 12,
 }
 
@@ -201,8 +204,19 @@ class FeatureFitter(FitterBase):
         t["fill"] = time.perf_counter() - t0
 
         t0 = time.perf_counter()
-        depth = cv2.resize(work, (W, H), interpolation=cv2.INTER_NEAREST)
-        support = cv2.resize(support, (W, H), interpolation=cv2.INTER_NEAREST)
+        if c["upsample"] == "edge":
+            # edges are refined up to twice the working size; beyond that nearest neighbour:
+            # re-deciding millions of full-size pixels would cost more than all else together
+            guide = mono
+            if W * H > 6 * ww * wh:  # (more than ~2.5x per side)
+                guide = cv2.resize(mono, (2 * ww, 2 * wh), interpolation=cv2.INTER_LINEAR)
+            depth, support = upsample_edges(work, support, small, guide)
+            if guide is not mono:
+                depth = cv2.resize(depth, (W, H), interpolation=cv2.INTER_NEAREST)
+                support = cv2.resize(support, (W, H), interpolation=cv2.INTER_NEAREST)
+        else:
+            depth = cv2.resize(work, (W, H), interpolation=cv2.INTER_NEAREST)
+            support = cv2.resize(support, (W, H), interpolation=cv2.INTER_NEAREST)
         t["upsample"] = time.perf_counter() - t0
         t["total"] = sum(t.values())
         info["diagnostics"] = {
