@@ -227,9 +227,13 @@ def speed(reps: int) -> None:
     print(f"\n## Speed at 640x480, 128 disparities, {cv2.getNumThreads()} threads, {reps} rounds\n")
     for k, v in med.items():
         print(f"- {k}: {1000 * v:.1f} ms")
-    b = med["balanced (rectify + disparity + filter)"]
-    print(f"- ratio balanced / bare bs5: {b / med['bare SGBM_3WAY bs5']:.2f}x")
-    print(f"- ratio balanced / bare bs3: {b / med['bare SGBM_3WAY bs3']:.2f}x")
+    low = {k: min(v) for k, v in ts.items()}  # the least disturbed run of each (timeit's rule)
+    key = "balanced (rectify + disparity + filter)"
+    for ref in ("bare SGBM_3WAY bs5", "bare SGBM_3WAY bs3"):
+        print(
+            f"- ratio balanced / {ref[-3:]}: {med[key] / med[ref]:.2f}x of medians, "
+            f"{low[key] / low[ref]:.2f}x of minima"
+        )
     for key in ("rectify_s", "match_s", "filter_s"):
         print(f"  - balanced {key[:-2]}: {1000 * statistics.median(i[key] for i in stages):.1f} ms")
 

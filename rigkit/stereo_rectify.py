@@ -16,6 +16,7 @@ from __future__ import annotations
 import hashlib
 import logging
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import cv2
 import numpy as np
@@ -40,7 +41,8 @@ class Rectification:
     baseline: metres between the optical centres. doffs: cx_right - cx_left in the rectified
     views (0 after ``stereoRectify``, which uses CALIB_ZERO_DISPARITY).
     maps_left, maps_right: ``cv2.remap`` map pairs (CV_16SC2 + CV_16UC1), or None when the input
-    is already rectified.
+    is already rectified. right_size: the right camera's (width, height). left_camera: the
+    original left Camera (for :meth:`to_left_grid`).
     """
 
     size: tuple[int, int]
@@ -52,6 +54,7 @@ class Rectification:
     maps_left: tuple[np.ndarray, np.ndarray] | None = None
     maps_right: tuple[np.ndarray, np.ndarray] | None = None
     right_size: tuple[int, int] | None = None
+    left_camera: Camera | None = None
 
     @property
     def fB(self) -> float:
@@ -83,6 +86,33 @@ class Rectification:
         lr = cv2.remap(left, *self.maps_left, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)
         rr = cv2.remap(right, *self.maps_right, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)
         return lr, rr
+
+    def to_left_grid(self, depth: np.ndarray) -> np.ndarray:
+        """Depth on the rectified grid -> depth on the original left camera's own pixels.
+
+        depth: H x W float32 metres (NaN unknown) on the rectified left grid. Returns H x W
+        float32 metres, z along the original left camera's axis, NaN where the rectified view
+        did not see the pixel. Nearest-neighbour lookup: no depth is blended across edges.
+        """
+        depth = _check.depth(depth, "depth", self.size)
+        if self.maps_left is None:
+            return depth
+        mx, my, scale = self._left_inverse
+        z = cv2.remap(depth, mx, my, cv2.INTER_NEAREST, borderValue=float("nan"))
+        return (z * scale).astype(np.float32)
+
+    @cached_property
+    def _left_inverse(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Where each original left pixel lies in the rectified view, and z_orig / z_rect."""
+        cam = self.left_camera
+        n = cam.pixel_rays().reshape(-1, 2)  # undistorted normalised rays of the pixel centres
+        rays = np.column_stack([n, np.ones(len(n))]) @ self.R_left.T  # in the rectified frame
+        px = (rays[:, :2] / rays[:, 2:]) * np.diag(self.K)[:2] + self.K[:2, 2]
+        h, w = cam.height, cam.width
+        mx = px[:, 0].reshape(h, w).astype(np.float32)
+        my = px[:, 1].reshape(h, w).astype(np.float32)
+        # X_orig = R^T X_rect and the ray has z 1 in the original frame: z_orig = z_rect / r_z
+        return mx, my, (1.0 / rays[:, 2]).reshape(h, w).astype(np.float32)
 
     @classmethod
     def for_rectified(cls, rig: Rig, left: str, right: str) -> Rectification:
@@ -118,6 +148,7 @@ class Rectification:
             baseline=B,
             doffs=float(doffs),
             right_size=cr.size,
+            left_camera=cl,
         )
 
 
@@ -194,6 +225,7 @@ def stereo_rectification(
         maps_left=maps_l,
         maps_right=maps_r,
         right_size=cr.size,
+        left_camera=cl,
     )
 
 

@@ -56,10 +56,10 @@ def scene():
 
 
 def _render_pair(scene, rig):
-    left, _ = synthetic.render(scene, rig["left"], supersample=2, background=90)
+    left, z_left = synthetic.render(scene, rig["left"], supersample=2, background=90)
     R, t = rig.poses["right"]
     right, _ = synthetic.render(scene, rig["right"], R, t, supersample=2, background=90)
-    return left, right
+    return left, right, z_left
 
 
 def _row_offsets(a, b):
@@ -112,7 +112,7 @@ def test_rectify_aligns_rows_of_a_rotated_distorted_pair_and_gives_true_depth(sc
     assert np.percentile(err_r, 99) < 0.5
 
     # the same on images: SIFT matches of the rendered pair lie on one row after rectification
-    left, right = _render_pair(scene, rig)
+    left, right, z_left = _render_pair(scene, rig)
     lr, rr, rect2 = rectify(rig, left, right, cache=cache)
     assert rect2 is rect
     if right_size == (W, H):
@@ -135,6 +135,10 @@ def test_rectify_aligns_rows_of_a_rotated_distorted_pair_and_gives_true_depth(sc
     assert np.nanmedian(np.abs(out.disparity - rect.fB / gt)) < 0.25
     assert m["median_rel"] < 0.03
     assert m["delta1"] > 0.95
+    # and back on the original (distorted) left camera's pixels
+    m_left = depth_metrics(rect.to_left_grid(out.depth), z_left)
+    assert m_left["coverage"] > 0.8
+    assert m_left["median_rel"] < 0.03
 
 
 def test_rectification_is_cached_per_camera_pair():
@@ -324,3 +328,18 @@ def test_nonoccluded_mask_matches_the_2014_mask(data_root):
     ours = nonoccluded_mask(s.disp_left, s.disp_right)
     known = np.isfinite(s.disp_left)
     assert (ours[known] == s.nocc_left[known]).mean() > 0.95
+
+
+def test_cli_left_grid_depth_of_an_unrectified_rig_matches_the_left_camera(scene, tmp_path):
+    rig = _unrectified_rig()
+    left, right, z_left = _render_pair(scene, rig)
+    rig.save(tmp_path / "rig.yaml")
+    cv2.imwrite(str(tmp_path / "l.png"), left)
+    cv2.imwrite(str(tmp_path / "r.png"), right)
+    argv = ["stereo", "--rig", str(tmp_path / "rig.yaml"), "--left", str(tmp_path / "l.png")]
+    argv += ["--right", str(tmp_path / "r.png"), "--near", "0.7", "--far", "6", "--left-grid"]
+    assert main([*argv, "--out-depth", str(tmp_path / "z.npy")]) == 0
+    z = np.load(tmp_path / "z.npy")
+    assert z.shape == z_left.shape
+    m = depth_metrics(z, z_left)
+    assert m["coverage"] > 0.8 and m["median_rel"] < 0.03

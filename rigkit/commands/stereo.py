@@ -9,8 +9,9 @@ Depth for the left camera from a stereo pair of any two rig cameras (two mono ca
 camera with the RealSense colour camera, or the RealSense's two IR imagers).
 
 The pair is rectified with the rig's calibration (maps computed once per run), matched with
-StereoSGBM (3-way), checked left-right and filtered; disparity, depth and the point cloud lie on
-the rectified left grid (its K and Q go into the .conf.yaml written beside the outputs).
+StereoSGBM (3-way), checked left-right and filtered. Disparity and depth lie on the rectified
+left grid (its K and Q go into the .conf.yaml written beside the outputs); --left-grid writes
+depth on the left camera's own pixels instead. The point cloud is in the left camera's frame.
 With --rectified (Middlebury, RealSense IR) rectification is skipped: disparity is
 x_left - x_right on the input grid and depth uses the rig's K, baseline and cx difference.
 
@@ -33,6 +34,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--left-camera", metavar="NAME", help="left camera in the rig (default: ref.)")
     p.add_argument("--right-camera", metavar="NAME", help="right camera in the rig")
     p.add_argument("--rectified", action="store_true", help="the input is already rectified")
+    p.add_argument(
+        "--left-grid",
+        action="store_true",
+        help="write depth and preview on the left camera's own pixels, not the rectified grid",
+    )
     p.add_argument("--preset", default="balanced", choices=PRESETS, help="(default: balanced)")
     p.add_argument("--near", type=float, metavar="M", help="nearest depth searched (default 0.3)")
     p.add_argument("--far", type=float, metavar="M", help="farthest depth searched (default 10)")
@@ -85,29 +91,32 @@ def run(args) -> int:
     written = []
     for fr in progress(frames, desc=f"stereo {args.preset}"):
         stem = fr["left"].stem
-        res = pipe.process(io.read_image(fr["left"]), io.read_image(fr["right"]))
+        left = io.read_image(fr["left"])
+        res = pipe.process(left, io.read_image(fr["right"]))
         if args.out_disparity:
             written.append(
                 io.write_disparity(
                     output_path(args.out_disparity, stem, many, ".npy"), res.disparity
                 )
             )
+        depth = res.rect.to_left_grid(res.depth) if args.left_grid else res.depth
         if args.out_depth:
             written.append(
                 io.write_depth(
-                    output_path(args.out_depth, stem, many, ".png"), res.depth, args.depth_scale
+                    output_path(args.out_depth, stem, many, ".png"), depth, args.depth_scale
                 )
             )
         if args.out_cloud:
             pts, cols = point_cloud(res.disparity, res.rect.Q, res.left_rect, res.rect.R_left)
             written.append(write_ply(output_path(args.out_cloud, stem, many, ".ply"), pts, cols))
         if args.preview:
-            pic = np.hstack([res.left_rect, io.colorize_depth(res.depth)])
+            shown = left if args.left_grid else res.left_rect
+            pic = np.hstack([shown, io.colorize_depth(depth)])
             written.append(io.write_image(output_path(args.preview, stem, many, ".png"), pic))
         log.debug(
             "%s: %.1f%% of pixels have depth, %.0f ms",
             stem,
-            100 * np.isfinite(res.depth).mean(),
+            100 * np.isfinite(depth).mean(),
             1000 * res.info["total_s"],
         )
     conf_path = written[0].parent / "rigkit-stereo.conf.yaml" if many else None
@@ -157,6 +166,7 @@ def _write_record(path, args, pipe, left_cam: str, right_cam: str, n: int) -> No
         "left_camera": left_cam,
         "right_camera": right_cam,
         "rectified_input": bool(args.rectified),
+        "depth_grid": "left camera" if args.left_grid else "rectified left",
         "frames": n,
         "conf": {k: (v.item() if hasattr(v, "item") else v) for k, v in pipe.conf.items()},
         "rectified_camera": {
