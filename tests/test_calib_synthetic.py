@@ -98,3 +98,39 @@ def test_fixed_intrinsics_are_kept_and_the_pose_still_found(scene):
     assert cal.intrinsics["realsense"].fixed
     assert not cal.pairs[0].joint
     assert abs(cal.rig.baseline("mono", "realsense") / 0.05 - 1) < 0.01
+
+
+def test_three_camera_rig_poses_are_chained_then_refined_together():
+    from rigkit.rig import Rig
+
+    base = example_rig(mono_size=(640, 480), rs_size=(640, 480), mono_dist=[-0.1, 0.01, 0, 0, 0])
+    c = base["realsense"]
+    R3 = cv2_rot([0.0, -0.06, 0.02])
+    rig = Rig(
+        {"a": base["mono"], "b": c, "c": c},
+        {"b": base.poses["realsense"], "c": (R3, -R3 @ np.array([-0.08, 0.01, 0.0]))},
+        "a",
+    )
+    poses = random_board_poses(BOARD, rig["a"], 16, seed=4, distance=(0.5, 0.8), max_tilt_deg=30)
+    images = render_rig_views(BOARD, rig, poses)
+    det = BoardDetector(BOARD)
+    views = {}
+    for name, imgs in images.items():
+        found = {str(i): det.detect(img) for i, img in enumerate(imgs)}
+        views[name] = CameraViews(
+            name, rig[name].size, {k: d for k, d in found.items() if d is not None}, len(imgs)
+        )
+    pairing = {n: {k: k for k in v.detections} for n, v in views.items()}
+    cal = calibrate_views(BOARD, views, pairing, reference="a")
+    assert cal.bundle is not None and cal.bundle.rms_after <= cal.bundle.rms_before
+    for n in ("b", "c"):
+        R0, t0 = rig.poses[n]
+        R1, t1 = cal.rig.poses[n]
+        assert rotation_angle_deg(R1 @ R0.T) < 0.2, n
+        assert np.linalg.norm(t1 - t0) < 0.002, n
+
+
+def cv2_rot(rvec) -> np.ndarray:
+    import cv2
+
+    return cv2.Rodrigues(np.asarray(rvec, np.float64))[0]

@@ -14,6 +14,7 @@ from ..camera import Camera
 from ..errors import RigkitError
 from ..rig import Rig
 from .board import BoardSpec
+from .bundle import BundleResult, bundle_adjust
 from .detect import BoardDetector, CameraViews, Detection, detect_views, pair_keys, timestamp_keys
 from .extrinsics import PairResult, calibrate_pair, chain, spanning_tree
 from .solve import Intrinsics, calibrate_intrinsics, cross_validate, fixed_intrinsics
@@ -33,6 +34,7 @@ class Calibration:
     cross: dict[str, dict]
     model: str
     pairing: dict[str, dict[str, str]]
+    bundle: BundleResult | None = None
 
 
 def calibrate_sources(
@@ -94,9 +96,11 @@ def calibrate_views(
     reject: bool = True,
     refine: bool = True,
     cross_validation: bool = True,
+    bundle_adjustment: bool = True,
 ) -> Calibration:
     """Intrinsics of every camera (or the given ``fixed`` ones), then the pose of every camera
-    relative to ``reference`` (default: the first camera).
+    relative to ``reference`` (default: the first camera). With more than two cameras, the
+    chained pairwise poses are then refined together (:func:`rigkit.calib.bundle.bundle_adjust`).
 
     pairing: camera -> (view key -> pairing key); views with equal pairing keys were taken at
     the same moment. min_corners: the fewest corners a view needs to count (default 6).
@@ -173,6 +177,15 @@ def calibrate_views(
             for pr, j in zip(pairs, was_joint, strict=True):
                 pr.joint = j
     poses = chain({(pr.parent, pr.child): (pr.R, pr.t) for pr in pairs}, reference)
+    bundle = None
+    if len(names) > 2 and bundle_adjustment:
+        bundle = bundle_adjust(cams, by_pair, poses, reference, min_corners)
+        if bundle is not None:
+            log.info(
+                f"bundle adjustment of all poses over {bundle.frames} moments: RMS "
+                f"{bundle.rms_before:.3f} -> {bundle.rms_after:.3f} px"
+            )
+            poses = bundle.poses
     extra = {
         "calibration": {
             "board": board.to_dict(),
@@ -181,5 +194,7 @@ def calibrate_views(
             "stereo_rms_px": {f"{pr.parent}-{pr.child}": round(float(pr.rms), 4) for pr in pairs},
         }
     }
+    if bundle is not None:
+        extra["calibration"]["bundle_rms_px"] = round(bundle.rms_after, 4)
     rig = Rig({n: cams[n] for n in names}, {n: poses[n] for n in names}, reference, extra)
-    return Calibration(rig, board, views, intr, pairs, cross, model, pairing)
+    return Calibration(rig, board, views, intr, pairs, cross, model, pairing, bundle)

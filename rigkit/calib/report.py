@@ -118,6 +118,13 @@ def report_dict(cal: Calibration) -> dict:
         for n in rig.cameras
         if n != rig.reference
     }
+    b = cal.bundle
+    bundle = (
+        {"frames": b.frames, "observations": b.observations, "rms_before_px": b.rms_before,
+         "rms_after_px": b.rms_after}
+        if b is not None
+        else None
+    )  # fmt: skip
     return {
         "rigkit_version": __version__,
         "board": cal.board.to_dict(),
@@ -126,6 +133,7 @@ def report_dict(cal: Calibration) -> dict:
         "cameras": cams,
         "pairs": pairs,
         "poses": poses,
+        "bundle_adjustment": bundle,
         "warnings": warnings,
     }
 
@@ -171,6 +179,19 @@ def summary_text(rep: dict) -> str:
             f"{p['rotation_deg']:.2f} deg, stereo RMS {p['stereo_rms_px']:.3f} px over "
             f"{p['views']} common views{' (joint refinement)' if p['joint_refinement'] else ''}"
         )
+    b = rep.get("bundle_adjustment")
+    if b:
+        lines.append(
+            f"all poses refined together over {b['frames']} moments ({b['observations']} views): "
+            f"RMS {b['rms_before_px']:.3f} -> {b['rms_after_px']:.3f} px"
+        )
+    for n, p in rep["poses"].items():
+        if len(rep["poses"]) > 1:
+            lines.append(
+                f"{rep['reference']} -> {n} in the rig: baseline "
+                f"{p['baseline_to_reference_m'] * 1000:.1f} mm, rotation "
+                f"{p['rotation_to_reference_deg']:.2f} deg"
+            )
     for w in rep["warnings"]:
         lines.append(f"warning: {w}")
     return "\n".join(lines)
