@@ -23,6 +23,8 @@ COMMANDS = [
     ("eval", "compare depth maps with ground truth (coverage, AbsRel, RMSE, delta, good rate)"),
     ("board", "write a printable calibration board (PNG or PDF) at true scale"),
     ("demo", "run every method on bundled sample data and write a comparison to ./rigkit-demo"),
+    ("capture", "record synchronised mono + RealSense colour + aligned depth frames to files"),
+    ("realsense-info", "write a RealSense's factory calibration (recording or device) as a rig"),
 ]
 EXTRA_COMMANDS: list[tuple[str, str]] = []  # later features append (name, help) here
 

@@ -15,9 +15,16 @@ frame. Methods:
 --image, --color, --depth and --out may each name a folder; frames pair by file-name stem.
 Depth PNGs are 16-bit in units of --depth-scale metres (RealSense: 0.001); .npy is float metres.
 
+--bag REC.db3|REC.bag replaces --color and --depth: the RealSense recording is played once, and
+each mono image (--image, a folder with timestamps.csv as 'rigkit capture' writes it, or files
+named by their time in ms) gets the recorded frame nearest in time. The depth is aligned to the
+recording's colour camera by rs.align, or by rigkit's reprojection when the rig has a
+'realsense_depth' camera (from 'rigkit realsense-info') or --bag-align rigkit is given.
+
 example:
   rigkit fit --method reproject --rig rig.yaml --image mono.png --depth rs_depth.png \\
              --out mono_depth.png --preview preview.png
+  rigkit fit --method reproject --rig rig.yaml --bag rec.db3 --image capture/mono --out depth/
 """
 
 METHODS = ("feature", "reproject")  # listed statically so --help needs no heavy import
@@ -30,8 +37,35 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--color", help="RealSense colour image or folder (needed by 'feature')")
     p.add_argument(
         "--depth",
-        required=True,
-        help="RealSense depth aligned to its colour (.png/.npy/.pfm) or folder",
+        help="RealSense depth aligned to its colour (.png/.npy/.pfm) or folder (or use --bag)",
+    )
+    p.add_argument(
+        "--bag",
+        metavar="REC",
+        help="RealSense recording (.db3 or .bag) instead of --color/--depth; mono frames pair "
+        "with its frames by timestamp",
+    )
+    p.add_argument(
+        "--bag-align",
+        choices=("auto", "rs", "rigkit", "none"),
+        default="auto",
+        help="how --bag depth is aligned to its colour (auto: rigkit when the rig has "
+        "'realsense_depth', none when already registered, else rs.align)",
+    )
+    p.add_argument(
+        "--max-skew",
+        type=float,
+        default=50.0,
+        metavar="MS",
+        help="with --bag: skip mono frames farther than this from every recorded frame "
+        "(default 50 ms)",
+    )
+    p.add_argument(
+        "--time-offset",
+        type=float,
+        default=0.0,
+        metavar="MS",
+        help="with --bag: added to the mono timestamps to bring them onto the recording's clock",
     )
     p.add_argument(
         "--out", required=True, help="output depth .png (16-bit mm) or .npy (float m), or a folder"
@@ -68,25 +102,31 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args) -> int:
-    import logging
-
-    import numpy as np
-    import yaml
-
     from .. import io
     from ..errors import RigkitError
     from ..fit import FITTERS
     from ..fit.base import rig_for_fit
     from ..rig import Rig
-    from ._common import output_path, parse_sets, progress
+    from ._common import parse_sets, progress
 
-    log = logging.getLogger("rigkit.fit")
     options = parse_sets(args.set)
     if args.preset is not None:
         options["preset"] = args.preset
     if args.fill:
         options["fill"] = True
-    rig = rig_for_fit(Rig.load(args.rig), args.mono, args.realsense) if args.rig else None
+    full_rig = Rig.load(args.rig) if args.rig else None
+    rig = rig_for_fit(full_rig, args.mono, args.realsense) if full_rig else None
+    if args.bag:
+        if args.depth or args.color:
+            raise RigkitError("give either --bag or --depth/--color, not both")
+        fitter = FITTERS[args.method](**options)
+        if rig is None and getattr(fitter, "needs_rig", False):
+            raise RigkitError(
+                f"method '{args.method}' needs --rig (make one with 'rigkit calibrate')"
+            )
+        return _run_bag(args, fitter, rig, full_rig)
+    if not args.depth:
+        raise RigkitError("--depth is required (or give a RealSense recording with --bag)")
     inputs = {
         "image": io.list_files(args.image, io.images.IMAGE_EXTS),
         "depth": io.list_files(args.depth, io.depth.DEPTH_EXTS),
@@ -102,31 +142,11 @@ def run(args) -> int:
     many = len(frames) > 1
     written = []
     for fr in progress(frames, desc=f"fit {args.method}"):
-        stem = fr["image"].stem
         mono = io.read_image(fr["image"])
         depth = io.read_depth(fr["depth"], scale=args.depth_scale)
         color = io.read_image(fr["color"]) if "color" in fr else None
         check_sizes(mono, color, depth, rig, fr)
-        result = fitter.fit(mono, color, depth, rig)
-        out = output_path(args.out, stem, many, ".png")
-        io.write_depth(out, result.depth)
-        written.append(out)
-        if args.out_support:
-            io.write_image(
-                output_path(args.out_support, stem, many, ".png"), result.support.astype(np.uint8)
-            )
-        if args.preview:
-            io.write_image(
-                output_path(args.preview, stem, many, ".png"),
-                fitter.preview(result, mono, color, depth),
-            )
-        known = np.isfinite(result.depth)
-        log.debug("%s: %.1f%% of pixels have depth", stem, 100 * known.mean())
-    conf_path = (
-        written[0].with_suffix(".conf.yaml")
-        if not many
-        else written[0].parent / "rigkit-fit.conf.yaml"
-    )
+        written.append(_fit_one(args, fitter, rig, fr["image"].stem, many, mono, color, depth))
     record = {
         "method": args.method,
         "conf": _plain(fitter.conf),
@@ -134,10 +154,138 @@ def run(args) -> int:
         "depth_scale": args.depth_scale,
         "frames": len(frames),
     }
-    io.atomic_write_text(conf_path, yaml.safe_dump(record, sort_keys=False))
+    conf_path = _write_record(written, many, record)
     print(
         f"wrote {len(written)} depth map(s) ({written[0] if not many else written[0].parent}); "
         f"configuration in {conf_path}"
+    )
+    return 0
+
+
+def _fit_one(args, fitter, rig, stem, many, mono, color, depth):
+    """Fit one frame and write its depth (and support / preview when asked); returns the path."""
+    import logging
+
+    import numpy as np
+
+    from .. import io
+    from ._common import output_path
+
+    result = fitter.fit(mono, color, depth, rig)
+    out = output_path(args.out, stem, many, ".png")
+    io.write_depth(out, result.depth)
+    if args.out_support:
+        io.write_image(
+            output_path(args.out_support, stem, many, ".png"), result.support.astype(np.uint8)
+        )
+    if args.preview:
+        io.write_image(
+            output_path(args.preview, stem, many, ".png"),
+            fitter.preview(result, mono, color, depth),
+        )
+    known = np.isfinite(result.depth)
+    logging.getLogger("rigkit.fit").debug(
+        "%s: %.1f%% of pixels have depth", stem, 100 * known.mean()
+    )
+    return out
+
+
+def _write_record(written, many, record):
+    """Save the resolved configuration beside the outputs; returns its path."""
+    import yaml
+
+    from .. import io
+    from ..errors import RigkitError
+
+    if not written:
+        raise RigkitError("no frame was fitted")
+    conf_path = (
+        written[0].with_suffix(".conf.yaml")
+        if not many
+        else written[0].parent / "rigkit-fit.conf.yaml"
+    )
+    io.atomic_write_text(conf_path, yaml.safe_dump(record, sort_keys=False))
+    return conf_path
+
+
+def _run_bag(args, fitter, rig, full_rig) -> int:
+    """``rigkit fit --bag``: mono images paired by timestamp with a recording's frames."""
+    import logging
+    from pathlib import Path
+
+    import numpy as np
+
+    from .. import io
+    from ..errors import RigkitError
+    from ..io.realsense import Recording
+    from ..io.realsense_frames import assign_nearest, read_timestamps
+    from ._common import progress
+
+    log = logging.getLogger("rigkit.fit")
+    monos = io.list_files(args.image, io.images.IMAGE_EXTS)
+    times = read_timestamps(monos, args.image)
+    if times is None:
+        if len(monos) > 1:
+            raise RigkitError(
+                f"the mono images in {args.image} carry no timestamps: add timestamps.csv "
+                "(columns file,timestamp_ms, as 'rigkit capture' writes) or name them by their "
+                "time in milliseconds"
+            )
+        times = None  # one image without a time: it takes the first recorded frame
+    order = sorted(range(len(monos)), key=lambda i: times[i]) if times else [0]
+    align = args.bag_align
+    if align == "auto" and full_rig is not None and "realsense_depth" in full_rig.cameras:
+        align = "rigkit"
+    many = len(monos) > 1
+    written, skews = [], []
+    with Recording(args.bag) as rec:
+        frames = rec.frames(align=align, rig=full_rig)
+        if times is None:
+            first = next(frames, None)
+            pairs = [] if first is None else [(0, first, 0.0)]
+        else:
+            sorted_t = [times[i] + args.time_offset for i in order]
+            pairs = assign_nearest(sorted_t, frames, lambda f: f.timestamp, args.max_skew)
+        for k, fr, skew in progress(pairs, desc=f"fit {args.method} --bag", total=len(monos)):
+            path = monos[order[k]]
+            mono = io.read_image(path)
+            if not fr.aligned:
+                raise RigkitError(
+                    "--bag-align none leaves depth unaligned; fitting needs it aligned"
+                )
+            where = Path(f"{rec.path.name} frame {fr.frame_number}")
+            check_sizes(
+                mono, fr.color, fr.depth, rig, {"image": path, "depth": where, "color": where}
+            )
+            written.append(_fit_one(args, fitter, rig, path.stem, many, mono, fr.color, fr.depth))
+            skews.append(skew)
+        stats = dict(rec.stats)
+    if len(written) < len(monos):
+        log.warning(
+            "%d of %d mono frames had no recorded frame within %g ms and were skipped",
+            len(monos) - len(written),
+            len(monos),
+            args.max_skew,
+        )
+    abs_skew = np.abs(np.asarray(skews, dtype=np.float64))
+    record = {
+        "method": args.method,
+        "conf": _plain(fitter.conf),
+        "rig": args.rig,
+        "bag": str(args.bag),
+        "bag_align": stats.get("align"),
+        "frames": len(written),
+        "pairing_skew_ms": {
+            "median": float(np.median(abs_skew)) if abs_skew.size else None,
+            "max": float(abs_skew.max()) if abs_skew.size else None,
+        },
+    }
+    conf_path = _write_record(written, many, record)
+    print(
+        f"wrote {len(written)} depth map(s) ({written[0] if not many else written[0].parent}) "
+        f"from {len(written)} of {len(monos)} mono frames paired with {args.bag} "
+        f"(|skew| median {record['pairing_skew_ms']['median']:.1f} ms, max "
+        f"{record['pairing_skew_ms']['max']:.1f} ms); configuration in {conf_path}"
     )
     return 0
 

@@ -158,3 +158,61 @@ def pair_sorted(times_a, times_b, max_skew_ms: float | None = None) -> list[tupl
         if max_skew_ms is None or abs(skew) <= max_skew_ms:
             out.append((i, int(k), skew))
     return out
+
+
+def assign_nearest(
+    times, items: Iterable, key, max_skew_ms: float | None = None
+) -> Iterator[tuple[int, object, float]]:
+    """Give each of the sorted ``times`` the item of the stream ``items`` nearest in time.
+
+    times: increasing milliseconds (e.g. mono frames); items: iterated once, in increasing
+    ``key(item)`` order (e.g. a recording's frames). Yields (index into times, item, skew ms =
+    time - key(item)) as soon as each is decided, keeping only two items in memory. Times
+    farther than ``max_skew_ms`` from every item are skipped.
+    """
+    times = [float(t) for t in times]
+    i, prev = 0, None
+    for item in items:
+        if prev is not None:
+            mid = (key(prev) + key(item)) / 2.0
+            while i < len(times) and times[i] <= mid:
+                yield from _assigned(i, times[i], prev, key, max_skew_ms)
+                i += 1
+        prev = item
+        if i >= len(times):
+            return
+    if prev is not None:
+        for j in range(i, len(times)):
+            yield from _assigned(j, times[j], prev, key, max_skew_ms)
+
+
+def _assigned(i, t, item, key, max_skew_ms):
+    skew = t - key(item)
+    if max_skew_ms is None or abs(skew) <= max_skew_ms:
+        yield i, item, skew
+
+
+def read_timestamps(files, folder=None) -> list[float] | None:
+    """Capture times (ms) of image ``files``: from ``timestamps.csv`` beside them (columns
+    ``file,timestamp_ms``, as ``rigkit capture`` writes), else from stems that are numbers
+    (``1702563456123.5.png``); None when neither gives every file a time."""
+    import csv
+    from pathlib import Path
+
+    files = [Path(f) for f in files]
+    where = Path(folder) if folder is not None and Path(folder).is_dir() else files[0].parent
+    table = where / "timestamps.csv"
+    if table.is_file():
+        with open(table, newline="") as fh:
+            rows = {r["file"]: r["timestamp_ms"] for r in csv.DictReader(fh) if "file" in r}
+        missing = [f.name for f in files if f.name not in rows]
+        if missing:
+            raise RigkitError(f"{table} has no timestamp_ms for {missing[0]}")
+        try:
+            return [float(rows[f.name]) for f in files]
+        except ValueError as exc:
+            raise RigkitError(f"{table}: a timestamp is not a number ({exc})") from None
+    try:
+        return [float(f.stem) for f in files]
+    except ValueError:
+        return None
