@@ -192,6 +192,11 @@ def caliscope(root: Path) -> None:
         print(
             f"  pair {p.parent}-{p.child}: {len(p.views)} common views, stereo RMS {p.rms:.3f} px"
         )
+    if cal.bundle:
+        b = cal.bundle
+        print(
+            f"  bundle adjustment: {b.frames} moments, RMS {b.rms_before:.3f} -> {b.rms_after:.3f} px"
+        )
     _compare(cal.rig, theirs, "everything from the videos vs camera_array.toml")
     with tempfile.TemporaryDirectory() as tmp:
         theirs.save(Path(tmp) / "theirs.yaml")
@@ -205,6 +210,12 @@ def caliscope(root: Path) -> None:
         print(
             f"  pair {p.parent}-{p.child} (their K): stereo RMS {p.rms:.3f} px over "
             f"{len(p.views)} views"
+        )
+    if cal2.bundle:
+        b = cal2.bundle
+        print(
+            f"  bundle adjustment (their K): {b.frames} moments, RMS {b.rms_before:.3f} -> "
+            f"{b.rms_after:.3f} px"
         )
     _compare(cal2.rig, theirs, "their intrinsics fixed, our poses vs theirs")
 
