@@ -195,7 +195,8 @@ def caliscope(root: Path) -> None:
     if cal.bundle:
         b = cal.bundle
         print(
-            f"  bundle adjustment: {b.frames} moments, RMS {b.rms_before:.3f} -> {b.rms_after:.3f} px"
+            f"  bundle adjustment: {b.frames} moments, RMS {b.rms_before:.3f} -> "
+            f"{b.rms_after:.3f} px"
         )
     _compare(cal.rig, theirs, "everything from the videos vs camera_array.toml")
     with tempfile.TemporaryDirectory() as tmp:
