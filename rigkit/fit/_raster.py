@@ -246,40 +246,42 @@ def cell_flags(depth, IZ, ratio):
 
 
 @njit(cache=True, inline="always")
-def _block(buf, ylo, yhi, U, V, IZ, i, j, n, max_side):
+def _block(buf, ylo, yhi, U, V, IZ, i, j, n, max_side, tol):
     """Fast path for ``n`` consecutive deep cells (i, j .. j+n-1): one box, 1/z from the plane
-    through three of its corners. Exact for a plane seen by a pinhole; on curved surfaces or
-    through distortion the error over a few pixels is far below a micrometre per metre. The box
-    may overlap neighbouring cells by a fraction of a pixel; they are deep too, so it only
-    writes the same surface there (nearest wins)."""
-    W = buf.shape[1]
-    fx0, fx1, fy0, fy1 = np.inf, -np.inf, np.inf, -np.inf
-    for k in range(j, j + n + 1):
-        fx0 = min(fx0, U[i, k], U[i + 1, k])
-        fx1 = max(fx1, U[i, k], U[i + 1, k])
-        fy0 = min(fy0, V[i, k], V[i + 1, k])
-        fy1 = max(fy1, V[i, k], V[i + 1, k])
-    if fx1 - fx0 > max_side or fy1 - fy0 > max_side:
-        return
-    xmin, xmax = max(int(np.ceil(fx0)), 0), min(int(np.floor(fx1)), W - 1)
-    ymin, ymax = max(int(np.ceil(fy0)), ylo), min(int(np.floor(fy1)), yhi)
-    if xmin > xmax or ymin > ymax:
-        return
+    through three of its corners. Taken only when every corner of the run lies within ``tol``
+    (relative, on 1/z) of that plane: the exact result interpolates those corners linearly, so
+    it then differs from the plane by less than ``tol`` everywhere. The box may overlap
+    neighbouring cells by a fraction of a pixel; they are deep too, so it only writes the same
+    surface there (nearest wins). Returns False, drawing nothing, when the run is not planar."""
     ua, va, wa = U[i, j], V[i, j], IZ[i, j]
     e1x, e1y, d1 = U[i, j + n] - ua, V[i, j + n] - va, IZ[i, j + n] - wa
     e2x, e2y, d2 = U[i + 1, j] - ua, V[i + 1, j] - va, IZ[i + 1, j] - wa
     area = e1x * e2y - e1y * e2x
     if abs(area) < 1e-12:
-        return
+        return False
     ia = 1.0 / area
     gx = (e2y * d1 - e1y * d2) * ia
     gy = (e1x * d2 - e2x * d1) * ia
+    fx0, fx1, fy0, fy1 = np.inf, -np.inf, np.inf, -np.inf
+    for r in range(i, i + 2):
+        for k in range(j, j + n + 1):
+            u, v, iz = U[r, k], V[r, k], IZ[r, k]
+            if abs(wa + gx * (u - ua) + gy * (v - va) - iz) > tol * iz:
+                return False
+            fx0, fx1 = min(fx0, u), max(fx1, u)
+            fy0, fy1 = min(fy0, v), max(fy1, v)
+    if fx1 - fx0 > max_side or fy1 - fy0 > max_side:
+        return True
+    W = buf.shape[1]
+    xmin, xmax = max(int(np.ceil(fx0)), 0), min(int(np.floor(fx1)), W - 1)
+    ymin, ymax = max(int(np.ceil(fy0)), ylo), min(int(np.floor(fy1)), yhi)
     for y in range(ymin, ymax + 1):
         r = wa + gy * (y - va) + gx * (xmin - ua)
         for x in range(xmin, xmax + 1):
             if r > buf[y, x]:
                 buf[y, x] = r
             r += gx
+    return True
 
 
 @njit(cache=True, nogil=True)
@@ -300,7 +302,7 @@ def row_span(V):
 
 
 @njit(cache=True, inline="always")
-def _cell(buf, reason, ylo, yhi, depth, U, V, IZ, full, i, j, ratio, max_side):
+def _cell(buf, reason, ylo, yhi, depth, fill, U, V, IZ, full, i, j, ratio, max_side):
     """Draw cell (i, j): its smooth triangles, or mark what it covers as OCCLUDED / HOLE."""
     ua, ub, uc, ud = U[i, j], U[i, j + 1], U[i + 1, j], U[i + 1, j + 1]
     va, vb, vc, vd = V[i, j], V[i, j + 1], V[i + 1, j], V[i + 1, j + 1]
@@ -339,8 +341,13 @@ def _cell(buf, reason, ylo, yhi, depth, U, V, IZ, full, i, j, ratio, max_side):
         elif _smooth(za, zb, zc, ratio):
             _tri(buf, ylo, yhi, ua, va, wa, ub, vb, wb, uc, vc, wc, max_side)
     if ua == ua and ub == ub and uc == uc and ud == ud:  # all placed (not NaN)
-        _mark(reason, ylo, yhi, REASON_HOLE, ua, va, ub, vb, uc, vc, max_side)
-        _mark(reason, ylo, yhi, REASON_HOLE, ub, vb, ud, vd, uc, vc, max_side)
+        # A RealSense hole beside an occluding edge (where one imager could not see): with
+        # the stand-in depths, the triangle that still spans a jump covers what lies behind it.
+        fa, fb, fc, fd = fill[i, j], fill[i, j + 1], fill[i + 1, j], fill[i + 1, j + 1]
+        code = REASON_HOLE if _smooth(fa, fb, fc, ratio) else REASON_OCCLUDED
+        _mark(reason, ylo, yhi, code, ua, va, ub, vb, uc, vc, max_side)
+        code = REASON_HOLE if _smooth(fb, fd, fc, ratio) else REASON_OCCLUDED
+        _mark(reason, ylo, yhi, code, ub, vb, ud, vd, uc, vc, max_side)
 
 
 @njit(cache=True, inline="always")
@@ -371,8 +378,8 @@ def _footprint(buf, ylo, yhi, depth, corners, P, U, V, IZ, i, j, inv_ratio):
 
 @njit(cache=True, nogil=True)
 def rasterise(
-    depth, U, V, IZ, corners, P, full, deep, lo, hi, ratio, max_side, reach, block, buf, reason,
-    ylo, yhi,
+    depth, fill, U, V, IZ, corners, P, full, deep, lo, hi, ratio, max_side, reach, block,
+    plane_tol, buf, reason, ylo, yhi,
 ):  # fmt: skip
     """Z-buffer the source grid into rows [ylo, yhi] of ``buf`` (H x W float32 1/z, 0 empty)
     and ``reason``.
@@ -384,8 +391,9 @@ def rasterise(
     then splats its own footprint, the square between its corner rays at its depth, so the half
     pixel beyond the outermost centres is covered as rs.align covers it. Runs of ``block`` deep
     cells take the fast path (``_block``). corners: (h+1) x (w+1) x 2 float32 normalised rays at
-    the pixel corners; full, deep: from ``cell_flags``; lo, hi: ``row_span(V)``; reach: how far
-    (target rows) a footprint may lie from its pixel row's span.
+    the pixel corners (runs of deep cells within ``plane_tol`` of a plane take the fast path);
+    fill: the stand-in depths of ``row_fill``; full, deep: ``cell_flags``; lo, hi:
+    ``row_span(V)``; reach: how far (target rows) a footprint may lie from its pixel row's span.
 
     Bands of target rows never share a pixel, so threads may run bands at once (nogil).
     """
@@ -399,10 +407,27 @@ def rasterise(
                 n = 1
                 while n < block and j + n < w - 1 and deep[i + 1, j + n + 1]:
                     n += 1
-                _block(buf, ylo, yhi, U, V, IZ, i, j, n, max_side)
+                if not _block(buf, ylo, yhi, U, V, IZ, i, j, n, max_side, plane_tol):
+                    for k in range(j, j + n):  # not planar: each cell exactly
+                        _cell(
+                            buf,
+                            reason,
+                            ylo,
+                            yhi,
+                            depth,
+                            fill,
+                            U,
+                            V,
+                            IZ,
+                            full,
+                            i,
+                            k,
+                            ratio,
+                            max_side,
+                        )
                 j += n
                 continue
-            _cell(buf, reason, ylo, yhi, depth, U, V, IZ, full, i, j, ratio, max_side)
+            _cell(buf, reason, ylo, yhi, depth, fill, U, V, IZ, full, i, j, ratio, max_side)
             j += 1
     for i in range(h):
         if lo[i] - reach > yhi or hi[i] + reach < ylo:

@@ -36,6 +36,9 @@ _R_MARGIN = 1.5
 _MAX_SIDE_FOOTPRINTS = 24
 # Deep-interior cells are drawn in runs about this many target pixels wide (one box per run).
 _BLOCK_PX = 10.0
+# ... when all their corners lie this close (relative 1/z) to one plane; the output then differs
+# from exact triangle-by-triangle interpolation by less than this (0.1 mm at 1 m).
+_PLANE_TOL = 1e-4
 
 
 @register("reproject")
@@ -202,8 +205,27 @@ def reproject_depth(
         )
         full, deep = _raster.cell_flags(depth, IZ, 1.0 + max_jump)
         lo, hi = _raster.row_span(V)
-        args = (depth, U, V, IZ, corners, P, full, deep, lo, hi, 1.0 + max_jump, max_side, reach)
-        _each(pool, lambda a, b: _raster.rasterise(*args, block, buf, reason, a, b - 1), bands)
+        args = (
+            depth,
+            fill,
+            U,
+            V,
+            IZ,
+            corners,
+            P,
+            full,
+            deep,
+            lo,
+            hi,
+            1.0 + max_jump,
+            max_side,
+            reach,
+        )
+        _each(
+            pool,
+            lambda a, b: _raster.rasterise(*args, block, _PLANE_TOL, buf, reason, a, b - 1),
+            bands,
+        )
         fin = lambda a, b: _raster.finish(buf, reason, codes, 1.0 + max_jump, a, b)  # noqa: E731
         counts = sum(_each(pool, fin, bands))
     names = ("observed", "occluded", "unknown", "outside")

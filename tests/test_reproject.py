@@ -1,0 +1,213 @@
+"""The calibrated ``reproject`` method: geometry against hand-computed shifts, ray-cast ground
+truth and the real Middlebury 2014 calibration. Small images, so the whole file runs in seconds
+(the first run compiles the numba kernels once and caches them)."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import pytest
+
+from rigkit import synthetic as syn
+from rigkit.camera import Camera
+from rigkit.errors import InputError, RigkitError
+from rigkit.evaluate import depth_metrics
+from rigkit.fit import FITTERS, _raster
+from rigkit.fit.base import Support, rig_for_fit
+from rigkit.fit.reproject import reproject_depth
+from rigkit.rig import Rig
+
+
+def _cam(w, h, f, dist=()):
+    return Camera(w, h, [[f, 0, (w - 1) / 2], [0, f, (h - 1) / 2], [0, 0, 1]], list(dist))
+
+
+def _fit(mono_cam, rs_cam, R, t, rs_depth, **options):
+    rig = Rig({"mono": mono_cam, "realsense": rs_cam}, {"realsense": (R, t)}, "mono")
+    mono = np.zeros((mono_cam.height, mono_cam.width, 3), np.uint8)
+    return FITTERS["reproject"](**options).fit(mono, None, rs_depth, rig)
+
+
+def test_registered_and_asks_for_a_rig():
+    cls = FITTERS["reproject"]
+    assert cls.needs_rig is True
+    with pytest.raises(RigkitError, match="needs a rig"):
+        cls().fit(np.zeros((4, 4, 3), np.uint8), None, np.ones((4, 4), np.float32), None)
+    with pytest.raises(InputError, match="unknown option"):
+        cls(bogus=1)
+    with pytest.raises(InputError, match="max_jump"):
+        cls(max_jump=0)
+
+
+def test_identity_rig_returns_the_input_unchanged():
+    cam = _cam(64, 48, 60.0)
+    rng = np.random.default_rng(0)
+    depth = (1.0 + rng.random((48, 64))).astype(np.float32)
+    depth = cv2.GaussianBlur(depth, (0, 0), 3)  # smooth: no cell spans a jump
+    depth[10:14, 20:30] = np.nan
+    res = _fit(cam, cam, np.eye(3), np.zeros(3), depth)
+    known = np.isfinite(depth)
+    assert np.array_equal(np.isfinite(res.depth), known)
+    # exact up to the fast path's documented plane tolerance (1e-4 of 1/z)
+    np.testing.assert_allclose(res.depth[known], depth[known], rtol=1e-4)
+    assert np.all(res.support[known] == Support.OBSERVED)
+    assert np.all(res.support[~known] == Support.UNKNOWN)
+
+
+def test_pure_x_baseline_shifts_by_the_hand_computed_disparity_and_leaves_the_gap_occluded():
+    # RealSense 47.5 mm to the right of the mono camera, same intrinsics (f = 100 px):
+    # a point at depth Z moves by d = f B / Z to the right: 2.25 px at the far plane, 4.75 px at
+    # the near one. Left half far, right half near: the near half moves away, opening a gap.
+    f, B, w, h, edge = 100.0, 0.0475, 40, 12, 20
+    z_far, z_near = f * B / 2.25, f * B / 4.75
+    cam = _cam(w, h, f)
+    depth = np.full((h, w), z_far, np.float32)
+    depth[:, edge:] = z_near
+    res = _fit(cam, cam, np.eye(3), np.array([-B, 0.0, 0.0]), depth)
+    # each source pixel u covers [u - 0.5, u + 0.5] + d in the mono image; nearest wins
+    expect = np.full(w, np.nan, np.float32)
+    for x in range(w):
+        if -0.5 <= x - 2.25 <= edge - 0.5:
+            expect[x] = z_far
+        if edge - 0.5 <= x - 4.75 <= w - 0.5:
+            expect[x] = z_near
+    for row in range(h):
+        np.testing.assert_allclose(res.depth[row], expect, rtol=1e-5)
+    gap = np.arange(edge + 2, edge + 5)  # columns 22..24 see what the RealSense could not
+    assert np.all(np.isnan(res.depth[:, gap]))
+    assert np.all(res.support[:, gap] == Support.OCCLUDED)
+    assert np.all(res.support[:, :2] == Support.OUTSIDE)  # left of the RealSense's view
+
+
+def _box_scene():
+    wall = syn.plane([0, 0, 3.0], np.eye(3), 6.0, 4.0)
+    return [wall, *syn.box([0.05, 0.0, 1.2], [0.3, 0.25, 0.2])]
+
+
+def test_occluding_box_never_bridges_and_matches_the_ray_cast_truth():
+    rig = syn.example_rig(mono_size=(240, 180), rs_size=(160, 120), baseline=0.06, angle_deg=2.0)
+    scene = _box_scene()
+    _, rs_depth = syn.render(scene, rig["realsense"], *rig.poses["realsense"])
+    _, gt = syn.render(scene, rig["mono"])
+    res = FITTERS["reproject"]().fit(np.zeros((180, 240, 3), np.uint8), None, rs_depth, rig)
+    m = depth_metrics(res.depth, gt)
+    assert m["median_abs"] < 1e-3
+    have = np.isfinite(res.depth) & np.isfinite(gt)
+    rel = np.abs(res.depth - gt) / gt
+    # away from the silhouette (where either side is within half a RealSense pixel), every
+    # pixel is right; nowhere is there a value between the box (~1.1 m) and the wall (3 m)
+    g = np.where(np.isfinite(gt), gt, 0).astype(np.float32)
+    edge = cv2.dilate(g, np.ones((3, 3))) > 1.05 * cv2.erode(g, np.ones((3, 3)))
+    near_edge = cv2.dilate(edge.astype(np.uint8), np.ones((5, 5))) > 0
+    assert np.all(rel[have & ~near_edge] < 0.01)
+    blend = have & (res.depth > 1.5) & (res.depth < 2.9)
+    assert not np.any(blend)
+    # the box hides some wall from the RealSense but not from the mono camera
+    assert np.count_nonzero(res.support == Support.OCCLUDED) > 20
+    assert np.all(np.isnan(res.depth[res.support == Support.OCCLUDED]))
+
+
+FULL_DIST = [-0.2, 0.09, 0.001, -0.0015, -0.01, 0.02, 0.01, 0.003, 0.001, -0.001, 0.0005, 0.0008]
+
+
+def test_full_opencv_distortion_model_matches_projectpoints():
+    K = np.array([[800.0, 0.5, 320.0], [0, 790.0, 240.0], [0, 0, 1]])
+    dist = np.array([*FULL_DIST, 0.01, -0.02])  # 14 coefficients incl. tilt
+    rng = np.random.default_rng(1)
+    P3 = np.column_stack([rng.uniform(-0.5, 0.5, (50, 2)), rng.uniform(1, 3, 50)])
+    R = cv2.Rodrigues(np.array([0.01, -0.02, 0.015]))[0]
+    t = np.array([0.05, -0.01, 0.02])
+    ref, _ = cv2.projectPoints(P3, cv2.Rodrigues(R)[0], t, K, dist)
+    ref = ref.reshape(-1, 2)
+    ref[:, 0] += K[0, 1] * (ref[:, 1] - K[1, 2]) / K[1, 1]  # OpenCV ignores skew; we do not
+    params = _raster.pack(K, dist, R, t, np.inf)
+    rays = np.ascontiguousarray((P3[:, :2] / P3[:, 2:]).reshape(1, -1, 2), dtype=np.float32)
+    depth = P3[:, 2].reshape(1, -1).astype(np.float32)
+    U, V, IZ = (np.empty((1, 50), np.float32) for _ in range(3))
+    _raster.project_grid(depth, rays, depth, params, U, V, IZ, 0, 1)
+    np.testing.assert_allclose(np.column_stack([U[0], V[0]]), ref, atol=2e-3)
+    np.testing.assert_allclose(1 / IZ[0], (P3 @ R.T + t)[:, 2], rtol=1e-5)
+
+
+def test_distortion_on_both_sides_matches_the_ray_cast_truth():
+    rs_dist = [0.08, -0.05, 0.0005, 0.0003, 0.0]
+    mono_dist = FULL_DIST[:8]  # rational model
+    rig = syn.example_rig(
+        mono_size=(240, 180), rs_size=(160, 120), angle_deg=2.0, mono_dist=mono_dist,
+        rs_dist=rs_dist,
+    )  # fmt: skip
+    scene = syn.default_scene()
+    _, rs_depth = syn.render(scene, rig["realsense"], *rig.poses["realsense"])
+    _, gt = syn.render(scene, rig["mono"])
+    res = FITTERS["reproject"]().fit(np.zeros((180, 240, 3), np.uint8), None, rs_depth, rig)
+    m = depth_metrics(res.depth, gt)
+    assert m["median_abs"] < 1e-3
+    assert m["median_rel"] < 5e-4
+    # ignoring either lens model would shift the corners by pixels: check the corners too
+    corner = np.zeros(gt.shape, bool)
+    corner[:45, :60] = corner[-45:, -60:] = True
+    mc = depth_metrics(res.depth, gt, mask=corner)
+    assert mc["median_rel"] < 1e-3
+    # the barrel mono lens sees more than the RealSense: the rest is outside or occluded
+    assert m["coverage"] > 0.7
+    empty = np.isnan(res.depth) & np.isfinite(gt)
+    outside_or_occluded = np.isin(res.support, [Support.OUTSIDE, Support.OCCLUDED])
+    assert np.mean(outside_or_occluded[empty]) > 0.95
+
+
+def test_target_smaller_than_source_works_and_stays_accurate():
+    rig = syn.example_rig(mono_size=(96, 72), rs_size=(320, 240), angle_deg=2.0)
+    scene = syn.default_scene()
+    _, rs_depth = syn.render(scene, rig["realsense"], *rig.poses["realsense"])
+    _, gt = syn.render(scene, rig["mono"])
+    res = FITTERS["reproject"]().fit(np.zeros((72, 96, 3), np.uint8), None, rs_depth, rig)
+    assert res.depth.shape == (72, 96) and res.depth.dtype == np.float32
+    m = depth_metrics(res.depth, gt)
+    assert m["median_rel"] < 1e-3
+    assert m["coverage"] > 0.9
+
+
+def test_denser_target_has_no_salt_holes():
+    rig = syn.example_rig(mono_size=(480, 360), rs_size=(120, 90), angle_deg=2.0)
+    scene = [syn.plane([0, 0, 2.0], np.eye(3), 8.0, 6.0)]
+    _, rs_depth = syn.render(scene, rig["realsense"], *rig.poses["realsense"])
+    res = FITTERS["reproject"]().fit(np.zeros((360, 480, 3), np.uint8), None, rs_depth, rig)
+    empty = np.isnan(res.depth).astype(np.uint8)
+    n, labels = cv2.connectedComponents(empty, connectivity=4)
+    border = np.unique(np.concatenate([labels[0], labels[-1], labels[:, 0], labels[:, -1]]))
+    enclosed = [k for k in range(1, n) if k not in border]
+    assert enclosed == []  # every empty pixel is outside the view, none inside the plane
+    assert np.mean(empty) < 0.1
+    assert np.count_nonzero(res.support == Support.OUTSIDE) == np.count_nonzero(empty)
+
+
+def test_free_function_agrees_with_the_fitter_and_threads_do_not_change_the_result():
+    rig = syn.example_rig(mono_size=(200, 150), rs_size=(160, 120), angle_deg=2.0)
+    scene = syn.default_scene()
+    _, rs_depth = syn.render(scene, rig["realsense"], *rig.poses["realsense"])
+    T = rig.transform("realsense", "mono")
+    d1, s1, c1 = reproject_depth(rs_depth, rig["realsense"], rig["mono"], T, threads=1)
+    d3, s3, _ = reproject_depth(rs_depth, rig["realsense"], rig["mono"], T, threads=3)
+    np.testing.assert_array_equal(d1, d3)
+    np.testing.assert_array_equal(s1, s3)
+    assert c1["observed"] == np.count_nonzero(s1 == Support.OBSERVED)
+    assert sum(c1.values()) == d1.size
+    with pytest.raises(InputError, match="depth"):
+        reproject_depth(rs_depth[:-1], rig["realsense"], rig["mono"], T)
+
+
+def test_middlebury_motorcycle_view1_depth_transfers_into_view0(data_root):
+    """Real calibration (calib.txt: K0, K1 with doffs, 193 mm baseline). Measured: coverage
+    99.9 % of view 0's non-occluded pixels, median relative error 0.04 % (1.1 mm)."""
+    from rigkit.datasets import load_scene
+
+    sc = load_scene("motorcycle", data_root)
+    rig = rig_for_fit(sc.rig, mono="left", realsense="right")
+    res = FITTERS["reproject"]().fit(sc.left, sc.right, sc.depth_right, rig)
+    m = depth_metrics(res.depth, sc.depth_left, mask=sc.nocc_left)
+    assert m["coverage"] > 0.995
+    assert m["median_rel"] < 1e-3
+    assert m["median_abs"] < 2e-3
+    # what view 0 sees but view 1 does not is mostly marked occluded, not given depth
+    occluded = ~sc.nocc_left & np.isfinite(sc.depth_left)
+    assert np.mean(np.isnan(res.depth[occluded])) > 0.5
