@@ -259,3 +259,14 @@ def test_a_board_never_found_suggests_the_inverted_or_legacy_flag(
     root, _ = small_rig_images
     rc, text = _calibrate(capsys, tmp_path, _board_file(tmp_path, inverted=True), f"m={root / 'a'}")
     assert rc == 2 and "inverted: False" in text
+
+
+def test_coverage_flags_the_edges_no_corner_reached():
+    from rigkit.calib.report import coverage
+
+    centre = np.array([[300.0, 200.0], [340.0, 260.0], [320.0, 240.0]])
+    cov = coverage(centre, (640, 480))
+    assert cov["edges_covered"] == {"left": False, "right": False, "top": False, "bottom": False}
+    assert 0 < cov["covered_fraction"] < 0.1
+    rim = np.array([[5.0, 240.0], [635.0, 240.0], [320.0, 3.0], [320.0, 477.0]])
+    assert all(coverage(rim, (640, 480))["edges_covered"].values())

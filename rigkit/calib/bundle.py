@@ -34,6 +34,10 @@ class BundleResult:
     observations: int
 
 
+def _dist(cam: Camera):
+    return cam.dist if cam.dist.size else None
+
+
 def _to_T(rvec, tvec) -> np.ndarray:
     T = np.eye(4)
     T[:3, :3] = cv2.Rodrigues(np.asarray(rvec, np.float64))[0]
@@ -74,7 +78,7 @@ def bundle_adjust(
     for fi in range(len(frames)):
         n, _, d = max((o for o in obs if o[1] == fi), key=lambda o: len(o[2]))
         cam = cams[n]
-        _, rv, tv = cv2.solvePnP(d.object_points, d.corners, cam.K, cam._dist_cv())
+        _, rv, tv = cv2.solvePnP(d.object_points, d.corners, cam.K, _dist(cam))
         T_ref_board = np.linalg.inv(T_cam[n]) @ _to_T(rv, tv)
         x0 += [*cv2.Rodrigues(T_ref_board[:3, :3])[0].ravel(), *T_ref_board[:3, 3]]
     x0 = np.array(x0)
@@ -97,7 +101,7 @@ def bundle_adjust(
             # float64 points: projectPoints answers in the points' dtype, and float32
             # residuals would make the solver work (and overflow) in single precision
             P = d.object_points.astype(np.float64)
-            px, _ = cv2.projectPoints(P, rv, T[:3, 3], cams[n].K, cams[n]._dist_cv())
+            px, _ = cv2.projectPoints(P, rv, T[:3, 3], cams[n].K, _dist(cams[n]))
             out.append((px.reshape(-1, 2) - d.corners.astype(np.float64)).ravel())
         return np.concatenate(out)
 
