@@ -22,9 +22,10 @@ import numpy as np
 
 from .. import _check
 from ..errors import RigkitError
+from ..io.depth import colorize_depth
 from . import _superpixel as sp
 from . import register
-from .base import DepthResult, FitterBase, Support, colorize, side_by_side
+from .base import DepthResult, FitterBase, Support, side_by_side
 from .feature_match import match_features, resize_to, sample_depth
 from .feature_transfer import photo_cost, resect_candidates, transfer_depth
 from .feature_upsample import upsample_edges
@@ -236,7 +237,9 @@ class FeatureFitter(FitterBase):
         tiles = [draw_matches(small, rs_color, d.get("mono_pts"), d.get("rs_pts"))]
         if "labels" in d:
             tiles.append(draw_superpixels(small, d["labels"]))
-        tiles += [colorize(result.depth), colorize(rs_depth)]
+        known = rs_depth[np.isfinite(rs_depth) & (rs_depth > 0)]
+        near, far = np.percentile(known, [2, 98]) if known.size else (None, None)
+        tiles += [colorize_depth(result.depth, near, far), colorize_depth(rs_depth, near, far)]
         return side_by_side(tiles)
 
 

@@ -13,13 +13,6 @@ import cv2
 import numpy as np
 
 
-def _starts(n_small: int, n_full: int) -> np.ndarray:
-    """For each working index i, the first full index X whose centre maps at or after i:
-    X = ceil((i + 0.5) * n_full / n_small - 0.5); n_small + 1 entries (the last is n_full)."""
-    i = np.arange(n_small + 1, dtype=np.float64)
-    return np.clip(np.ceil((i + 0.5) * n_full / n_small - 0.5), 0, n_full).astype(np.int64)
-
-
 def upsample_edges(
     work: np.ndarray,
     support: np.ndarray,
@@ -45,38 +38,27 @@ def upsample_edges(
         hi = np.fmax(np.fmax(c[0], c[1]), np.fmax(c[2], c[3]))
         mixed = np.isnan(c[0]) | np.isnan(c[1]) | np.isnan(c[2]) | np.isnan(c[3])
         edge = (hi > lo * (1 + max_jump)) | (mixed & np.isfinite(hi))
-    ey, ex = np.nonzero(edge)
-    if len(ey) == 0:
+    # each full-size pixel's cell: the working pixels left/above (x0, y0) and right/below it
+    u = (np.arange(W) + 0.5) * (w / W) - 0.5
+    v = (np.arange(H) + 0.5) * (h / H) - 0.5
+    x0 = np.clip(np.floor(u), 0, w - 2).astype(np.intp)
+    y0 = np.clip(np.floor(v), 0, h - 2).astype(np.intp)
+    Y, X = np.nonzero(edge[y0[:, None], x0[None, :]])
+    if len(Y) == 0:
         return depth, sup
-    # full-size pixels whose centres fall between the cell's four working centres
-    xs, ys = _starts(w, W), _starts(h, H)
-    x0, x1 = xs[ex], xs[ex + 1]
-    y0, y1 = ys[ey], ys[ey + 1]
-    bx, by = int((x1 - x0).max()), int((y1 - y0).max())
-    ox = np.arange(bx)
-    oy = np.arange(by)
-    X = x0[:, None, None] + ox[None, None, :]
-    Y = y0[:, None, None] + oy[None, :, None]
-    valid = (X < x1[:, None, None]) & (Y < y1[:, None, None])
-    X, Y = np.broadcast_arrays(X, Y)
-    cell = np.broadcast_to(np.arange(len(ey))[:, None, None], X.shape)
-    X, Y, cell = X[valid], Y[valid], cell[valid]
-    # continuous working coordinates of those centres
-    u = (X + 0.5) * (w / W) - 0.5
-    v = (Y + 0.5) * (h / H) - 0.5
+    cy0, cx0 = y0[Y], x0[X]
     pix = mono[Y, X].astype(np.int16)
-    best = np.full(len(X), np.inf, np.float32)
-    choice = np.zeros((len(X), 2), np.int64)
-    for dy in (0, 1):
-        for dx in (0, 1):
-            cy, cx = ey[cell] + dy, ex[cell] + dx
-            cost = np.abs(pix - small[cy, cx].astype(np.int16)).sum(1).astype(np.float32)
-            cost += spatial * (np.abs(u - cx) + np.abs(v - cy)).astype(np.float32)
-            cost[np.isnan(work[cy, cx])] = np.inf
-            better = cost < best
-            best[better] = cost[better]
-            choice[better] = np.stack([cy[better], cx[better]], 1)
-    ok = np.isfinite(best)
-    depth[Y[ok], X[ok]] = work[choice[ok, 0], choice[ok, 1]]
-    sup[Y[ok], X[ok]] = support[choice[ok, 0], choice[ok, 1]]
+    fu, fv = u[X] - cx0, v[Y] - cy0  # position inside the cell, 0..1
+    costs = np.empty((4, len(Y)), np.float32)
+    for k, (dy, dx) in enumerate(((0, 0), (0, 1), (1, 0), (1, 1))):
+        cy, cx = cy0 + dy, cx0 + dx
+        cost = np.abs(pix - small[cy, cx].astype(np.int16)).sum(1, dtype=np.int32)
+        costs[k] = cost + spatial * (np.abs(fu - dx) + np.abs(fv - dy))
+        costs[k][np.isnan(work[cy, cx])] = np.inf
+    k = np.argmin(costs, axis=0)
+    ok = np.isfinite(costs[k, np.arange(len(Y))])
+    cy, cx = cy0 + k // 2, cx0 + k % 2
+    Y, X, cy, cx = Y[ok], X[ok], cy[ok], cx[ok]
+    depth[Y, X] = work[cy, cx]
+    sup[Y, X] = support[cy, cx]
     return depth, sup
