@@ -197,10 +197,19 @@ def match(
         else:
             confidence = np.isfinite(disp).astype(np.float32)
         info["filter_s"] = time.perf_counter() - t1
-    drop_outside(disp, confidence)
+    # a fill far from measured pixels is a ratio of two tiny numbers: keep it inside the range
+    lo, hi = _search_range(conf)
+    drop_outside(disp, confidence, lo, hi)
     _apply_min_confidence(disp, confidence, conf["min_confidence"])
     info["valid"] = float(np.isfinite(disp).mean())
     return StereoResult(disp, confidence, info)
+
+
+def _search_range(conf: dict) -> tuple[float, float]:
+    """The disparities a match can take: above the range's floor (see ``fixed_to_float``) up to
+    its last value."""
+    md = conf["min_disparity"]
+    return float(md + 1), float(md + conf["num_disparities"] - 1)
 
 
 def _apply_min_confidence(disp: np.ndarray, confidence: np.ndarray, threshold: float) -> None:
@@ -225,7 +234,7 @@ def _match_downscaled(left, right, conf: dict, s: int, matchers: dict | None) ->
     interp = cv2.INTER_LINEAR if np.isfinite(d).all() else cv2.INTER_NEAREST
     disp = (cv2.resize(d, (w, h), interpolation=interp) * np.float32(sx)).astype(np.float32)
     confidence = cv2.resize(small.confidence, (w, h), interpolation=cv2.INTER_NEAREST)
-    drop_outside(disp, confidence)
+    drop_outside(disp, confidence, *_search_range(conf))
     _apply_min_confidence(disp, confidence, conf["min_confidence"])
     info = dict(small.info, conf=dict(conf), valid=float(np.isfinite(disp).mean()))
     return StereoResult(disp, confidence, info)

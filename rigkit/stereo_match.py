@@ -99,11 +99,13 @@ def make_matcher(conf: dict, channels: int, cache: dict | None = None, right: bo
 def fixed_to_float(d16: np.ndarray, min_disparity: int) -> np.ndarray:
     """OpenCV's 16x fixed-point disparity to float32 pixels, NaN where the matcher gave up.
 
-    Invalid pixels hold ``(min_disparity - 1) * 16``; we test below ``min_disparity * 16`` and never
-    shift values by an epsilon.
+    Invalid pixels hold ``(min_disparity - 1) * 16``. Values within 1 px of the range's floor are
+    dropped too: where the true disparity lies outside the range (or in the replicated padding)
+    the cost minimum lands on the floor, and with a floor of 0 such a "match" means infinitely
+    far. No value is shifted by an epsilon.
     """
     d = d16.astype(np.float32) * np.float32(1.0 / 16.0)
-    d[d16 < min_disparity * 16] = np.nan
+    d[d16 < (min_disparity + 1) * 16] = np.nan
     return d
 
 
@@ -161,7 +163,7 @@ def fill_invalid(
     fastGlobalSmootherFilter's lambda and sigma_color. scale: resolution of the smoothing (0.5
     runs it at half size, about 4x cheaper; measured values are kept at full resolution).
     Returns (filled disparity, confidence H x W float32: 1 measured, in [0, 1) filled, the
-    smoothed share of measured pixels around it). Pixels with no support at all stay NaN.
+    smoothed share of measured pixels around it). Holes with no support at all stay NaN.
     """
     h, w = disp.shape
     valid = np.isfinite(disp)
@@ -209,11 +211,21 @@ def wls_filter(
     return fixed_to_float(out, conf["min_disparity"]), confidence
 
 
-def drop_outside(disp: np.ndarray, conf_map: np.ndarray | None = None) -> None:
-    """NaN (in place) where ``x - d < 0``: the match would lie left of the right image."""
+def drop_outside(
+    disp: np.ndarray,
+    conf_map: np.ndarray | None = None,
+    lo: float | None = None,
+    hi: float | None = None,
+) -> None:
+    """NaN (in place) where ``x - d < 0`` (the match would lie left of the right image) and,
+    with ``lo``/``hi``, where a (filled) value leaves the searched range ``[lo, hi]``."""
     x = np.arange(disp.shape[1], dtype=np.float32)[None, :]
     with np.errstate(invalid="ignore"):
         out = (x - disp) < 0
+        if lo is not None:
+            out |= disp < lo
+        if hi is not None:
+            out |= disp > hi
     disp[out] = np.nan
     if conf_map is not None:
         conf_map[out] = 0.0
