@@ -71,6 +71,18 @@ def test_robust_preset_transfers_dense_depth_without_calibration(frame):
     assert (res.support == Support.OBSERVED).mean() > 0.7
 
 
+def test_flat_scene_falls_back_to_a_homography_transfer():
+    rig = sy.example_rig(mono_size=(400, 300), rs_size=(320, 240))
+    wall = [sy.plane([0, 0, 2.0], np.eye(3), 4.0, 3.0, seed=3)]
+    mono, mono_z = sy.render(wall, rig["mono"])
+    T = rig.pose("realsense")
+    color, depth = sy.render(wall, rig["realsense"], T[:3, :3], T[:3, 3])
+    res = FITTERS["feature"]().fit(mono, color, depth)
+    assert res.info["transfer_model"] == "homography"
+    m = depth_metrics(res.depth, mono_z)
+    assert m["coverage"] > 0.95 and m["abs_rel"] < 0.03  # same-depth assumption: ~1% off
+
+
 def test_textureless_input_warns_and_returns_all_unknown(caplog):
     mono = np.full((240, 320, 3), 128, np.uint8)
     color = np.full((120, 160, 3), 128, np.uint8)
@@ -171,7 +183,7 @@ def test_region_planes_fit_inverse_depth_exactly():
 
 
 def test_middlebury_cones_accuracy_guard(data_root):
-    """Guards docs/feature.md: paper ~0.33 good rate on cones (clean), robust >= 1.5x it."""
+    """Guards docs/feature.md: cones good rate paper ~0.5, robust ~0.9 and >= 1.5x paper."""
     sys.path.insert(0, str(REPO / "benchmarks"))
     from transfer_middlebury import realsense_inputs
 

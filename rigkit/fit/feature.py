@@ -170,11 +170,15 @@ class FeatureFitter(FitterBase):
                 res = cands[int(np.argmin(costs))]
                 info["resection_candidates"] = len(cands)
             if res is None:
-                log.warning(
-                    "feature: the matches do not determine the camera geometry (too few, or a "
-                    "flat scene); falling back to the superpixel fill of the matches"
-                )
+                dense = plane_transfer(m.mono[good], m.rs[good], rs_depth, (ww, wh), c)
+                info["transfer_model"] = "homography" if dense is not None else "none"
+                if dense is None:
+                    log.warning(
+                        "feature: the matches fit neither a camera nor a plane; falling back to "
+                        "the superpixel fill of the matches"
+                    )
             else:
+                info["transfer_model"] = "projective"
                 dense = fill_cracks(transfer_depth(res.P, rs_depth, (ww, wh)))
                 if c["denoise"]:
                     dense = median_denoise(dense, c["denoise"])
@@ -192,7 +196,7 @@ class FeatureFitter(FitterBase):
         if dense is not None:
             if c["hole_fill"] == "nearest":
                 filled = nearest_in_superpixel(dense, labels, filled)
-            elif c["hole_fill"] == "background":
+            elif c["hole_fill"] == "background" and res is not None:
                 e = res.P[:, 3]  # the RealSense centre seen from the mono camera: the epipole
                 along_x = abs(e[0] - e[2] * ww / 2) * wh >= abs(e[1] - e[2] * wh / 2) * ww
                 filled = background_fill(dense, filled, along_x, c["max_gap"])
@@ -257,6 +261,20 @@ def working_size(mono_size, rs_size, scale: float = 1.0, keep_aspect: bool = Tru
             "aspect ratios; the paper preset needs equal ones (use --preset robust)"
         )
     return max(16, round(w * scale)), max(16, round(h * scale))
+
+
+def plane_transfer(mono_pts, rs_pts, rs_depth, size, c) -> np.ndarray | None:
+    """The fallback for a scene the matches show as one plane (a wall, a table top), where the
+    resection is undetermined: a RANSAC homography from the working mono image to the RealSense
+    image pulls the RealSense depth across (the paper's same-depth assumption). None when under
+    half of the matches fit one plane."""
+    if len(mono_pts) < c["min_matches"]:
+        return None
+    Hm, inl = cv2.findHomography(mono_pts, rs_pts, cv2.RANSAC, c["transfer_px"])
+    if Hm is None or inl.sum() < c["min_matches"] or inl.mean() < 0.5:
+        return None
+    flags = cv2.INTER_NEAREST | cv2.WARP_INVERSE_MAP  # Hm maps mono to RealSense pixels
+    return cv2.warpPerspective(rs_depth, Hm, size, flags=flags, borderValue=float("nan"))
 
 
 def fill_superpixels(labels, n, idx, z, small, c) -> np.ndarray:
