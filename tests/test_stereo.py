@@ -343,3 +343,50 @@ def test_cli_left_grid_depth_of_an_unrectified_rig_matches_the_left_camera(scene
     assert z.shape == z_left.shape
     m = depth_metrics(z, z_left)
     assert m["coverage"] > 0.8 and m["median_rel"] < 0.03
+
+
+def _chessboard(img):
+    """Sub-pixel inner corners (54 x 2) of the 9x6 board, or None."""
+    g = cv2.cvtColor(img, cv2.COLOR_BGR2GRAY)
+    flags = cv2.CALIB_CB_ADAPTIVE_THRESH | cv2.CALIB_CB_NORMALIZE_IMAGE
+    ok, c = cv2.findChessboardCorners(g, (9, 6), flags=flags)
+    if not ok:
+        return None
+    crit = (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 30, 1e-3)
+    return cv2.cornerSubPix(g, c, (11, 11), (-1, -1), crit).reshape(-1, 2)
+
+
+def test_rectify_aligns_board_corners_of_opencvs_real_stereo_set(data_root):
+    # calibrated here with plain OpenCV, so this test checks rectification, not rigkit.calib
+    root = data_root / "calib" / "opencv_chessboard_stereo"
+    pairs = []
+    for lf in sorted(root.glob("left*.jpg")):
+        L, R = cv2.imread(str(lf)), cv2.imread(str(root / lf.name.replace("left", "right")))
+        cl, cr = _chessboard(L), _chessboard(R)
+        if cl is not None and cr is not None:
+            pairs.append((L, R, cl, cr))
+    assert len(pairs) >= 10
+    obj = np.zeros((54, 3), np.float32)
+    obj[:, :2] = np.mgrid[0:9, 0:6].T.reshape(-1, 2) * 0.025
+    objs, ls, rs = [obj] * len(pairs), [p[2] for p in pairs], [p[3] for p in pairs]
+    _, K1, D1, _, _ = cv2.calibrateCamera(objs, ls, (640, 480), None, None)
+    _, K2, D2, _, _ = cv2.calibrateCamera(objs, rs, (640, 480), None, None)
+    out = cv2.stereoCalibrate(
+        objs, ls, rs, K1, D1, K2, D2, (640, 480), flags=cv2.CALIB_FIX_INTRINSIC
+    )
+    R, t = out[5], out[6].ravel()
+    cams = {"left": Camera(640, 480, K1, D1.ravel()), "right": Camera(640, 480, K2, D2.ravel())}
+    rig = Rig(cams, {"right": (R, t)}, "left")
+    raw = np.concatenate([cl[:, 1] - cr[:, 1] for _, _, cl, cr in pairs])
+    cache = RectificationCache()
+    dy = []
+    for L, Rimg, _, _ in pairs:
+        lr, rr, _ = rectify(rig, L, Rimg, cache=cache)
+        a, b = _chessboard(lr), _chessboard(rr)
+        if a is not None and b is not None:
+            dy.append(a[:, 1] - b[:, 1])
+    dy = np.abs(np.concatenate(dy))
+    assert len(cache.entries) == 1
+    assert np.median(np.abs(raw)) > 2.0  # the raw pairs are far from row-aligned
+    assert dy.size >= 10 * 54
+    assert np.median(dy) < 0.2 and np.percentile(dy, 95) < 0.5
