@@ -219,13 +219,14 @@ def drop_outside(
 ) -> None:
     """NaN (in place) where ``x - d < 0`` (the match would lie left of the right image) and,
     with ``lo``/``hi``, where a (filled) value leaves the searched range ``[lo, hi]``."""
-    x = np.arange(disp.shape[1], dtype=np.float32)[None, :]
+    top = np.arange(disp.shape[1], dtype=np.float32)[None, :]  # x - d >= 0  <=>  d <= x
+    if hi is not None:
+        top = np.minimum(top, np.float32(hi))
     with np.errstate(invalid="ignore"):
-        out = (x - disp) < 0
+        keep = disp <= top
         if lo is not None:
-            out |= disp < lo
-        if hi is not None:
-            out |= disp > hi
+            keep &= disp >= np.float32(lo)
+    out = ~keep  # NaN compares False, so unknown pixels are "out" too: harmless
     disp[out] = np.nan
     if conf_map is not None:
         conf_map[out] = 0.0
