@@ -125,8 +125,8 @@ def resolve_conf(preset: str = "balanced", options: dict | None = None) -> dict:
     bs = conf["block_size"]
     if not isinstance(bs, int) or bs < 1 or bs % 2 == 0 or (conf["matcher"] == "bm" and bs < 5):
         raise InputError(f"block_size must be an odd integer (>= 5 for bm), got {bs!r}")
-    if conf["filter"] == "wls" and conf["matcher"] == "bm":
-        raise InputError("filter 'wls' needs matcher 'sgbm' (it runs a right SGBM matcher)")
+    if conf["matcher"] == "bm" and (conf["filter"] == "wls" or conf["lr_check"] == "right"):
+        raise InputError("filter 'wls' and lr_check 'right' need matcher 'sgbm' (a right matcher)")
     if not (isinstance(conf["downscale"], int) and conf["downscale"] >= 1):
         raise InputError(f"downscale must be a positive integer, got {conf['downscale']!r}")
     return conf
@@ -175,7 +175,6 @@ def match(
             f"num_disparities must be a positive multiple of 16, got {conf['num_disparities']}"
         )
     s = conf["downscale"]
-    h, w = left.shape[:2]
     if s > 1:
         return _match_downscaled(left, right, conf, s, matchers)
     t0 = time.perf_counter()
