@@ -3,7 +3,8 @@
 ``nearest`` is the plain resize. ``edge`` re-decides only the full-size pixels that sit in a
 working cell straddling a depth edge: each takes the depth of whichever of the four surrounding
 working pixels is most like it in colour (the full-size mono image against the working one),
-so depth edges follow the sharp image instead of the blocky grid. Cells away from depth edges,
+so depth edges follow the sharp image instead of the blocky grid (grey levels compare as well
+as colour on the benchmark, for a third of the work). Cells away from depth edges,
 nearly all of them, keep the nearest value, which bounds the cost.
 """
 
@@ -19,12 +20,13 @@ def upsample_edges(
     small: np.ndarray,
     mono: np.ndarray,
     max_jump: float = 0.03,
-    spatial: float = 8.0,
+    spatial: float = 3.0,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Colour-guided enlargement of ``work`` (h x w float32 metres, NaN unknown) and its
     ``support`` (h x w uint8) to the size of ``mono`` (H x W x 3 uint8); ``small`` is the mono
-    image at h x w. ``spatial`` is the colour difference (sum over BGR) that one working pixel of
-    distance is worth. Returns (depth H x W float32, support H x W uint8)."""
+    image at h x w. ``spatial`` is the grey-level difference that one working pixel of distance
+    is worth (it breaks ties towards the nearest pixel). Returns (depth H x W float32, support
+    H x W uint8)."""
     h, w = work.shape
     H, W = mono.shape[:2]
     depth = cv2.resize(work, (W, H), interpolation=cv2.INTER_NEAREST)
@@ -43,17 +45,28 @@ def upsample_edges(
     v = (np.arange(H) + 0.5) * (h / H) - 0.5
     x0 = np.clip(np.floor(u), 0, w - 2).astype(np.intp)
     y0 = np.clip(np.floor(v), 0, h - 2).astype(np.intp)
-    Y, X = np.nonzero(edge[y0[:, None], x0[None, :]])
-    if len(Y) == 0:
+    # the full-size pixels of each edge cell form a block of at most bx x by pixels
+    ey, ex = np.nonzero(edge)
+    if len(ey) == 0:
         return depth, sup
+    xs = np.searchsorted(x0, np.arange(w))  # first full column of each cell column
+    ys = np.searchsorted(y0, np.arange(h))
+    bx, by = int(np.diff(xs).max()), int(np.diff(ys).max())
+    X = xs[ex][:, None, None] + np.arange(bx)[None, None, :]
+    Y = ys[ey][:, None, None] + np.arange(by)[None, :, None]
+    X, Y = np.broadcast_arrays(np.minimum(X, W - 1), np.minimum(Y, H - 1))
+    X, Y = X.ravel(), Y.ravel()
+    inside = (x0[X] == np.repeat(ex, bx * by)) & (y0[Y] == np.repeat(ey, bx * by))
+    X, Y = X[inside], Y[inside]
     cy0, cx0 = y0[Y], x0[X]
-    pix = mono[Y, X].astype(np.int16)
+    # grey levels: a third of the work of colour, and as good on the benchmark
+    pix = cv2.cvtColor(mono, cv2.COLOR_BGR2GRAY)[Y, X].astype(np.int16)
+    gs = cv2.cvtColor(small, cv2.COLOR_BGR2GRAY).astype(np.int16)
     fu, fv = u[X] - cx0, v[Y] - cy0  # position inside the cell, 0..1
     costs = np.empty((4, len(Y)), np.float32)
     for k, (dy, dx) in enumerate(((0, 0), (0, 1), (1, 0), (1, 1))):
         cy, cx = cy0 + dy, cx0 + dx
-        cost = np.abs(pix - small[cy, cx].astype(np.int16)).sum(1, dtype=np.int32)
-        costs[k] = cost + spatial * (np.abs(fu - dx) + np.abs(fv - dy))
+        costs[k] = np.abs(pix - gs[cy, cx]) + spatial * (np.abs(fu - dx) + np.abs(fv - dy))
         costs[k][np.isnan(work[cy, cx])] = np.inf
     k = np.argmin(costs, axis=0)
     ok = np.isfinite(costs[k, np.arange(len(Y))])
