@@ -6,10 +6,14 @@ fundamental matrix), put the RealSense depth at each match into a sparse map, fi
 superpixel with the mean of its matches (nothing where it has none) and enlarge to full size.
 
 Preset ``robust`` (the default) keeps only the changes that measured better on the Middlebury
-transfer benchmark (docs/feature.md has the ablation): it self-calibrates a projective mapping
-from the matches (``feature_transfer``) and carries every RealSense depth pixel across, then
-fills holes per superpixel. Without enough matches (a blank wall) the result is all unknown
-with a warning: this method never makes up depth it did not see.
+transfer benchmark (docs/feature.md has the ablation). Its key step still needs no calibration:
+the matches, with their RealSense depths, determine a 3 x 4 projective mapping from RealSense
+pixels + depth to mono pixels (``feature_transfer.resect``), so *every* RealSense depth pixel
+is carried across with a z-buffer, not only the matched ones. Holes (occlusions, missing
+RealSense depth) are filled from the background side along the baseline, then per superpixel;
+depth edges are enlarged guided by the mono image (``feature_upsample``). A flat scene falls
+back to a homography. Without enough matches (a blank wall) the result is all unknown with a
+warning: this method never makes up depth it did not see.
 """
 
 from __future__ import annotations
@@ -26,8 +30,15 @@ from ..io.depth import colorize_depth
 from . import _superpixel as sp
 from . import register
 from .base import DepthResult, FitterBase, Support, side_by_side
+from .feature_fill import (
+    background_fill,
+    fill_cracks,
+    fill_superpixels,
+    median_denoise,
+    nearest_in_superpixel,
+)
 from .feature_match import match_features, resize_to, sample_depth
-from .feature_transfer import photo_cost, resect_candidates, transfer_depth
+from .feature_transfer import photo_cost, plane_transfer, resect_candidates, transfer_depth
 from .feature_upsample import upsample_edges
 
 log = logging.getLogger("rigkit.fit.feature")
@@ -59,23 +70,24 @@ PAPER = {
     "max_gap": 0.1,  # (robust only) widest hole "background" fills, as a share of the image
 }
 
+# Each change from PAPER measured on benchmarks/transfer_middlebury.py (docs/feature.md).
 ROBUST = {
     **PAPER,
-    "detector": "orb",
+    "detector": "orb",  # SIFT is 0.007 better on clean input and 80 ms slower at 640x480
     "n_features": 2000,
-    "keep_aspect": True,
-    "resize": "fast",
-    "superpixels": 600,
+    "keep_aspect": True,  # any aspect ratio: match at the mono's own shape
+    "resize": "fast",  # 2 ms instead of 23 for 4384x3288; same accuracy
+    "superpixels": 600,  # they only fill holes now: smaller ones follow the image better
     "slic_algorithm": "slic",
-    "slic_iterations": 3,
+    "slic_iterations": 3,  # with slic_scale 0.5: 10 ms instead of 110, 0.003 worse
     "slic_scale": 0.5,
     "aggregate": "median",
-    "fill_colour": 12.0,
-    "transfer": "projective",
+    "fill_colour": 12.0,  # empty superpixels from their most similar neighbour (Lab distance)
+    "transfer": "projective",  # the big one: 0.29 -> 0.92 good rate
     "hole_fill": "background",
-    "photo_check": True,
+    "photo_check": True,  # guards against a bad resection when matches are few (art)
     "upsample": "edge",
-    "min_matches": 12,
+    "min_matches": 12,  # a resection needs 6; 12 leaves RANSAC something to choose from
 }
 
 
@@ -261,108 +273,6 @@ def working_size(mono_size, rs_size, scale: float = 1.0, keep_aspect: bool = Tru
             "aspect ratios; the paper preset needs equal ones (use --preset robust)"
         )
     return max(16, round(w * scale)), max(16, round(h * scale))
-
-
-def plane_transfer(mono_pts, rs_pts, rs_depth, size, c) -> np.ndarray | None:
-    """The fallback for a scene the matches show as one plane (a wall, a table top), where the
-    resection is undetermined: a RANSAC homography from the working mono image to the RealSense
-    image pulls the RealSense depth across (the paper's same-depth assumption). None when under
-    half of the matches fit one plane."""
-    if len(mono_pts) < c["min_matches"]:
-        return None
-    Hm, inl = cv2.findHomography(mono_pts, rs_pts, cv2.RANSAC, c["transfer_px"])
-    if Hm is None or inl.sum() < c["min_matches"] or inl.mean() < 0.5:
-        return None
-    flags = cv2.INTER_NEAREST | cv2.WARP_INVERSE_MAP  # Hm maps mono to RealSense pixels
-    return cv2.warpPerspective(rs_depth, Hm, size, flags=flags, borderValue=float("nan"))
-
-
-def fill_superpixels(labels, n, idx, z, small, c) -> np.ndarray:
-    """Working-size depth with each superpixel given the mean/median/plane of its samples
-    (flat indices ``idx``, metres ``z``), empty ones optionally from similar neighbours."""
-    agg = c["aggregate"]
-    if agg == "mean":
-        val, _ = sp.region_mean(labels, n, idx, z)
-    elif agg in ("median", "plane"):
-        val, _ = sp.region_median(labels, n, idx, z)
-    else:
-        raise RigkitError(f"unknown aggregate {agg!r}; choose mean, median or plane")
-    if c["fill_colour"] and np.isnan(val).any():
-        # every other row and column: the same colour statistics for a quarter of the cost
-        lab2 = np.ascontiguousarray(labels[::2, ::2])
-        cols = sp.mean_colours(lab2, n, np.ascontiguousarray(small[::2, ::2]))
-        val, _ = sp.fill_from_neighbours(val, cols, sp.adjacency(lab2), c["fill_colour"])
-    out = val[labels]
-    if agg == "plane":
-        coef, _ = sp.region_planes(labels, n, idx, z)
-        lo, hi = sp.region_range(labels, n, idx, z)
-        pl = sp.eval_planes(labels, coef, lo, hi)
-        out = np.where(np.isfinite(pl), pl, out)
-    return out.astype(np.float32)
-
-
-def fill_cracks(depth: np.ndarray, max_jump: float = 0.03) -> np.ndarray:
-    """Fill the one-pixel cracks a forward warp leaves: an unknown pixel with 4+ known
-    neighbours in 3 x 3 that agree within ``max_jump`` (relative) gets their mean. Depth edges
-    are left alone, so nothing is invented across them."""
-    known = np.isfinite(depth)
-    z0 = np.where(known, depth, 0).astype(np.float32)
-    k = np.ones((3, 3), np.uint8)
-    cnt = cv2.boxFilter(known.astype(np.float32), -1, (3, 3), normalize=False)
-    s = cv2.boxFilter(z0, -1, (3, 3), normalize=False)
-    hi = cv2.dilate(z0, k)
-    lo = cv2.erode(np.where(known, depth, np.inf).astype(np.float32), k)
-    with np.errstate(over="ignore"):
-        fill = ~known & (cnt >= 4) & (hi <= lo * (1 + max_jump))
-    out = depth.copy()
-    out[fill] = s[fill] / cnt[fill]
-    return out
-
-
-def nearest_in_superpixel(dense, labels, fallback) -> np.ndarray:
-    """Each unknown pixel of ``dense`` takes the depth of the nearest known pixel when that one
-    lies in the same superpixel (a surface continues up to its outline), else ``fallback``."""
-    known = np.isfinite(dense)
-    if not known.any():
-        return fallback
-    src = np.where(known, 0, 255).astype(np.uint8)
-    _, lab = cv2.distanceTransformWithLabels(src, cv2.DIST_L2, 5, labelType=cv2.DIST_LABEL_PIXEL)
-    # DIST_LABEL_PIXEL numbers the zero pixels 1, 2, ... in raster order
-    near = np.flatnonzero(known.ravel())[lab.ravel() - 1]
-    same = labels.ravel()[near] == labels.ravel()
-    out = np.where(same, dense.ravel()[near], fallback.ravel())
-    return out.reshape(dense.shape).astype(np.float32)
-
-
-def background_fill(dense, fallback, along_x: bool, max_gap: float) -> np.ndarray:
-    """Fill each unknown pixel with the farther of the nearest known depths on either side of it
-    along the baseline direction (rows when ``along_x``, else columns): holes beside a depth
-    edge (occlusions, and the RealSense's own edge holes) belong to the background. Gaps wider
-    than ``max_gap`` of the image, or open on one side, take ``fallback``."""
-    d = dense if along_x else dense.T
-    fb = fallback if along_x else fallback.T
-    h, w = d.shape
-    known = np.isfinite(d)
-    col = np.broadcast_to(np.arange(w, dtype=np.int32), (h, w))
-    left = np.maximum.accumulate(np.where(known, col, np.int32(-1)), axis=1)
-    right = np.minimum.accumulate(np.where(known, col, np.int32(w))[:, ::-1], axis=1)[:, ::-1]
-    rows = np.arange(h)[:, None]
-    ok = (left >= 0) & (right < w) & (right - left <= max(2, max_gap * w))
-    zl = d[rows, np.clip(left, 0, w - 1)]
-    zr = d[rows, np.clip(right, 0, w - 1)]
-    out = np.where(known, d, np.where(ok, np.fmax(zl, zr), fb)).astype(np.float32)
-    return out if along_x else np.ascontiguousarray(out.T)
-
-
-def median_denoise(depth: np.ndarray, ksize: int) -> np.ndarray:
-    """NaN-aware median filter (ksize 3 or 5): a known pixel takes the median of its window, the
-    holes counting as 0, only where most of the window is known; holes stay holes."""
-    known = np.isfinite(depth)
-    z0 = np.where(known, depth, 0).astype(np.float32)
-    med = cv2.medianBlur(z0, ksize)
-    cnt = cv2.boxFilter(known.astype(np.float32), -1, (ksize, ksize), normalize=False)
-    use = known & (cnt >= ksize * ksize - 1) & (med > 0)
-    return np.where(use, med, depth).astype(np.float32)
 
 
 def _unknown(size, info) -> DepthResult:

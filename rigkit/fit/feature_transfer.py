@@ -17,6 +17,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import cv2
 import numpy as np
 
 
@@ -52,13 +53,6 @@ def _dlt_rows(X: np.ndarray, x: np.ndarray) -> np.ndarray:
     r1 = np.concatenate([X, z, -x[..., :1] * X], -1)
     r2 = np.concatenate([z, X, -x[..., 1:] * X], -1)
     return np.concatenate([r1, r2], -2)
-
-
-def _project(P: np.ndarray, X: np.ndarray) -> np.ndarray:
-    """P (..., 3, 4) applied to X (N, 4): pixels (..., N, 2)."""
-    q = X @ np.swapaxes(P, -1, -2)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        return q[..., :2] / q[..., 2:3]
 
 
 def _errors(P: np.ndarray, X: np.ndarray, x: np.ndarray) -> np.ndarray:
@@ -230,3 +224,17 @@ def transfer_depth(P: np.ndarray, rs_depth: np.ndarray, size: tuple[int, int]) -
     np.minimum.at(buf, flat, zm)
     buf[np.isinf(buf)] = np.nan
     return buf.reshape(H, W)
+
+
+def plane_transfer(mono_pts, rs_pts, rs_depth, size, c) -> np.ndarray | None:
+    """The fallback for a scene the matches show as one plane (a wall, a table top), where the
+    resection is undetermined: a RANSAC homography from the working mono image to the RealSense
+    image pulls the RealSense depth across (the paper's same-depth assumption). None when under
+    half of the matches fit one plane."""
+    if len(mono_pts) < c["min_matches"]:
+        return None
+    Hm, inl = cv2.findHomography(mono_pts, rs_pts, cv2.RANSAC, c["transfer_px"])
+    if Hm is None or inl.sum() < c["min_matches"] or inl.mean() < 0.5:
+        return None
+    flags = cv2.INTER_NEAREST | cv2.WARP_INVERSE_MAP  # Hm maps mono to RealSense pixels
+    return cv2.warpPerspective(rs_depth, Hm, size, flags=flags, borderValue=float("nan"))
