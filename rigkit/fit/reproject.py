@@ -50,7 +50,7 @@ class ReprojectFitter(FitterBase):
     about 88.8° from the RealSense's view is cut); ``threads`` CPU threads (0: all this process
     may use, at most 8); ``fill`` edge-aware hole filling guided by the
     mono image (``rigkit.densify``); ``fill_reach`` how far (mono pixels) filling may reach;
-    ``fill_lambda`` / ``fill_sigma`` the smoother's strength and colour sensitivity.
+    ``fill_sigma`` its colour sensitivity (grey levels).
     """
 
     default_conf = {
@@ -58,8 +58,7 @@ class ReprojectFitter(FitterBase):
         "threads": 0,
         "fill": False,
         "fill_reach": 24,
-        "fill_lambda": 64.0,
-        "fill_sigma": 8.0,
+        "fill_sigma": 16.0,
     }
     needs_rig = True
     needs_color = False
@@ -110,7 +109,6 @@ class ReprojectFitter(FitterBase):
                 mono,
                 support,
                 reach=int(self.conf["fill_reach"]),
-                lam=float(self.conf["fill_lambda"]),
                 sigma_color=float(self.conf["fill_sigma"]),
             )
             info["seconds_fill"] = time.perf_counter() - t1
