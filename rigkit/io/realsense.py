@@ -65,7 +65,7 @@ def check_bag_path(path) -> Path:
     if p.suffix.lower() not in BAG_EXTS:
         raise RigkitError(
             f"{p} is not a RealSense recording: pyrealsense2 plays .db3 (rosbag2, written by "
-            "librealsense 2.56+) and .bag (ROS1, older RealSense tools)"
+            "librealsense 2.59) and .bag (ROS1, older RealSense tools)"
         )
     if not p.is_file():
         raise RigkitError(f"recording {p} does not exist")
@@ -162,14 +162,25 @@ class Recording:
     def __init__(self, path):
         self.path = check_bag_path(path)
         rs = _rs("reading RealSense recordings")
-        self._ctx = rs.context()
+        # Read everything static now and let the device go: a playback device whose profiles
+        # were queried for extrinsics delayed a later playback of the same file by 10 s here.
+        ctx = rs.context()
         try:
-            self._device = self._ctx.load_device(str(self.path))
+            device = ctx.load_device(str(self.path))
         except RuntimeError as exc:
             raise RigkitError(f"pyrealsense2 cannot open {self.path}: {exc}") from None
-        self.info = _device_info(rs, self._device)
-        self.profiles = stream_profiles(self._device)
-        self.depth_units = _depth_units(rs, self._device)
+        try:
+            self.info = _device_info(rs, device)
+            profiles = stream_profiles(device)
+            self.depth_units = _depth_units(rs, device)
+            self.fps = {name: int(vp.fps()) for name, vp in profiles.items()}
+            extra = {"source": {"recording": self.path.name, **self.info}}
+            if self.depth_units is not None:
+                extra["source"]["depth_units"] = self.depth_units
+            self._rig = rig_from_profiles(profiles, extra) if profiles else None
+        finally:
+            del profiles
+            ctx.unload_device(str(self.path))
         self.stats: dict = {}
 
     def __enter__(self) -> Recording:
@@ -179,28 +190,22 @@ class Recording:
         self.close()
 
     def close(self) -> None:
-        if self._device is not None:
-            try:
-                self._ctx.unload_device(str(self.path))
-            except RuntimeError:
-                pass
-            self._device = None
+        """Nothing stays open between calls; kept so a Recording reads like a file."""
 
     @property
     def streams(self) -> list[str]:
         """Rig camera names of the streams recorded ("realsense", "realsense_depth", ...)."""
-        return list(self.profiles)
+        return list(self.fps)
 
     def rig(self) -> Rig:
         """The factory intrinsics and extrinsics of every recorded stream, as a Rig."""
-        extra = {"source": {"recording": self.path.name, **self.info}}
-        if self.depth_units is not None:
-            extra["source"]["depth_units"] = self.depth_units
-        return rig_from_profiles(self.profiles, extra)
+        if self._rig is None:
+            raise RigkitError(f"{self.path.name} has no colour, depth or infrared stream")
+        return self._rig
 
     def depth_registered(self, tol: float = 1e-9) -> bool:
         """True when the depth stream already lies in the colour camera's pixel grid."""
-        if not {"realsense", "realsense_depth"} <= set(self.profiles):
+        if not {"realsense", "realsense_depth"} <= set(self.fps):
             return False
         rig = self.rig()
         T = rig.transform("realsense_depth", "realsense")
@@ -219,15 +224,16 @@ class Recording:
         if align not in ALIGN_MODES:
             raise RigkitError(f"align must be one of {', '.join(ALIGN_MODES)}, got {align!r}")
         for need, what in (("realsense", "colour"), ("realsense_depth", "depth")):
-            if need not in self.profiles:
+            if need not in self.fps:
                 raise RigkitError(
                     f"{self.path.name} has no {what} stream (it has: "
                     f"{', '.join(self.streams) or 'none'}); rigkit needs colour and depth"
                 )
+        registered = self.depth_registered()
         if align == "auto":
-            align = "none" if self.depth_registered() else "rs"
+            align = "none" if registered else "rs"
         if max_skew_ms is None:
-            max_skew_ms = 500.0 / max(1, self.profiles["realsense"].fps())
+            max_skew_ms = 500.0 / max(1, self.fps["realsense"])
         aligner = _make_aligner(align, self, rig)
         self.stats = {"color": 0, "depth": 0, "pairs": 0, "align": align, "max_skew_ms": 0.0}
         for c, d, skew in pair_nearest(self._events(), max_skew_ms):
@@ -244,54 +250,108 @@ class Recording:
                 depth_frame_number=int(d[0].get_frame_number()),
                 depth_units=float(units),
                 domain=enum_name(c[0].get_frame_timestamp_domain()),
-                aligned=align != "none",
+                aligned=align != "none" or registered,
             )
         self.stats["dropped"] = self.stats["color"] - self.stats["pairs"]
 
     def _events(self):
-        """Each new colour / depth frame once, in file order: ("color"|"depth", ms, payload)."""
+        """Each colour / depth frame once, in file order: ("color"|"depth", ms, payload).
+
+        The sensors of a freshly loaded playback device are started while it is paused and in
+        non-real-time mode, and hand frames to a small blocking queue: the playback waits for
+        rigkit instead of dropping frames. (``rs.pipeline`` with ``enable_device_from_file``
+        starts playing in real time before ``set_real_time(False)`` can be called, and on a
+        short recording it drops the first frames.)
+        """
+        import datetime
+        import threading
         import time
+        from collections import deque
 
         rs = _rs()
-        cfg = rs.config()
-        cfg.enable_device_from_file(str(self.path), repeat_playback=False)
-        cfg.enable_stream(rs.stream.color)
-        cfg.enable_stream(rs.stream.depth)
-        pipe = rs.pipeline(self._ctx)
+        ctx = rs.context()
         try:
-            profile = pipe.start(cfg)
+            device = ctx.load_device(str(self.path))
         except RuntimeError as exc:
             raise RigkitError(f"pyrealsense2 cannot play {self.path}: {exc}") from None
-        playback = profile.get_device().as_playback()
-        playback.set_real_time(False)  # as fast as we consume, never dropping frames
-        last: dict = {}
+        playback = device.as_playback()
+        playback.set_real_time(False)
+        playback.pause()
+        buf: deque = deque()
+        cond = threading.Condition()
+        state = {"running": True, "cap": None}  # cap None: never block (while starting up)
+
+        def on_frame(f):
+            f.keep()
+            with cond:  # block the playback while rigkit is behind: it then never drops frames
+                while state["running"] and state["cap"] and len(buf) >= state["cap"]:
+                    cond.wait(0.1)
+                buf.append(f)
+                cond.notify_all()
+
+        started = []
+        for sensor in device.query_sensors():
+            profs = [
+                p
+                for p in sensor.get_stream_profiles()
+                if (enum_name(p.stream_type()), p.stream_index()) in (("color", 0), ("depth", 0))
+            ]
+            if profs:
+                sensor.open(profs)
+                started.append(sensor)
+        for sensor in started:
+            sensor.start(on_frame)
+        # Sensors start one after another and the first start already plays, so rewind once
+        # all listen, and drop what came before. (Pausing before the first start has no effect,
+        # and resume() holds the GIL while it waits for a callback, hence no cap until then.)
+        playback.pause()
+        playback.seek(datetime.timedelta(0))
+        with cond:
+            buf.clear()
+        playback.resume()
+        with cond:
+            state["cap"] = 4
         units = self.depth_units or 0.001
         quiet_since = time.monotonic()
         try:
             while True:
-                ok, fs = pipe.try_wait_for_frames(100)
-                if not ok:
+                with cond:
+                    if not buf:
+                        cond.wait(0.1)
+                    f = buf.popleft() if buf else None
+                    cond.notify_all()
+                if f is None:
                     if enum_name(playback.current_status()) == "stopped":
-                        return
+                        with cond:
+                            if not buf:
+                                return
+                        continue
                     if time.monotonic() - quiet_since > _READ_TIMEOUT_S:
                         raise RigkitError(f"playback of {self.path} stalled")
                     continue
                 quiet_since = time.monotonic()
-                for f in fs:
-                    kind = enum_name(f.get_profile().stream_type())
-                    stamp = (f.get_frame_number(), f.get_timestamp())
-                    if kind not in ("color", "depth") or last.get(kind) == stamp:
-                        continue  # the syncer repeats the latest frame of each stream
-                    last[kind] = stamp
-                    self.stats[kind] += 1
-                    f.keep()
-                    if kind == "color":
-                        payload = (f, color_to_bgr(f))
-                    else:
-                        payload = (f, depth_to_metres(f, f.as_depth_frame().get_units() or units))
-                    yield kind, f.get_timestamp(), payload
+                kind = enum_name(f.get_profile().stream_type())
+                self.stats[kind] += 1
+                if kind == "color":
+                    payload = (f, color_to_bgr(f))
+                else:
+                    payload = (f, depth_to_metres(f, f.as_depth_frame().get_units() or units))
+                yield kind, f.get_timestamp(), payload
         finally:
-            pipe.stop()
+            with cond:
+                state["running"] = False
+                buf.clear()
+                cond.notify_all()
+            for sensor in started:
+                try:
+                    sensor.stop()
+                    sensor.close()
+                except RuntimeError:
+                    pass
+            try:
+                ctx.unload_device(str(self.path))
+            except RuntimeError:
+                pass
 
 
 def _make_aligner(mode: str, rec: Recording, rig: Rig | None):

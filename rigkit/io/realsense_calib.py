@@ -6,17 +6,22 @@ rotation and a translation in metres, mapping points of the first stream into th
 ``p_to = R @ p_from + t``). Pixel centres sit at integer coordinates in both libraries, so K is
 ``[[fx, 0, ppx], [0, fy, ppy], [0, 0, 1]]`` unchanged.
 
-Lens models:
-  none, brown_conrady  OpenCV's [k1, k2, p1, p2, k3] exactly: copied bit for bit.
+Lens models (checked against pyrealsense2 2.59's own rs2_project / rs2_deproject):
+  none, brown_conrady     OpenCV's [k1, k2, p1, p2, k3] exactly: copied bit for bit.
+  inverse_brown_conrady   the colour camera of most D400s. Despite the name, 2.59 deprojects
+                          by iteratively inverting the FORWARD polynomial, exactly as OpenCV's
+                          undistortPoints does (agreement 2e-5 in normalised units), and
+                          projects with the modified formula below (0.01 px from OpenCV at
+                          D455 magnitudes). So the coefficients are copied as OpenCV's. Upstream
+                          itself is unsure what the firmware means (librealsense PR #13833,
+                          "D400 color intrinsics are Brown Conrady, not inverse", left unmerged).
   modified_brown_conrady  tangential terms act on the radially distorted point; identical to
-                          OpenCV when p1 = p2 = 0, otherwise fitted (below).
-  inverse_brown_conrady   the coefficients map distorted to undistorted points (the colour
-                          camera of most D400s). Zero coefficients mean no distortion; others
-                          are fitted.
+                          OpenCV when p1 = p2 = 0, otherwise fitted: the least-squares OpenCV
+                          [k1, k2, p1, p2, k3] over a grid spanning the image (the model is
+                          linear in them), with the largest residual in pixels kept beside the
+                          camera in the rig file (``rs_fit_error_px``).
   kannala_brandt4, ftheta  fisheye (T265): refused, rigkit's Camera has no fisheye model.
-A fitted model is the least-squares OpenCV [k1, k2, p1, p2, k3] over a grid spanning the image
-(the model is linear in them); the largest residual in pixels is kept beside the camera in the
-rig file (``rs_fit_error_px``), with the original model and coefficients.
+The original model and coefficients always stay beside the camera (``rs_model``, ``rs_coeffs``).
 """
 
 from __future__ import annotations
@@ -26,8 +31,8 @@ import numpy as np
 from ..camera import Camera
 from ..errors import RigkitError
 
-EXACT_MODELS = ("none", "brown_conrady")
-FITTED_MODELS = ("modified_brown_conrady", "inverse_brown_conrady")
+COPIED_MODELS = ("none", "brown_conrady", "inverse_brown_conrady")
+FITTED_MODELS = ("modified_brown_conrady",)
 
 
 def camera_from_intrinsics(
@@ -46,7 +51,7 @@ def camera_from_intrinsics(
     meta = {"rs_model": model, "rs_coeffs": [float(v) for v in c]}
     if model == "none" or not np.any(c):
         return Camera(width, height, K, []), meta
-    if model == "brown_conrady" or (model == "modified_brown_conrady" and not np.any(c[2:4])):
+    if model in COPIED_MODELS or (model == "modified_brown_conrady" and not np.any(c[2:4])):
         return Camera(width, height, K, c.copy()), meta
     if model not in FITTED_MODELS:
         raise RigkitError(
@@ -79,18 +84,6 @@ def extrinsics_from_pose(R, t) -> tuple[list[float], list[float]]:
     """The inverse of :func:`pose_from_extrinsics`: (column-major 9-list, 3-list)."""
     R = np.asarray(R, dtype=np.float64)
     return [float(v) for v in R.T.ravel()], [float(v) for v in np.asarray(t).ravel()]
-
-
-def rs_distort(xu: np.ndarray, yu: np.ndarray, model: str, c) -> tuple[np.ndarray, np.ndarray]:
-    """librealsense's projection distortion of normalised points (as rsutil.h computes it).
-
-    For ``inverse_brown_conrady`` (a deprojection model) the forward map is its numerical
-    inverse, found by Newton iterations.
-    """
-    c = np.asarray(c, dtype=np.float64)
-    if model == "inverse_brown_conrady":
-        return _invert(lambda x, y: _brown(x, y, c, tangential_after=False), xu, yu)
-    return _brown(xu, yu, c, tangential_after=model == "modified_brown_conrady")
 
 
 def _brown(x, y, c, tangential_after: bool):
@@ -128,10 +121,7 @@ def _fit_opencv(width, height, K, model, c, n: int = 41):
     u, v = np.meshgrid(np.linspace(0, width - 1, n), np.linspace(0, height - 1, n))
     xd = ((u - K[0, 2]) / K[0, 0]).ravel()
     yd = ((v - K[1, 2]) / K[1, 1]).ravel()
-    if model == "inverse_brown_conrady":  # the model itself maps distorted -> undistorted
-        xu, yu = _brown(xd, yd, c, tangential_after=False)
-    else:
-        xu, yu = _invert(lambda x, y: _brown(x, y, c, tangential_after=True), xd, yd)
+    xu, yu = _invert(lambda x, y: _brown(x, y, c, tangential_after=True), xd, yd)
     r2 = xu * xu + yu * yu
     # xd - xu = xu (k1 r2 + k2 r4 + k3 r6) + 2 p1 xu yu + p2 (r2 + 2 xu^2), and likewise for y
     ax = np.stack([xu * r2, xu * r2**2, 2 * xu * yu, r2 + 2 * xu**2, xu * r2**3], axis=1)
