@@ -43,8 +43,8 @@ def median_ms(f, repeat: int) -> float:
     return 1000 * float(np.median(ts))
 
 
-def reference_blocks(mono, color, repeat: int) -> dict:
-    """The issue's building blocks timed now (it quotes SIFT 92, SLIC 110, resize 23 ms)."""
+def reference_blocks(mono, color):
+    """The issue's building blocks as (name, quoted ms, function): SIFT 92, SLIC 110, resize 23."""
     grey = cv2.cvtColor(color, cv2.COLOR_BGR2GRAY)
     sift = cv2.SIFT_create()
 
@@ -52,18 +52,20 @@ def reference_blocks(mono, color, repeat: int) -> dict:
         sp = cv2.ximgproc.createSuperpixelSLIC(color, cv2.ximgproc.SLIC, 20, 10.0)
         sp.iterate(10)
 
-    return {
-        "SIFT 640x480 (issue: 92 ms)": median_ms(lambda: sift.detectAndCompute(grey, None), repeat),
-        "SLIC 10 it 640x480 (issue: 110 ms)": median_ms(slic, repeat),
-        "INTER_AREA 4384x3288->640x480 (issue: 23 ms)": median_ms(
-            lambda: cv2.resize(mono, (640, 480), interpolation=cv2.INTER_AREA), repeat
+    return [
+        ("SIFT 640x480", 92.0, lambda: sift.detectAndCompute(grey, None)),
+        ("SLIC 10 it 640x480", 110.0, slic),
+        (
+            "INTER_AREA 4384x3288->640x480",
+            23.0,
+            lambda: cv2.resize(mono, (640, 480), interpolation=cv2.INTER_AREA),
         ),
-    }
+    ]
 
 
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
-    p.add_argument("--repeat", type=int, default=7)
+    p.add_argument("--repeat", type=int, default=9)
     p.add_argument("--presets", default="robust,paper")
     a = p.parse_args(argv)
     mono, color, depth = frames()
@@ -71,30 +73,39 @@ def main(argv=None) -> int:
         f"cv2 threads: {cv2.getNumThreads()}; mono {mono.shape[1]}x{mono.shape[0]}, "
         f"RealSense {color.shape[1]}x{color.shape[0]}"
     )
-    ref = reference_blocks(mono, color, max(3, a.repeat // 2))
-    for k, v in ref.items():
-        print(f"  {k:48s} {v:7.1f} ms now")
-    clock = np.mean([ref[k] / q for k, q in zip(ref, (92.0, 110.0, 23.0), strict=True)])
-    print(f"  this machine is now {clock:.2f}x the issue's timings")
-    for preset in a.presets.split(","):
-        fitter = FITTERS["feature"](preset=preset)
-        stages: dict[str, list[float]] = {}
-        wall = []
-        for _ in range(a.repeat):
+    refs = reference_blocks(mono, color)
+    fitters = {preset: FITTERS["feature"](preset=preset) for preset in a.presets.split(",")}
+    for f in fitters.values():
+        f.fit(mono, color, depth)  # warm-up
+    stages = {p: {} for p in fitters}
+    wall = {p: [] for p in fitters}
+    clocks, ref_ms = [], {name: [] for name, _, _ in refs}
+    # interleaved: each round times the reference blocks and then every preset, so that the
+    # machine's speed (shared, busy) is measured in the same seconds as the method
+    for _ in range(a.repeat):
+        ratios = []
+        for name, quoted, f in refs:
+            t = median_ms(f, 1)
+            ref_ms[name].append(t)
+            ratios.append(t / quoted)
+        clocks.append(float(np.mean(ratios)))
+        for preset, fitter in fitters.items():
             t0 = time.perf_counter()
             res = fitter.fit(mono, color, depth)
-            wall.append(time.perf_counter() - t0)
+            wall[preset].append(1000 * (time.perf_counter() - t0))
             for k, v in res.info["timings"].items():
-                stages.setdefault(k, []).append(v)
+                stages[preset].setdefault(k, []).append(1000 * v)
+    for name, quoted, _ in refs:
+        print(f"  {name:32s} {np.median(ref_ms[name]):7.1f} ms now (issue: {quoted:.0f} ms)")
+    clock = np.array(clocks)
+    print(f"  this machine now runs at {np.median(clock):.2f}x the issue's timings")
+    for preset in fitters:
+        w = np.array(wall[preset])
         print(f"\npreset {preset} (median of {a.repeat}):")
-        for k, v in stages.items():
-            print(f"  {k:12s} {1000 * np.median(v):7.1f} ms")
-        w = 1000 * np.median(wall)
-        print(f"  {'end to end':12s} {w:7.1f} ms   (in the issue's clock: {w / clock:.1f} ms)")
-        print(
-            f"  coverage {np.isfinite(res.depth).mean():.3f}, "
-            f"matches {res.info['matches_with_depth']}"
-        )
+        for k, v in stages[preset].items():
+            print(f"  {k:12s} {np.median(v):7.1f} ms")
+        print(f"  {'end to end':12s} {np.median(w):7.1f} ms measured")
+        print(f"  {'':12s} {np.median(w / clock):7.1f} ms in the issue's clock (target 150)")
     return 0
 
 
