@@ -237,3 +237,27 @@ def test_cli_fit_feature_writes_depth_support_and_preview(frame, tmp_path):
     out = np.load(tmp_path / "out.npy")
     assert out.shape == mono.shape[:2]
     assert (tmp_path / "preview.png").is_file() and (tmp_path / "support.png").is_file()
+
+
+def test_cli_refuses_aspect_mismatch_for_paper_in_one_sentence(frame, tmp_path, capsys):
+    from rigkit import io
+    from rigkit.cli import main
+
+    mono, color, depth, _ = frame
+    io.write_image(tmp_path / "mono.png", cv2.resize(mono, (480, 270)))
+    io.write_image(tmp_path / "color.png", color)
+    np.save(tmp_path / "depth.npy", depth)
+    args = [
+        "fit",
+        "--method",
+        "feature",
+        "--preset",
+        "paper",
+        "--image",
+        str(tmp_path / "mono.png"),
+    ]
+    args += ["--color", str(tmp_path / "color.png"), "--depth", str(tmp_path / "depth.npy")]
+    rc = main(args + ["--out", str(tmp_path / "out.npy")])
+    err = capsys.readouterr().err
+    assert rc != 0 and "aspect ratio" in err and "Traceback" not in err
+    assert not (tmp_path / "out.npy").exists()

@@ -173,7 +173,7 @@ class FeatureFitter(FitterBase):
         idx, zs = yi * ww + xi, z[good]
         observed = np.zeros((wh, ww), bool)
         observed.ravel()[idx] = True
-        dense = None
+        dense, res = None, None
         if c["transfer"] == "projective":
             cands = resect_candidates(m.mono[good], m.rs[good], z[good], c["transfer_px"])
             res = cands[0] if cands else None
