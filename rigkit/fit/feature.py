@@ -73,7 +73,7 @@ PAPER = {
 # Each change from PAPER measured on benchmarks/transfer_middlebury.py (docs/feature.md).
 ROBUST = {
     **PAPER,
-    "detector": "orb",  # SIFT is 0.007 better on clean input and 80 ms slower at 640x480
+    "detector": "orb",  # SIFT is 0.008 better on clean input and 80 ms slower at 640x480
     "n_features": 2000,
     "keep_aspect": True,  # any aspect ratio: match at the mono's own shape
     "resize": "fast",  # 2 ms instead of 23 for 4384x3288; same accuracy
