@@ -19,6 +19,7 @@ Metrics (each over the mono pixels with ground truth):
   (2r+1)² neighbourhood is fillable and free of depth edges, r = one RealSense pixel in mono
   pixels) whose prediction is more than 5 % behind the truth.
 - salt: share of interior pixels left empty while all their 8 neighbours got depth.
+- off1%: share of fillable pixels whose depth is more than 1 % off (wrong z, or misplaced).
 rs.align gets the mono distortion as ``modified_brown_conrady`` (it ignores ``brown_conrady`` on
 the target), the closest it can model.
 
@@ -213,6 +214,7 @@ def metrics(pred, gt, fill, interior) -> dict:
         "med_mm": float(np.median(np.abs(pred[both] - gt[both])) * 1000) if both.any() else np.nan,
         "bg": float(behind.sum() / max(interior.sum(), 1)),
         "salt": float(salt.sum() / max(interior.sum(), 1)),
+        "off1": float((fill & both & (np.abs(pred - gt) > 0.01 * gt)).sum() / max(fill.sum(), 1)),
     }
 
 
@@ -283,12 +285,12 @@ def main(argv=None) -> int:
                 print(f"\n{tag}, {angle:g}°  (rigkit first call {first * 1000:.0f} ms)")
                 print(
                     f"{'method':20s} {'ms':>8s} {'x align':>8s} {'cover':>7s} "
-                    f"{'med|dz|mm':>10s} {'bg':>7s} {'salt':>7s}"
+                    f"{'med|dz|mm':>10s} {'bg':>7s} {'salt':>7s} {'off1%':>7s}"
                 )
                 for name, (sec, m) in res.items():
                     print(
                         f"{name:20s} {sec * 1000:8.1f} {sec / base:8.2f} {m['coverage']:7.2%} "
-                        f"{m['med_mm']:10.3f} {m['bg']:7.3%} {m['salt']:7.3%}",
+                        f"{m['med_mm']:10.3f} {m['bg']:7.3%} {m['salt']:7.3%} {m['off1']:7.2%}",
                         flush=True,
                     )
     return 0

@@ -121,10 +121,11 @@ def test_full_opencv_distortion_model_matches_projectpoints():
     ref = ref.reshape(-1, 2)
     ref[:, 0] += K[0, 1] * (ref[:, 1] - K[1, 2]) / K[1, 1]  # OpenCV ignores skew; we do not
     params = _raster.pack(K, dist, R, t, np.inf)
-    rays = np.ascontiguousarray((P3[:, :2] / P3[:, 2:]).reshape(1, -1, 2), dtype=np.float32)
+    rx = np.ascontiguousarray((P3[:, 0] / P3[:, 2]).reshape(1, -1), dtype=np.float32)
+    ry = np.ascontiguousarray((P3[:, 1] / P3[:, 2]).reshape(1, -1), dtype=np.float32)
     depth = P3[:, 2].reshape(1, -1).astype(np.float32)
     U, V, IZ = (np.empty((1, 50), np.float32) for _ in range(3))
-    _raster.project_grid(depth, rays, depth, params, U, V, IZ, 0, 1)
+    _raster.project_grid(depth, rx, ry, depth, params, U, V, IZ, 0, 1)
     np.testing.assert_allclose(np.column_stack([U[0], V[0]]), ref, atol=2e-3)
     np.testing.assert_allclose(1 / IZ[0], (P3 @ R.T + t)[:, 2], rtol=1e-5)
 

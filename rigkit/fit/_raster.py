@@ -27,6 +27,8 @@ _P_LEN = 41
 
 # Reason codes for pixels without depth (kept in a uint8 buffer; the larger code wins).
 REASON_NONE, REASON_HOLE, REASON_OCCLUDED = 0, 1, 2
+# fastmath without "nnan"/"ninf": NaN marks unknown depth and must keep its meaning
+_FAST = {"nsz", "arcp", "contract", "afn", "reassoc"}
 _BARY_EPS = -1e-6  # pixels on a shared edge go to both triangles: no cracks from rounding
 
 
@@ -95,26 +97,64 @@ def _project(x, y, z, P):
     return P[_FX] * a + P[_SKEW] * b + P[_CX], P[_FY] * b + P[_CY], iz
 
 
-@njit(cache=True, nogil=True)
-def project_grid(depth, rays, fill, P, U, V, IZ, i0, i1):
-    """Project every source pixel. depth h x w float32 (NaN/<=0 unknown); rays h x w x 2 float32
-    normalised source rays; fill h x w float32 stand-in depth for unknown pixels (used only to
-    place them, for the hole / field-of-view mask). Writes rows [i0, i1) of u, v, iz (h x w
-    float32); iz = 0 where the pixel has no usable depth (u, v then place the stand-in)."""
+@njit(cache=True, nogil=True, fastmath=_FAST)
+def project_grid(depth, rx, ry, fill, P, U, V, IZ, i0, i1):
+    """Project every source pixel. depth h x w float32 (NaN/<=0 unknown); rx, ry h x w float32
+    normalised source rays (x/z, y/z); fill h x w float32 stand-in depth for unknown pixels
+    (used only to place them, for the hole / field-of-view mask). Writes rows [i0, i1) of u, v,
+    iz (h x w float32): u, v NaN where a point cannot be projected, iz = 0 where the pixel has
+    no usable depth. Branch-free loops (one per lens model), so LLVM vectorises them."""
     w = depth.shape[1]
+    r00, r01, r02, r10, r11, r12 = (
+        P[_RT],
+        P[_RT + 1],
+        P[_RT + 2],
+        P[_RT + 3],
+        P[_RT + 4],
+        P[_RT + 5],
+    )
+    r20, r21, r22 = P[_RT + 6], P[_RT + 7], P[_RT + 8]
+    t0, t1, t2 = P[_RT + 9], P[_RT + 10], P[_RT + 11]
+    fx, fy, cx, cy, sk = P[_FX], P[_FY], P[_CX], P[_CY], P[_SKEW]
+    k = P[_DIST : _DIST + 12]
+    m = P[_TILT : _TILT + 9]
+    r2max = P[_R2MAX]
+    distorted = P[_HAS_DIST] != 0.0
+    nan = np.float32(np.nan)
     for i in range(i0, i1):
         for j in range(w):
             z = depth[i, j]
             known = z > 0.0  # False for NaN
             zz = z if known else fill[i, j]
-            u, v, iz = _project(rays[i, j, 0] * zz, rays[i, j, 1] * zz, zz, P)
-            if iz == 0.0:
-                U[i, j] = np.nan
-                V[i, j] = np.nan
-                continue
-            U[i, j] = u
-            V[i, j] = v
-            IZ[i, j] = iz if known else 0.0
+            x = rx[i, j] * zz
+            y = ry[i, j] * zz
+            X = r00 * x + r01 * y + r02 * zz + t0
+            Y = r10 * x + r11 * y + r12 * zz + t1
+            Z = r20 * x + r21 * y + r22 * zz + t2
+            ok = Z > 1e-6
+            iz = 1.0 / max(Z, 1e-6)
+            a = X * iz
+            b = Y * iz
+            if distorted:
+                r2 = a * a + b * b
+                ok = ok and r2 <= r2max
+                r4 = r2 * r2
+                r6 = r4 * r2
+                radial = (1.0 + k[0] * r2 + k[1] * r4 + k[4] * r6) / (
+                    1.0 + k[5] * r2 + k[6] * r4 + k[7] * r6
+                )
+                ab2 = 2.0 * a * b
+                xd = a * radial + k[2] * ab2 + k[3] * (r2 + 2.0 * a * a) + k[8] * r2 + k[9] * r4
+                yd = b * radial + k[2] * (r2 + 2.0 * b * b) + k[3] * ab2 + k[10] * r2 + k[11] * r4
+                tx = m[0] * xd + m[1] * yd + m[2]
+                ty = m[3] * xd + m[4] * yd + m[5]
+                tz = m[6] * xd + m[7] * yd + m[8]
+                inv = 1.0 / tz if tz != 0.0 else 1.0
+                a = tx * inv
+                b = ty * inv
+            U[i, j] = fx * a + sk * b + cx if ok else nan
+            V[i, j] = fy * b + cy if ok else nan
+            IZ[i, j] = iz if ok and known else 0.0
 
 
 @njit(cache=True, inline="always")

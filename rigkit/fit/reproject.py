@@ -125,13 +125,18 @@ class ReprojectFitter(FitterBase):
         return self._rays_cache[key]
 
 
-def source_rays(cam: Camera) -> tuple[np.ndarray, np.ndarray]:
-    """Normalised rays (x/z, y/z) of a camera's pixel centres (h x w x 2) and pixel corners
-    ((h+1) x (w+1) x 2), float32. Undistorting is the costly part, so fitters cache these."""
-    centres = cam.pixel_rays().astype(np.float32)
+def source_rays(cam: Camera) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Normalised rays of a camera's pixel centres, x/z and y/z as two h x w float32 arrays,
+    and of its pixel corners ((h+1) x (w+1) x 2 float32). Undistorting is the costly part, so
+    fitters cache these."""
+    centres = cam.pixel_rays()
     u, v = np.meshgrid(np.arange(cam.width + 1) - 0.5, np.arange(cam.height + 1) - 0.5)
     corners = cam.undistort_points(np.stack([u.ravel(), v.ravel()], axis=1))
-    return centres, corners.reshape(cam.height + 1, cam.width + 1, 2).astype(np.float32)
+    return (
+        np.ascontiguousarray(centres[..., 0], dtype=np.float32),
+        np.ascontiguousarray(centres[..., 1], dtype=np.float32),
+        corners.reshape(cam.height + 1, cam.width + 1, 2).astype(np.float32),
+    )
 
 
 def max_radius2(cam: Camera) -> float:
@@ -159,7 +164,7 @@ def reproject_depth(
     dst: Camera,
     T: np.ndarray,
     max_jump: float = 0.05,
-    rays: tuple[np.ndarray, np.ndarray] | None = None,
+    rays: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
     threads: int = 1,
 ) -> tuple[np.ndarray, np.ndarray, dict]:
     """Z-buffered reprojection of a depth map from camera ``src`` into camera ``dst``.
@@ -178,10 +183,10 @@ def reproject_depth(
     T = np.asarray(T, np.float64)
     if T.shape != (4, 4) or not np.all(np.isfinite(T)):
         raise InputError(f"T must be a finite 4x4 matrix, got shape {T.shape}")
-    centres, corners = rays if rays is not None else source_rays(src)
+    rx, ry, corners = rays if rays is not None else source_rays(src)
     P = _raster.pack(dst.K, dst.dist, T[:3, :3], T[:3, 3], max_radius2(dst))
     h, W, H = src.height, dst.width, dst.height
-    fill = _raster.row_fill(depth, _raster.known_mean(depth))
+    fill = _raster.row_fill(depth, _raster.known_mean(depth[::8, ::8]))
     U = np.empty((h, src.width), np.float32)
     V = np.empty_like(U)
     IZ = np.empty_like(U)
@@ -198,9 +203,7 @@ def reproject_depth(
     rows = _splits(h, threads)
     bands = _splits(H, 1 if threads == 1 else 4 * threads)  # more bands than threads: balance
     with ThreadPoolExecutor(threads) as pool:
-        _each(
-            pool, lambda a, b: _raster.project_grid(depth, centres, fill, P, U, V, IZ, a, b), rows
-        )
+        _each(pool, lambda a, b: _raster.project_grid(depth, rx, ry, fill, P, U, V, IZ, a, b), rows)
         full, deep = _raster.cell_flags(depth, IZ, 1.0 + max_jump)
         lo, hi = _raster.row_span(V)
         args = (
