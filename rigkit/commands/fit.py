@@ -162,8 +162,11 @@ def run(args) -> int:
     return 0
 
 
-def _fit_one(args, fitter, rig, stem, many, mono, color, depth):
-    """Fit one frame and write its depth (and support / preview when asked); returns the path."""
+def _fit_one(args, fitter, rig, stem, many, mono, color, depth, submit=None):
+    """Fit one frame and write its depth (and support / preview when asked); returns the path.
+
+    submit(fn, *args) runs the writes (default: at once); ``--bag`` hands them to a thread.
+    """
     import logging
 
     import numpy as np
@@ -171,15 +174,19 @@ def _fit_one(args, fitter, rig, stem, many, mono, color, depth):
     from .. import io
     from ._common import output_path
 
+    submit = submit or (lambda fn, *a: fn(*a))
     result = fitter.fit(mono, color, depth, rig)
     out = output_path(args.out, stem, many, ".png")
-    io.write_depth(out, result.depth)
+    submit(io.write_depth, out, result.depth)
     if args.out_support:
-        io.write_image(
-            output_path(args.out_support, stem, many, ".png"), result.support.astype(np.uint8)
+        submit(
+            io.write_image,
+            output_path(args.out_support, stem, many, ".png"),
+            result.support.astype(np.uint8),
         )
     if args.preview:
-        io.write_image(
+        submit(
+            io.write_image,
             output_path(args.preview, stem, many, ".png"),
             fitter.preview(result, mono, color, depth),
         )
@@ -211,6 +218,8 @@ def _write_record(written, many, record):
 def _run_bag(args, fitter, rig, full_rig) -> int:
     """``rigkit fit --bag``: mono images paired by timestamp with a recording's frames."""
     import logging
+    from collections import deque
+    from concurrent.futures import ThreadPoolExecutor
     from pathlib import Path
 
     import numpy as np
@@ -246,9 +255,24 @@ def _run_bag(args, fitter, rig, full_rig) -> int:
         else:
             sorted_t = [times[i] + args.time_offset for i in order]
             pairs = assign_nearest(sorted_t, frames, lambda f: f.timestamp, args.max_skew)
+        # Reading mono PNGs and writing outputs (cv2 releases the GIL) overlap with fitting.
+        pool = ThreadPoolExecutor(max_workers=2, thread_name_prefix="rigkit-fit-io")
+        reads: dict = {}
+        pending: deque = deque()
+
+        def submit(fn, *a):
+            pending.append(pool.submit(fn, *a))
+            while len(pending) > 8:  # bound the memory held by queued writes
+                pending.popleft().result()
+
         for k, fr, skew in progress(pairs, desc=f"fit {args.method} --bag", total=len(monos)):
+            for j in range(k, min(k + 3, len(order))):
+                if j not in reads:
+                    reads[j] = pool.submit(io.read_image, monos[order[j]])
             path = monos[order[k]]
-            mono = io.read_image(path)
+            mono = reads.pop(k).result()
+            for j in [j for j in reads if j < k]:  # mono frames skipped by the pairing
+                reads.pop(j)
             if not fr.aligned:
                 raise RigkitError(
                     "--bag-align none leaves depth unaligned; fitting needs it aligned"
@@ -257,8 +281,13 @@ def _run_bag(args, fitter, rig, full_rig) -> int:
             check_sizes(
                 mono, fr.color, fr.depth, rig, {"image": path, "depth": where, "color": where}
             )
-            written.append(_fit_one(args, fitter, rig, path.stem, many, mono, fr.color, fr.depth))
+            written.append(
+                _fit_one(args, fitter, rig, path.stem, many, mono, fr.color, fr.depth, submit)
+            )
             skews.append(skew)
+        while pending:
+            pending.popleft().result()
+        pool.shutdown()
         stats = dict(rec.stats)
     if len(written) < len(monos):
         log.warning(
