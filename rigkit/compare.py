@@ -83,18 +83,24 @@ def realsense_view(
 # method label -> (FITTERS name, options)
 METHODS = {
     "reproject": ("reproject", {}),
+    "reproject-fill": ("reproject", {"fill": True}),
     "feature-paper": ("feature", {"preset": "paper"}),
     "feature-robust": ("feature", {"preset": "robust"}),
 }
 
 
-def run_fitters(frame: RigFrame, methods: dict | None = None) -> dict[str, dict]:
-    """Run each method on the frame: label -> {"depth", "support", "seconds", "info"}."""
+def run_fitters(frame: RigFrame, methods: dict | None = None, warm_up: bool = True) -> dict:
+    """Run each method on the frame: label -> {"depth", "support", "seconds", "info"}.
+
+    ``warm_up`` runs each method once untimed first, so "seconds" excludes one-off costs
+    (loading the JIT-compiled rasteriser, OpenCV's thread pool)."""
     from .fit import FITTERS
 
     out = {}
     for label, (name, options) in (methods or METHODS).items():
         fitter = FITTERS[name](**options)
+        if warm_up:
+            fitter.fit(frame.mono, frame.rs_color, frame.rs_depth, frame.rig)
         t0 = time.perf_counter()
         res = fitter.fit(frame.mono, frame.rs_color, frame.rs_depth, frame.rig)
         out[label] = {

@@ -36,6 +36,7 @@ def run_demo(out: Path, degrade: bool = True, log=print) -> dict:
     depth, secs = stereo_depth(scene)
     results["stereo"] = {"depth": depth, "seconds": secs}
 
+    frame.rig.save(out / "rig.yaml")  # so the guide's `rigkit fit` examples run on these files
     io.write_image(out / "mono.png", frame.mono)
     io.write_image(out / "realsense_color.png", frame.rs_color)
     io.write_depth(out / "realsense_depth.png", frame.rs_depth)

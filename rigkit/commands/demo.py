@@ -13,6 +13,8 @@ It runs both fitting methods (reproject, feature paper/robust) and stereo, then 
   comparison.png         inputs, every method and its error map, side by side
   cloud_reproject.ply    a coloured point cloud of the reprojected depth
   gt_depth.png, mask.png the ground truth and the pixels scored; metrics.json
+  mono.png, realsense_color.png, realsense_depth.png, rig.yaml
+                         the inputs, to try 'rigkit fit' on yourself (docs/guide.md)
 and prints a table of the metrics; 'rigkit eval' on the same files gives the same numbers.
 """
 
