@@ -155,6 +155,7 @@ ABLATION = [
     ("robust + match at 2x resolution", "robust", {"work_scale": 2.0}),
     ("robust, SIFT instead of ORB", "robust", {"detector": "sift", "n_features": 0}),
     ("robust, SLIC at full size, 10 it", "robust", {"slic_scale": 1.0, "slic_iterations": 10}),
+    ("robust, SLIC 3 iterations", "robust", {"slic_iterations": 3}),
     ("robust + 3x3 median denoise", "robust", {"denoise": 3}),
     ("robust, 300 superpixels", "robust", {"superpixels": 300}),
     ("robust, F-RANSAC off", "robust", {"ransac": "none"}),

@@ -73,13 +73,13 @@ PAPER = {
 # Each change from PAPER measured on benchmarks/transfer_middlebury.py (docs/feature.md).
 ROBUST = {
     **PAPER,
-    "detector": "orb",  # SIFT is 0.008 better on clean input and 80 ms slower at 640x480
+    "detector": "orb",  # SIFT: +0.006 clean, -0.002 degraded, 80 ms slower at 640x480
     "n_features": 2000,
     "keep_aspect": True,  # any aspect ratio: match at the mono's own shape
     "resize": "fast",  # 2 ms instead of 23 for 4384x3288; same accuracy
     "superpixels": 600,  # they only fill holes now: smaller ones follow the image better
     "slic_algorithm": "slic",
-    "slic_iterations": 3,  # with slic_scale 0.5: 10 ms instead of 110, 0.003 worse
+    "slic_iterations": 1,  # with slic_scale 0.5: ~5 ms instead of 110, no worse (docs)
     "slic_scale": 0.5,
     "aggregate": "median",
     "fill_colour": 12.0,  # empty superpixels from their most similar neighbour (Lab distance)
