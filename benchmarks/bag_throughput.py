@@ -12,7 +12,8 @@ Rows (frames per second of fitted mono depth written to disk, median of --repeat
   rigkit       the same recording aligned by rigkit's own reprojection (--bag-align rigkit)
 and, for reference, playback alone (Recording.frames) and the peer a user writes by hand:
 rs.pipeline + enable_device_from_file + set_real_time(False) + rs.align + the same fitter,
-which also reports how many of the 100 frames it delivered.
+reading each mono PNG and writing each output PNG in turn (the same I/O as the CLI); it also
+reports how many of the 100 frames it delivered.
 
 Run: .venv/bin/python benchmarks/bag_throughput.py [--frames 100] [--repeat 3] [--mono 640x480]
 Target (issue 7): at least 30 fps on 2 cores.
@@ -21,6 +22,7 @@ Target (issue 7): at least 30 fps on 2 cores.
 from __future__ import annotations
 
 import argparse
+import os
 import statistics
 import sys
 import tempfile
@@ -37,7 +39,7 @@ from rigkit import synthetic as syn  # noqa: E402
 from rigkit.camera import Camera  # noqa: E402
 from rigkit.fit import FITTERS  # noqa: E402
 from rigkit.fit.base import rig_for_fit  # noqa: E402
-from rigkit.io import write_image  # noqa: E402
+from rigkit.io import read_image, write_depth, write_image  # noqa: E402
 from rigkit.io.realsense import Recording  # noqa: E402
 from rigkit.io.realsense_record import write_bag  # noqa: E402
 from rigkit.rig import Rig  # noqa: E402
@@ -110,7 +112,8 @@ def run_peer(folder: Path, data: dict, bag: str) -> tuple[float, int]:
     rs = _deps.realsense()
     rig = rig_for_fit(Rig.load(data["rig"]))
     fitter = FITTERS["reproject"]()
-    mono = np.zeros((rig["mono"].height, rig["mono"].width, 3), np.uint8)
+    monos = sorted(data["mono"].glob("*.png"))
+    out = Path(tempfile.mkdtemp(dir=folder))
     t0 = time.perf_counter()
     cfg = rs.config()
     cfg.enable_device_from_file(str(folder / bag), repeat_playback=False)
@@ -130,7 +133,9 @@ def run_peer(folder: Path, data: dict, bag: str) -> tuple[float, int]:
         d = align.process(fs).get_depth_frame()
         z = np.asanyarray(d.get_data()).astype(np.float32) * np.float32(d.get_units())
         z[z == 0] = np.nan
-        fitter.fit(mono, None, z, rig)
+        path = monos[min(n, len(monos) - 1)]  # frames are 1:1 here, in order
+        res = fitter.fit(read_image(path), None, z, rig)
+        write_depth(out / path.name, res.depth)
         n += 1
     pipe.stop()
     return time.perf_counter() - t0 - 0.5, n  # minus the final timeout
@@ -155,6 +160,7 @@ def main() -> None:
             f"in {time.perf_counter() - t0:.1f} s (not timed below)"
         )
         run_cli(folder, data, "registered.db3", "auto")  # warm-up: numba compile, caches
+        load = os.getloadavg()[0]
         rows = [
             (
                 "fit --bag, registered depth",
@@ -166,15 +172,22 @@ def main() -> None:
             ("playback + rs.align", lambda: run_playback(folder, "offset.db3", "rs")),
             ("peer: pipeline + rs.align + fit", lambda: run_peer(folder, data, "offset.db3")),
         ]
-        print(f"{'path':36s} {'fps (median)':>12s} {'frames':>8s}   runs (fps)")
+        print(
+            f"{'path':34s} {'fps':>6s} {'CPU ms/frame':>12s} {'frames':>12s}   runs (fps)\n"
+            "(fps: median wall-clock rate; CPU ms/frame: process CPU time, all threads)"
+        )
         results = {}
         for name, fn in rows:
-            runs = [fn() for _ in range(args.repeat)]
+            runs, cpu = [], []
+            for _ in range(args.repeat):
+                c0 = time.process_time()
+                runs.append(fn())
+                cpu.append(1000 * (time.process_time() - c0) / max(1, runs[-1][1]))
             fps = [n / dt for dt, n in runs]
             results[name] = statistics.median(fps)
             frames = "/".join(str(n) for _, n in runs)
             print(
-                f"{name:36s} {results[name]:12.1f} {frames:>8s}   "
+                f"{name:34s} {results[name]:6.1f} {statistics.median(cpu):12.1f} {frames:>12s}   "
                 + " ".join(f"{f:.1f}" for f in fps)
             )
         mine = results["fit --bag, rs.align"]
@@ -183,7 +196,10 @@ def main() -> None:
         verdict = (
             "meets" if results["fit --bag, registered depth"] >= 30 and mine >= 30 else "misses"
         )
-        print(f"target 30 fps on 2 cores: {verdict}")
+        print(
+            f"target 30 fps on 2 cores: {verdict} here (load average before the runs "
+            f"{load:.1f}: other processes on the same 2 cores lower the wall-clock rate)"
+        )
 
 
 if __name__ == "__main__":
