@@ -169,6 +169,15 @@ def test_recording_round_trip_returns_frames_intrinsics_extrinsics_and_units_exa
         np.testing.assert_array_equal(g.depth, rsf.z16_to_metres(raw, g.depth_units))
 
 
+def test_a_playback_stopped_early_releases_the_file_and_plays_again(offset_bag):
+    path, _ = offset_bag
+    with Recording(path) as rec:
+        frames = rec.frames(align="none")
+        assert next(frames).frame_number == 1
+        frames.close()  # must not hang with the playback blocked on a full queue
+        assert [f.frame_number for f in rec.frames(align="none")] == list(range(1, 7))
+
+
 def test_realsense_info_writes_the_recorded_intrinsics(offset_bag, tmp_path):
     path, _ = offset_bag
     out = tmp_path / "rs.yaml"

@@ -285,6 +285,7 @@ def _run_bag(args, fitter, rig, full_rig) -> int:
                 _fit_one(args, fitter, rig, path.stem, many, mono, fr.color, fr.depth, submit)
             )
             skews.append(skew)
+        frames.close()  # stop the playback now if the mono frames ran out first
         while pending:
             pending.popleft().result()
         pool.shutdown()
