@@ -199,7 +199,8 @@ def test_free_function_agrees_with_the_fitter_and_threads_do_not_change_the_resu
 
 def test_middlebury_motorcycle_view1_depth_transfers_into_view0(data_root):
     """Real calibration (calib.txt: K0, K1 with doffs, 193 mm baseline). Measured: coverage
-    99.9 % of view 0's non-occluded pixels, median relative error 0.04 % (1.1 mm)."""
+    99.90 % of view 0's non-occluded pixels, median relative error 0.016 % (0.48 mm), 0.48 %
+    of the covered pixels more than 1 % off."""
     from rigkit.datasets import load_scene
 
     sc = load_scene("motorcycle", data_root)
@@ -207,8 +208,9 @@ def test_middlebury_motorcycle_view1_depth_transfers_into_view0(data_root):
     res = FITTERS["reproject"]().fit(sc.left, sc.right, sc.depth_right, rig)
     m = depth_metrics(res.depth, sc.depth_left, mask=sc.nocc_left)
     assert m["coverage"] > 0.995
-    assert m["median_rel"] < 1e-3
-    assert m["median_abs"] < 2e-3
+    assert m["median_rel"] < 5e-4
+    assert m["median_abs"] < 1.5e-3
+    assert m["good_rate"] > 0.99  # within 5 %, missing counted as not good
     # what view 0 sees but view 1 does not is mostly marked occluded, not given depth
     occluded = ~sc.nocc_left & np.isfinite(sc.depth_left)
     assert np.mean(np.isnan(res.depth[occluded])) > 0.5
