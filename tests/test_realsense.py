@@ -227,9 +227,9 @@ def test_recording_errors_are_one_clear_sentence(tmp_path):
     bad.write_bytes(b"not sqlite at all" * 10)
     with pytest.raises(RigkitError, match="cannot open"):
         Recording(bad)
-    legacy = tmp_path / "bad.bag"
+    legacy = tmp_path / "bad.bag"  # .bag goes to 2.59's legacy ROS1 reader
     legacy.write_bytes(b"#ROSBAG V2.0\n" + bytes(64))
-    with pytest.raises(RigkitError, match="cannot open"):
+    with pytest.raises(RigkitError, match="cannot open.*ros reader"):
         Recording(legacy)
     with pytest.raises(RigkitError, match=r"only \.db3"):
         write_bag(tmp_path / "x.bag", [], COLOR)
