@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import RigkitError
-from .realsense import CAMERA_NAMES, _rs, open_device, rig_from_profiles
+from .realsense_device import CAMERA_NAMES, _rs, open_device, rig_from_profiles
 from .realsense_frames import RealSenseFrame, color_to_bgr, depth_to_metres, enum_name
 
 
