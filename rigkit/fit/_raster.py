@@ -382,12 +382,13 @@ def _cell(buf, reason, ylo, yhi, depth, fill, U, V, IZ, full, i, j, ratio, max_s
             _tri(buf, ylo, yhi, ua, va, wa, ub, vb, wb, uc, vc, wc, max_side)
     if ua == ua and ub == ub and uc == uc and ud == ud:  # all placed (not NaN)
         # A RealSense hole beside an occluding edge (where one imager could not see): with
-        # the stand-in depths, the triangle that still spans a jump covers what lies behind it.
+        # the stand-in depths, a triangle that still spans a jump covers what lies behind it.
+        # (The rest of a hole is already HOLE: the field-of-view polygon, see ``fov_polygon``.)
         fa, fb, fc, fd = fill[i, j], fill[i, j + 1], fill[i + 1, j], fill[i + 1, j + 1]
-        code = REASON_HOLE if _smooth(fa, fb, fc, ratio) else REASON_OCCLUDED
-        _mark(reason, ylo, yhi, code, ua, va, ub, vb, uc, vc, max_side)
-        code = REASON_HOLE if _smooth(fb, fd, fc, ratio) else REASON_OCCLUDED
-        _mark(reason, ylo, yhi, code, ub, vb, ud, vd, uc, vc, max_side)
+        if not _smooth(fa, fb, fc, ratio):
+            _mark(reason, ylo, yhi, REASON_OCCLUDED, ua, va, ub, vb, uc, vc, max_side)
+        if not _smooth(fb, fd, fc, ratio):
+            _mark(reason, ylo, yhi, REASON_OCCLUDED, ub, vb, ud, vd, uc, vc, max_side)
 
 
 @njit(cache=True, inline="always")
@@ -426,10 +427,11 @@ def rasterise(
 
     A cell whose triangle corners lie within ``ratio`` of each other in depth draws it. A
     triangle spanning a larger jump is never drawn; it marks the target pixels it would cover as
-    OCCLUDED (the mono camera sees there what the RealSense could not). Cells touching unknown
-    pixels mark HOLE. A known pixel not surrounded by four fully drawn cells (a border pixel)
-    then splats its own footprint, the square between its corner rays at its depth, so the half
-    pixel beyond the outermost centres is covered as rs.align covers it. Runs of ``block`` deep
+    OCCLUDED (the mono camera sees there what the RealSense could not); ``reason`` already holds
+    HOLE over the RealSense's field of view (``fov_polygon``). A known pixel not surrounded by
+    four fully drawn cells (a border pixel) then splats its own footprint, the square between
+    its corner rays at its depth, so the half pixel beyond the outermost centres is covered as
+    rs.align covers it. Runs of ``block`` deep
     cells take the fast path (``_block``). corners: (h+1) x (w+1) x 2 float32 normalised rays at
     the pixel corners (runs of deep cells within ``plane_tol`` of a plane take the fast path);
     fill: the stand-in depths of ``row_fill``; full, deep: ``cell_flags``; lo, hi:
@@ -507,6 +509,15 @@ def finish(buf, reason, codes, ratio, y0, y1):
             )
     n_out = (y1 - y0) * W - n_obs - n_occ - n_hole
     return np.array([n_obs, n_occ, n_hole, n_out], np.int64)
+
+
+def fov_polygon(U, V) -> np.ndarray:
+    """The RealSense frame's border as placed in the target (h x w float32 U, V, stand-in
+    depths for unknown pixels): an (N, 2) float64 polygon, for ``cv2.fillPoly``."""
+    u = np.concatenate([U[0, :], U[1:, -1], U[-1, -2::-1], U[-2:0:-1, 0]])
+    v = np.concatenate([V[0, :], V[1:, -1], V[-1, -2::-1], V[-2:0:-1, 0]])
+    ok = np.isfinite(u) & np.isfinite(v)
+    return np.clip(np.stack([u[ok], v[ok]], axis=1).astype(np.float64), -1e6, 1e6)
 
 
 @njit(cache=True, nogil=True)

@@ -19,6 +19,7 @@ import os
 import time
 from concurrent.futures import ThreadPoolExecutor
 
+import cv2
 import numpy as np
 
 from .. import _check
@@ -204,6 +205,11 @@ def reproject_depth(
     bands = _splits(H, 1 if threads == 1 else 4 * threads)  # more bands than threads: balance
     with ThreadPoolExecutor(threads) as pool:
         _each(pool, lambda a, b: _raster.project_grid(depth, rx, ry, fill, P, U, V, IZ, a, b), rows)
+        # what the RealSense frame covers is HOLE unless depth or OCCLUDED lands on it
+        poly = _raster.fov_polygon(U, V)
+        if len(poly) >= 3:
+            pts = np.round(poly * 16).astype(np.int32)  # 4 fractional bits
+            cv2.fillPoly(reason, [pts], int(_raster.REASON_HOLE), cv2.LINE_8, 4)
         full, deep = _raster.cell_flags(depth, IZ, 1.0 + max_jump)
         lo, hi = _raster.row_span(V)
         args = (
