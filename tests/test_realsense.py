@@ -581,6 +581,18 @@ def test_capture_writes_paired_triples_that_fit_reads(tmp_path, monkeypatch, cap
     assert Rig.load(out / "realsense.yaml").baseline(
         "realsense", "realsense_depth"
     ) == pytest.approx(0.015)
+    # the folders feed `rigkit fit` directly, frames paired by file stem
+    rig = Rig(
+        {"mono": _cam(40, 30, 30.0), "realsense": FAKE_CAM},
+        {"realsense": (np.eye(3), np.array([-0.02, 0.0, 0.0]))},
+        "mono",
+    )
+    rig.save(tmp_path / "rig.yaml")
+    args = ["fit", "--method", "reproject", "--rig", str(tmp_path / "rig.yaml")]
+    args += ["--image", str(out / "mono"), "--color", str(out / "color")]
+    args += ["--depth", str(out / "depth"), "--out", str(tmp_path / "fit")]
+    assert cli.main(args) == 0
+    assert len(list((tmp_path / "fit").glob("*.png"))) == 4
 
 
 def test_live_paths_say_clearly_when_no_device_or_camera_is_there(tmp_path, monkeypatch, capsys):
