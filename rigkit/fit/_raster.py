@@ -286,16 +286,17 @@ def cell_flags(depth, IZ, ratio):
 
 
 @njit(cache=True, inline="always")
-def _block(buf, ylo, yhi, U, V, IZ, i, j, n, max_side, tol):
-    """Fast path for ``n`` consecutive deep cells (i, j .. j+n-1): one box, 1/z from the plane
-    through three of its corners. Taken only when every corner of the run lies within ``tol``
-    (relative, on 1/z) of that plane: the exact result interpolates those corners linearly, so
-    it then differs from the plane by less than ``tol`` everywhere. The box may overlap
-    neighbouring cells by a fraction of a pixel; they are deep too, so it only writes the same
-    surface there (nearest wins). Returns False, drawing nothing, when the run is not planar."""
+def _block(buf, ylo, yhi, U, V, IZ, i, j, n, m, max_side, tol):
+    """Fast path for ``m`` x ``n`` deep cells (rows i .. i+m-1, columns j .. j+n-1): one box,
+    1/z from the plane through three of its corners. Taken only when every corner of the run
+    lies within ``tol`` (relative, on 1/z) of that plane: the exact result interpolates those
+    corners linearly, so it then differs from the plane by less than ``tol`` everywhere. The box
+    may overlap neighbouring cells by a fraction of a pixel; they are deep too, so it only
+    writes the same surface there (nearest wins). Returns False, drawing nothing, when the run
+    is not planar."""
     ua, va, wa = U[i, j], V[i, j], IZ[i, j]
     e1x, e1y, d1 = U[i, j + n] - ua, V[i, j + n] - va, IZ[i, j + n] - wa
-    e2x, e2y, d2 = U[i + 1, j] - ua, V[i + 1, j] - va, IZ[i + 1, j] - wa
+    e2x, e2y, d2 = U[i + m, j] - ua, V[i + m, j] - va, IZ[i + m, j] - wa
     area = e1x * e2y - e1y * e2x
     if abs(area) < 1e-12:
         return False
@@ -303,7 +304,7 @@ def _block(buf, ylo, yhi, U, V, IZ, i, j, n, max_side, tol):
     gx = (e2y * d1 - e1y * d2) * ia
     gy = (e1x * d2 - e2x * d1) * ia
     fx0, fx1, fy0, fy1 = np.inf, -np.inf, np.inf, -np.inf
-    for r in range(i, i + 2):
+    for r in range(i, i + m + 1):
         for k in range(j, j + n + 1):
             u, v, iz = U[r, k], V[r, k], IZ[r, k]
             if abs(wa + gx * (u - ua) + gy * (v - va) - iz) > tol * iz:
@@ -440,37 +441,44 @@ def rasterise(
     Bands of target rows never share a pixel, so threads may run bands at once (nogil).
     """
     h, w = depth.shape
-    for i in range(h - 1):
-        if min(lo[i], lo[i + 1]) > yhi or max(hi[i], hi[i + 1]) < ylo:
-            continue
+    i = 0
+    while i < h - 1:
+        m = 2 if i + 2 < h else 1  # cells of two rows at once: half the boxes and checks
+        if min(lo[i], lo[i + m]) > yhi or max(hi[i], hi[i + m]) < ylo:
+            if m == 2 and not (min(lo[i], lo[i + 1]) > yhi or max(hi[i], hi[i + 1]) < ylo):
+                m = 1  # (only the first row reaches this band)
+            else:
+                i += m
+                continue
         j = 0
         while j < w - 1:
-            if deep[i + 1, j + 1]:
+            if deep[i + 1, j + 1] and (m == 1 or deep[i + 2, j + 1]):
                 n = 1
-                while n < block and j + n < w - 1 and deep[i + 1, j + n + 1]:
+                while (
+                    n < block
+                    and j + n < w - 1
+                    and deep[i + 1, j + n + 1]
+                    and (m == 1 or deep[i + 2, j + n + 1])
+                ):
                     n += 1
-                if not _block(buf, ylo, yhi, U, V, IZ, i, j, n, max_side, plane_tol):
-                    for k in range(j, j + n):  # not planar: each cell exactly
-                        _cell(
-                            buf,
-                            reason,
-                            ylo,
-                            yhi,
-                            depth,
-                            fill,
-                            U,
-                            V,
-                            IZ,
-                            full,
-                            i,
-                            k,
-                            ratio,
-                            max_side,
-                        )
+                if not _block(buf, ylo, yhi, U, V, IZ, i, j, n, m, max_side, plane_tol):
+                    for r in range(i, i + m):
+                        if not _block(buf, ylo, yhi, U, V, IZ, r, j, n, 1, max_side, plane_tol):
+                            for k in range(j, j + n):  # not planar: each cell exactly
+                                _cell(
+                                    buf, reason, ylo, yhi, depth, fill, U, V, IZ, full, r, k,
+                                    ratio, max_side,
+                                )  # fmt: skip
                 j += n
                 continue
-            _cell(buf, reason, ylo, yhi, depth, fill, U, V, IZ, full, i, j, ratio, max_side)
+            for r in range(i, i + m):  # this column, one cell per row
+                if not (
+                    deep[r + 1, j + 1]
+                    and _block(buf, ylo, yhi, U, V, IZ, r, j, 1, 1, max_side, plane_tol)
+                ):
+                    _cell(buf, reason, ylo, yhi, depth, fill, U, V, IZ, full, r, j, ratio, max_side)
             j += 1
+        i += m
     for i in range(h):
         if lo[i] - reach > yhi or hi[i] + reach < ylo:
             continue

@@ -36,7 +36,7 @@ _R_MARGIN = 1.5
 # or a point next to the mono camera's plane, never a real surface patch.
 _MAX_SIDE_FOOTPRINTS = 24
 # Deep-interior cells are drawn in runs about this many target pixels wide (one box per run).
-_BLOCK_PX = 10.0
+_BLOCK_PX = 20.0
 # ... when all their corners lie this close (relative 1/z) to one plane; the output then differs
 # from exact triangle-by-triangle interpolation by less than this (0.1 mm at 1 m).
 _PLANE_TOL = 1e-4
