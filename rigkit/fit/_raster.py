@@ -116,10 +116,24 @@ def project_grid(depth, rx, ry, fill, P, U, V, IZ, i0, i1):
     r20, r21, r22 = P[_RT + 6], P[_RT + 7], P[_RT + 8]
     t0, t1, t2 = P[_RT + 9], P[_RT + 10], P[_RT + 11]
     fx, fy, cx, cy, sk = P[_FX], P[_FY], P[_CX], P[_CY], P[_SKEW]
-    k = P[_DIST : _DIST + 12]
-    m = P[_TILT : _TILT + 9]
+    # scalars, not views of P: LLVM cannot prove a view does not alias the outputs
+    k1, k2, p1, p2, k3, k4, k5, k6 = P[5], P[6], P[7], P[8], P[9], P[10], P[11], P[12]
+    s1, s2, s3, s4 = P[13], P[14], P[15], P[16]
+    m0, m1, m2, m3, m4, m5, m6, m7, m8 = (
+        P[17],
+        P[18],
+        P[19],
+        P[20],
+        P[21],
+        P[22],
+        P[23],
+        P[24],
+        P[25],
+    )
     r2max = P[_R2MAX]
     distorted = P[_HAS_DIST] != 0.0
+    rational = k4 != 0.0 or k5 != 0.0 or k6 != 0.0
+    tilted = P[_HAS_TILT] != 0.0
     nan = np.float32(np.nan)
     for i in range(i0, i1):
         for j in range(w):
@@ -137,24 +151,26 @@ def project_grid(depth, rx, ry, fill, P, U, V, IZ, i0, i1):
             b = Y * iz
             if distorted:
                 r2 = a * a + b * b
-                ok = ok and r2 <= r2max
+                ok = ok & (r2 <= r2max)
                 r4 = r2 * r2
-                r6 = r4 * r2
-                radial = (1.0 + k[0] * r2 + k[1] * r4 + k[4] * r6) / (
-                    1.0 + k[5] * r2 + k[6] * r4 + k[7] * r6
-                )
+                radial = 1.0 + k1 * r2 + k2 * r4 + k3 * r4 * r2
+                if rational:
+                    radial = radial / (1.0 + k4 * r2 + k5 * r4 + k6 * r4 * r2)
                 ab2 = 2.0 * a * b
-                xd = a * radial + k[2] * ab2 + k[3] * (r2 + 2.0 * a * a) + k[8] * r2 + k[9] * r4
-                yd = b * radial + k[2] * (r2 + 2.0 * b * b) + k[3] * ab2 + k[10] * r2 + k[11] * r4
-                tx = m[0] * xd + m[1] * yd + m[2]
-                ty = m[3] * xd + m[4] * yd + m[5]
-                tz = m[6] * xd + m[7] * yd + m[8]
-                inv = 1.0 / tz if tz != 0.0 else 1.0
-                a = tx * inv
-                b = ty * inv
+                xd = a * radial + p1 * ab2 + p2 * (r2 + 2.0 * a * a) + s1 * r2 + s2 * r4
+                yd = b * radial + p1 * (r2 + 2.0 * b * b) + p2 * ab2 + s3 * r2 + s4 * r4
+                if tilted:
+                    tx = m0 * xd + m1 * yd + m2
+                    ty = m3 * xd + m4 * yd + m5
+                    tz = m6 * xd + m7 * yd + m8
+                    inv = 1.0 / tz if tz != 0.0 else 1.0
+                    xd = tx * inv
+                    yd = ty * inv
+                a = xd
+                b = yd
             U[i, j] = fx * a + sk * b + cx if ok else nan
             V[i, j] = fy * b + cy if ok else nan
-            IZ[i, j] = iz if ok and known else 0.0
+            IZ[i, j] = iz if ok & known else 0.0
 
 
 @njit(cache=True, inline="always")
@@ -263,26 +279,32 @@ def _smooth(za, zb, zc, ratio):
 
 
 @njit(cache=True, nogil=True)
-def cell_flags(depth, IZ, ratio):
-    """Per cell, padded by one on each side (so pixel (i, j)'s four cells are
-    ``full[i:i+2, j:j+2]``): ``full`` the cell has four known corners within ``ratio`` (both
-    triangles get drawn); ``deep`` it and its eight neighbours are full (the fast path)."""
+def full_cells(depth, IZ, ratio, full, i0, i1):
+    """Cells of rows [i0, i1): ``full[i+1, j+1]`` when cell (i, j) has four known corners
+    within ``ratio`` of each other (both triangles get drawn). ``full`` is (h+1) x (w+1) bool,
+    zero-padded by one on each side, so pixel (i, j)'s four cells are ``full[i:i+2, j:j+2]``."""
     h, w = depth.shape
-    full = np.zeros((h + 1, w + 1), np.bool_)
-    deep = np.zeros((h + 1, w + 1), np.bool_)
-    for i in range(h - 1):
+    for i in range(i0, min(i1, h - 1)):
         for j in range(w - 1):
+            ok = False
             if IZ[i, j] > 0 and IZ[i, j + 1] > 0 and IZ[i + 1, j] > 0 and IZ[i + 1, j + 1] > 0:
                 za, zb, zc, zd = depth[i, j], depth[i, j + 1], depth[i + 1, j], depth[i + 1, j + 1]
-                full[i + 1, j + 1] = _smooth(za, zb, zc, ratio) and _smooth(zb, zd, zc, ratio)
-    for i in range(1, h):
-        for j in range(1, w):
+                ok = _smooth(za, zb, zc, ratio) and _smooth(zb, zd, zc, ratio)
+            full[i + 1, j + 1] = ok
+
+
+@njit(cache=True, nogil=True)
+def deep_cells(full, deep, i0, i1):
+    """Padded rows [i0, i1) of ``deep``: the cell and its eight neighbours are full (the fast
+    path may draw it as part of a larger box)."""
+    h1, w1 = full.shape
+    for i in range(max(i0, 1), min(i1, h1 - 1)):
+        for j in range(1, w1 - 1):
             deep[i, j] = (
                 full[i - 1, j - 1] and full[i - 1, j] and full[i - 1, j + 1]
                 and full[i, j - 1] and full[i, j] and full[i, j + 1]
                 and full[i + 1, j - 1] and full[i + 1, j] and full[i + 1, j + 1]
             )  # fmt: skip
-    return full, deep
 
 
 @njit(cache=True, inline="always")
@@ -326,12 +348,11 @@ def _block(buf, ylo, yhi, U, V, IZ, i, j, n, m, max_side, tol):
 
 
 @njit(cache=True, nogil=True)
-def row_span(V):
-    """Per source row: the smallest and largest target row its placed pixels reach."""
-    h, w = V.shape
-    lo = np.full(h, np.inf)
-    hi = np.full(h, -np.inf)
-    for i in range(h):
+def row_span(V, lo, hi, i0, i1):
+    """Rows [i0, i1): the smallest and largest target row each source row's placed pixels
+    reach, into ``lo`` and ``hi`` (float64, +inf / -inf for a row with none)."""
+    w = V.shape[1]
+    for i in range(i0, i1):
         a, b = np.inf, -np.inf
         for j in range(w):
             v = V[i, j]
@@ -339,7 +360,6 @@ def row_span(V):
                 a = min(a, v)
                 b = max(b, v)
         lo[i], hi[i] = a, b
-    return lo, hi
 
 
 @njit(cache=True, inline="always")
@@ -541,13 +561,12 @@ def known_mean(depth):
 
 
 @njit(cache=True, nogil=True)
-def row_fill(depth, fallback):
+def row_fill(depth, fallback, out, i0, i1):
     """A stand-in for unknown pixels: the last known value to the left in the same row (the
     first one to the right at a row's start), or ``fallback`` for an empty row. It only places
-    holes for the support mask and never becomes output depth."""
-    h, w = depth.shape
-    out = np.empty((h, w), np.float32)
-    for i in range(h):
+    holes for the support mask and never becomes output depth. Writes rows [i0, i1) of out."""
+    w = depth.shape[1]
+    for i in range(i0, i1):
         last = np.float32(0.0)
         first = np.float32(0.0)
         for j in range(w):
@@ -560,4 +579,3 @@ def row_fill(depth, fallback):
             if out[i, j] > 0:
                 break
             out[i, j] = first if first > 0 else fallback
-    return out

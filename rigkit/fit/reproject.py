@@ -187,31 +187,42 @@ def reproject_depth(
     rx, ry, corners = rays if rays is not None else source_rays(src)
     P = _raster.pack(dst.K, dst.dist, T[:3, :3], T[:3, 3], max_radius2(dst))
     h, W, H = src.height, dst.width, dst.height
-    fill = _raster.row_fill(depth, _raster.known_mean(depth[::8, ::8]))
+    fallback = _raster.known_mean(depth[::8, ::8])
+    fill = np.empty_like(depth)
     U = np.empty((h, src.width), np.float32)
     V = np.empty_like(U)
     IZ = np.empty_like(U)
+    lo, hi = np.empty(h), np.empty(h)
+    full = np.zeros((h + 1, src.width + 1), np.bool_)
+    deep = np.zeros_like(full)
     buf = np.zeros((H, W), np.float32)
     reason = np.zeros((H, W), np.uint8)
     scale = max(dst.fx / src.fx, dst.fy / src.fy, 1e-3)
     max_side = float(np.ceil(_MAX_SIDE_FOOTPRINTS * max(scale, 1.0)))
     reach = float(np.ceil(scale)) + 2.0
     block = int(np.clip(_BLOCK_PX / scale, 1, 16))
+    ratio = 1.0 + max_jump
     codes = np.array(
         [Support.OBSERVED, Support.OCCLUDED, Support.UNKNOWN, Support.OUTSIDE], np.uint8
     )
     threads = max(1, int(threads))
     rows = _splits(h, threads)
     bands = _splits(H, 1 if threads == 1 else 4 * threads)  # more bands than threads: balance
+
+    def per_rows(a, b):
+        _raster.row_fill(depth, fallback, fill, a, b)
+        _raster.project_grid(depth, rx, ry, fill, P, U, V, IZ, a, b)
+        _raster.row_span(V, lo, hi, a, b)
+
     with ThreadPoolExecutor(threads) as pool:
-        _each(pool, lambda a, b: _raster.project_grid(depth, rx, ry, fill, P, U, V, IZ, a, b), rows)
+        _each(pool, per_rows, rows)
+        _each(pool, lambda a, b: _raster.full_cells(depth, IZ, ratio, full, a, b), rows)
+        _each(pool, lambda a, b: _raster.deep_cells(full, deep, a + 1, b + 1), rows)
         # what the RealSense frame covers is HOLE unless depth or OCCLUDED lands on it
         poly = _raster.fov_polygon(U, V)
         if len(poly) >= 3:
             pts = np.round(poly * 16).astype(np.int32)  # 4 fractional bits
             cv2.fillPoly(reason, [pts], int(_raster.REASON_HOLE), cv2.LINE_8, 4)
-        full, deep = _raster.cell_flags(depth, IZ, 1.0 + max_jump)
-        lo, hi = _raster.row_span(V)
         args = (
             depth,
             fill,
@@ -224,7 +235,7 @@ def reproject_depth(
             deep,
             lo,
             hi,
-            1.0 + max_jump,
+            ratio,
             max_side,
             reach,
         )
@@ -233,7 +244,7 @@ def reproject_depth(
             lambda a, b: _raster.rasterise(*args, block, _PLANE_TOL, buf, reason, a, b - 1),
             bands,
         )
-        fin = lambda a, b: _raster.finish(buf, reason, codes, 1.0 + max_jump, a, b)  # noqa: E731
+        fin = lambda a, b: _raster.finish(buf, reason, codes, ratio, a, b)  # noqa: E731
         counts = sum(_each(pool, fin, bands))
     names = ("observed", "occluded", "unknown", "outside")
     return buf, reason, {"filled": 0, **{k: int(n) for k, n in zip(names, counts, strict=True)}}
