@@ -9,7 +9,8 @@ timestamps.csv, then played through the CLI entry point exactly as a user runs i
 Rows (frames per second of fitted mono depth written to disk, median of --repeat runs):
   registered   depth recorded already in the colour grid (no alignment)
   rs.align     depth camera 15 mm / 1.5 deg from colour, aligned by librealsense's rs.align
-  rigkit       the same recording aligned by rigkit's own reprojection (--bag-align rigkit)
+  depth cam    the same recording, default --bag-align auto: reproject takes the depth camera
+               straight into the mono camera (one resampling, no rs.align)
 and, for reference, playback alone (Recording.frames) and the peer a user writes by hand:
 rs.pipeline + enable_device_from_file + set_real_time(False) + rs.align + the same fitter,
 reading each mono PNG and writing each output PNG in turn (the same I/O as the CLI); it also
@@ -167,7 +168,7 @@ def main() -> None:
                 lambda: run_cli(folder, data, "registered.db3", "auto"),
             ),
             ("fit --bag, rs.align", lambda: run_cli(folder, data, "offset.db3", "rs")),
-            ("fit --bag, rigkit align", lambda: run_cli(folder, data, "offset.db3", "rigkit")),
+            ("fit --bag, depth cam -> mono", lambda: run_cli(folder, data, "offset.db3", "auto")),
             ("playback only, registered", lambda: run_playback(folder, "registered.db3", "none")),
             ("playback + rs.align", lambda: run_playback(folder, "offset.db3", "rs")),
             ("peer: pipeline + rs.align + fit", lambda: run_peer(folder, data, "offset.db3")),
@@ -193,9 +194,9 @@ def main() -> None:
         mine = results["fit --bag, rs.align"]
         peer = results["peer: pipeline + rs.align + fit"]
         print(f"ratio rigkit fit --bag (rs.align) / peer: {mine / peer:.2f}")
-        verdict = (
-            "meets" if results["fit --bag, registered depth"] >= 30 and mine >= 30 else "misses"
-        )
+        direct = results["fit --bag, depth cam -> mono"]
+        worst = min(results["fit --bag, registered depth"], mine, direct)
+        verdict = "meets" if worst >= 30 else "misses"
         print(
             f"target 30 fps on 2 cores: {verdict} here (load average before the runs "
             f"{load:.1f}: other processes on the same 2 cores lower the wall-clock rate)"

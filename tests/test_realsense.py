@@ -396,6 +396,37 @@ def test_fit_bag_equals_fit_from_png_files(tmp_path):
     assert "bag_align: none" in conf and "max: 3.0" in conf
 
 
+def test_fit_bag_reprojects_unregistered_depth_straight_into_mono_more_accurately_than_rs_align(
+    tmp_path,
+):
+    mono_cam = _cam(200, 150, 150.0)
+    R, t = _rot_y(2.0), -_rot_y(2.0) @ np.array([0.05, 0.0, 0.0])  # colour relative to mono
+    Rig({"mono": mono_cam, "realsense": COLOR}, {"realsense": (R, t)}, "mono").save(
+        tmp_path / "rig.yaml"
+    )
+    Rd, td = DEPTH_POSE[0] @ R, DEPTH_POSE[0] @ t + DEPTH_POSE[1]  # depth camera relative to mono
+    scene = syn.default_scene()
+    mono, truth = syn.render(scene, mono_cam)
+    color, _ = syn.render(scene, COLOR, R, t)
+    _, z = syn.render(scene, DEPTH, Rd, td)
+    write_image(tmp_path / "mono" / "1000.png", mono)  # named by its time in ms
+    fr = [{"color": color, "depth": z, "timestamp": 1000.0 + 33.3 * i} for i in range(2)]
+    bag = write_bag(tmp_path / "rec.db3", fr, COLOR, DEPTH, DEPTH_POSE, depth_units=0.0001)
+    base = ["fit", "--method", "reproject", "--rig", str(tmp_path / "rig.yaml"), "--bag", str(bag)]
+    base += ["--image", str(tmp_path / "mono" / "1000.png")]
+    errors = {}
+    for mode in ("auto", "rs"):
+        out = tmp_path / f"{mode}.npy"
+        assert cli.main(base + ["--bag-align", mode, "--out", str(out)]) == 0
+        got = read_depth(out)
+        known = np.isfinite(got) & np.isfinite(truth)
+        assert known.mean() > 0.5, mode
+        errors[mode] = np.median(np.abs(got[known] - truth[known]))
+    conf = (tmp_path / "auto.conf.yaml").read_text()
+    assert "direct" in conf
+    assert errors["auto"] < 0.001 and errors["auto"] < errors["rs"] / 10, errors
+
+
 def test_fit_bag_refuses_unpaired_inputs_clearly(tmp_path, offset_bag, capsys):
     path, _ = offset_bag
     for i in range(2):

@@ -19,7 +19,8 @@ Depth PNGs are 16-bit in units of --depth-scale metres (RealSense: 0.001); .npy 
 each mono image (--image, a folder with timestamps.csv as 'rigkit capture' writes it, or files
 named by their time in ms) gets the recorded frame nearest in time. The depth is aligned to the
 recording's colour camera by rs.align, or by rigkit's reprojection when the rig has a
-'realsense_depth' camera (from 'rigkit realsense-info') or --bag-align rigkit is given.
+'realsense_depth' camera (from 'rigkit realsense-info') or --bag-align rigkit is given; the
+reproject method skips that step and reprojects the depth camera straight into the mono camera.
 
 example:
   rigkit fit --method reproject --rig rig.yaml --image mono.png --depth rs_depth.png \\
@@ -49,8 +50,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "--bag-align",
         choices=("auto", "rs", "rigkit", "none"),
         default="auto",
-        help="how --bag depth is aligned to its colour (auto: rigkit when the rig has "
-        "'realsense_depth', none when already registered, else rs.align)",
+        help="how --bag depth reaches the mono camera. auto: reproject takes it straight from "
+        "the depth camera (factory or rig pose); other methods get it aligned to colour by "
+        "rigkit when the rig has 'realsense_depth', else by rs.align (none when registered)",
     )
     p.add_argument(
         "--max-skew",
@@ -242,12 +244,11 @@ def _run_bag(args, fitter, rig, full_rig) -> int:
             )
         times = None  # one image without a time: it takes the first recorded frame
     order = sorted(range(len(monos)), key=lambda i: times[i]) if times else [0]
-    align = args.bag_align
-    if align == "auto" and full_rig is not None and "realsense_depth" in full_rig.cameras:
-        align = "rigkit"
     many = len(monos) > 1
     written, skews = [], []
     with Recording(args.bag) as rec:
+        align, fit_rig = _bag_route(args, fitter, rig, full_rig, rec)
+        direct = fit_rig is not rig  # depth camera straight into the mono camera
         frames = rec.frames(align=align, rig=full_rig)
         if times is None:
             first = next(frames, None)
@@ -273,16 +274,16 @@ def _run_bag(args, fitter, rig, full_rig) -> int:
             mono = reads.pop(k).result()
             for j in [j for j in reads if j < k]:  # mono frames skipped by the pairing
                 reads.pop(j)
-            if not fr.aligned:
+            if not fr.aligned and not direct:
                 raise RigkitError(
                     "--bag-align none leaves depth unaligned; fitting needs it aligned"
                 )
             where = Path(f"{rec.path.name} frame {fr.frame_number}")
-            check_sizes(
-                mono, fr.color, fr.depth, rig, {"image": path, "depth": where, "color": where}
-            )
+            color = None if direct else fr.color
+            names = {"image": path, "depth": where, "color": where}
+            check_sizes(mono, color, fr.depth, fit_rig, names)
             written.append(
-                _fit_one(args, fitter, rig, path.stem, many, mono, fr.color, fr.depth, submit)
+                _fit_one(args, fitter, fit_rig, path.stem, many, mono, color, fr.depth, submit)
             )
             skews.append(skew)
         frames.close()  # stop the playback now if the mono frames ran out first
@@ -303,7 +304,9 @@ def _run_bag(args, fitter, rig, full_rig) -> int:
         "conf": _plain(fitter.conf),
         "rig": args.rig,
         "bag": str(args.bag),
-        "bag_align": stats.get("align"),
+        "bag_align": "direct (depth camera reprojected into mono)"
+        if direct
+        else stats.get("align"),
         "frames": len(written),
         "pairing_skew_ms": {
             "median": float(np.median(abs_skew)) if abs_skew.size else None,
@@ -318,6 +321,45 @@ def _run_bag(args, fitter, rig, full_rig) -> int:
         f"{record['pairing_skew_ms']['max']:.1f} ms); configuration in {conf_path}"
     )
     return 0
+
+
+def _bag_route(args, fitter, rig, full_rig, rec):
+    """(align mode for the recording, rig for the fitter) of ``rigkit fit --bag``.
+
+    A calibrated fitter that needs no colour (reproject) takes unregistered depth straight from
+    the depth camera into the mono camera: one resampling instead of two, and no rs.align. The
+    depth camera's pose comes from the rig when it has a ``realsense_depth`` camera, else from
+    the recording's factory extrinsics chained to the rig's mono -> realsense pose.
+    """
+    from ..rig import Rig
+
+    mode = args.bag_align
+    straight = (
+        mode in ("auto", "rigkit")
+        and rig is not None
+        and getattr(fitter, "needs_rig", False)
+        and not getattr(fitter, "needs_color", False)
+        and not rec.depth_registered()
+    )
+    if straight:
+        if "realsense_depth" in full_rig.cameras:
+            depth_cam = full_rig["realsense_depth"]
+            T = full_rig.transform(args.mono, "realsense_depth")
+        else:
+            factory = rec.rig()
+            depth_cam = factory["realsense_depth"]
+            T = factory.transform("realsense", "realsense_depth") @ full_rig.transform(
+                args.mono, args.realsense
+            )
+        pair = Rig(
+            {"mono": full_rig[args.mono], "realsense": depth_cam},
+            {"realsense": (T[:3, :3], T[:3, 3])},
+            reference="mono",
+        )
+        return "none", pair
+    if mode == "auto" and full_rig is not None and "realsense_depth" in full_rig.cameras:
+        mode = "rigkit"
+    return mode, rig
 
 
 def check_sizes(mono, color, depth, rig, names) -> None:
