@@ -9,7 +9,8 @@ Conventions. The source grid is h x w (RealSense depth); the target is H x W (mo
 the square between four neighbouring source pixel centres; it becomes two triangles in the target.
 The z-buffer stores ``1 / z_target``: it is affine in the target image for a planar patch, so
 linear interpolation inside a triangle is exact for planes, and "nearest wins" is "largest wins"
-with 0 meaning empty. Projection parameters travel as one float64 vector ``P`` (see ``pack``).
+with 0 meaning empty. Projection parameters travel as one float64 vector ``P`` (see
+``_raster_project.pack``).
 """
 
 from __future__ import annotations
@@ -17,160 +18,19 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-# Layout of the parameter vector P.
-_FX, _FY, _CX, _CY, _SKEW = 0, 1, 2, 3, 4
-_DIST = 5  # 12 coefficients: k1 k2 p1 p2 k3 k4 k5 k6 s1 s2 s3 s4
-_TILT = 17  # 9 entries, row-major 3 x 3
-_R2MAX, _HAS_DIST, _HAS_TILT = 26, 27, 28
-_RT = 29  # 12 entries: R row-major then t
-_P_LEN = 41
+# the projection half lives in _raster_project; re-exported so callers use one module
+from ._raster_project import (  # noqa: F401
+    _project,
+    known_mean,
+    pack,
+    project_grid,
+    row_fill,
+    tilt_matrix,
+)
 
 # Reason codes for pixels without depth (kept in a uint8 buffer; the larger code wins).
 REASON_NONE, REASON_HOLE, REASON_OCCLUDED = 0, 1, 2
-# fastmath without "nnan"/"ninf": NaN marks unknown depth and must keep its meaning
-_FAST = {"nsz", "arcp", "contract", "afn", "reassoc"}
 _BARY_EPS = -1e-6  # pixels on a shared edge go to both triangles: no cracks from rounding
-
-
-def tilt_matrix(tau_x: float, tau_y: float) -> np.ndarray:
-    """OpenCV's tilted-sensor matrix (computeTiltProjectionMatrix), 3 x 3 float64."""
-    cx, sx, cy, sy = np.cos(tau_x), np.sin(tau_x), np.cos(tau_y), np.sin(tau_y)
-    rot_x = np.array([[1, 0, 0], [0, cx, sx], [0, -sx, cx]])
-    rot_y = np.array([[cy, 0, -sy], [0, 1, 0], [sy, 0, cy]])
-    rxy = rot_y @ rot_x
-    proj_z = np.array([[rxy[2, 2], 0, -rxy[0, 2]], [0, rxy[2, 2], -rxy[1, 2]], [0, 0, 1]])
-    return proj_z @ rxy
-
-
-def pack(K, dist, R, t, r2max: float) -> np.ndarray:
-    """The float64 parameter vector of a target camera (K 3x3, OpenCV dist of any length) and the
-    source-to-target transform (R 3x3, t (3,) metres). Points whose normalised radius² exceeds
-    ``r2max`` are dropped (the distortion polynomial folds back far outside the image)."""
-    P = np.zeros(_P_LEN)
-    P[_FX], P[_FY], P[_CX], P[_CY], P[_SKEW] = K[0, 0], K[1, 1], K[0, 2], K[1, 2], K[0, 1]
-    d = np.zeros(14)
-    d[: len(dist)] = dist
-    P[_DIST : _DIST + 12] = d[:12]
-    P[_TILT : _TILT + 9] = tilt_matrix(d[12], d[13]).ravel()
-    P[_R2MAX] = r2max
-    P[_HAS_DIST] = float(np.any(d != 0))
-    P[_HAS_TILT] = float(np.any(d[12:] != 0))
-    P[_RT : _RT + 9] = np.asarray(R, np.float64).ravel()
-    P[_RT + 9 : _RT + 12] = np.asarray(t, np.float64).ravel()
-    return P
-
-
-@njit(cache=True, inline="always")
-def _project(x, y, z, P):
-    """Source-frame point -> (u, v, 1/z_target); 1/z = 0 when it cannot be projected."""
-    X = P[_RT] * x + P[_RT + 1] * y + P[_RT + 2] * z + P[_RT + 9]
-    Y = P[_RT + 3] * x + P[_RT + 4] * y + P[_RT + 5] * z + P[_RT + 10]
-    Z = P[_RT + 6] * x + P[_RT + 7] * y + P[_RT + 8] * z + P[_RT + 11]
-    if not Z > 1e-6:
-        return 0.0, 0.0, 0.0
-    iz = 1.0 / Z
-    a = X * iz
-    b = Y * iz
-    if P[_HAS_DIST] != 0.0:
-        r2 = a * a + b * b
-        if r2 > P[_R2MAX]:
-            return 0.0, 0.0, 0.0
-        r4 = r2 * r2
-        r6 = r4 * r2
-        k = P[_DIST:]
-        radial = (1.0 + k[0] * r2 + k[1] * r4 + k[4] * r6) / (
-            1.0 + k[5] * r2 + k[6] * r4 + k[7] * r6
-        )
-        ab2 = 2.0 * a * b
-        xd = a * radial + k[2] * ab2 + k[3] * (r2 + 2.0 * a * a) + k[8] * r2 + k[9] * r4
-        yd = b * radial + k[2] * (r2 + 2.0 * b * b) + k[3] * ab2 + k[10] * r2 + k[11] * r4
-        if P[_HAS_TILT] != 0.0:
-            m = P[_TILT:]
-            tx = m[0] * xd + m[1] * yd + m[2]
-            ty = m[3] * xd + m[4] * yd + m[5]
-            tz = m[6] * xd + m[7] * yd + m[8]
-            inv = 1.0 / tz if tz != 0.0 else 1.0
-            xd = tx * inv
-            yd = ty * inv
-        a = xd
-        b = yd
-    return P[_FX] * a + P[_SKEW] * b + P[_CX], P[_FY] * b + P[_CY], iz
-
-
-@njit(cache=True, nogil=True, fastmath=_FAST)
-def project_grid(depth, rx, ry, fill, P, U, V, IZ, i0, i1):
-    """Project every source pixel. depth h x w float32 (NaN/<=0 unknown); rx, ry h x w float32
-    normalised source rays (x/z, y/z); fill h x w float32 stand-in depth for unknown pixels
-    (used only to place them, for the hole / field-of-view mask). Writes rows [i0, i1) of u, v,
-    iz (h x w float32): u, v NaN where a point cannot be projected, iz = 0 where the pixel has
-    no usable depth. Branch-free loops (one per lens model), so LLVM vectorises them."""
-    w = depth.shape[1]
-    r00, r01, r02, r10, r11, r12 = (
-        P[_RT],
-        P[_RT + 1],
-        P[_RT + 2],
-        P[_RT + 3],
-        P[_RT + 4],
-        P[_RT + 5],
-    )
-    r20, r21, r22 = P[_RT + 6], P[_RT + 7], P[_RT + 8]
-    t0, t1, t2 = P[_RT + 9], P[_RT + 10], P[_RT + 11]
-    fx, fy, cx, cy, sk = P[_FX], P[_FY], P[_CX], P[_CY], P[_SKEW]
-    # scalars, not views of P: LLVM cannot prove a view does not alias the outputs
-    k1, k2, p1, p2, k3, k4, k5, k6 = P[5], P[6], P[7], P[8], P[9], P[10], P[11], P[12]
-    s1, s2, s3, s4 = P[13], P[14], P[15], P[16]
-    m0, m1, m2, m3, m4, m5, m6, m7, m8 = (
-        P[17],
-        P[18],
-        P[19],
-        P[20],
-        P[21],
-        P[22],
-        P[23],
-        P[24],
-        P[25],
-    )
-    r2max = P[_R2MAX]
-    distorted = P[_HAS_DIST] != 0.0
-    rational = k4 != 0.0 or k5 != 0.0 or k6 != 0.0
-    tilted = P[_HAS_TILT] != 0.0
-    nan = np.float32(np.nan)
-    for i in range(i0, i1):
-        for j in range(w):
-            z = depth[i, j]
-            known = z > 0.0  # False for NaN
-            zz = z if known else fill[i, j]
-            x = rx[i, j] * zz
-            y = ry[i, j] * zz
-            X = r00 * x + r01 * y + r02 * zz + t0
-            Y = r10 * x + r11 * y + r12 * zz + t1
-            Z = r20 * x + r21 * y + r22 * zz + t2
-            ok = Z > 1e-6
-            iz = 1.0 / max(Z, 1e-6)
-            a = X * iz
-            b = Y * iz
-            if distorted:
-                r2 = a * a + b * b
-                ok = ok & (r2 <= r2max)
-                r4 = r2 * r2
-                radial = 1.0 + k1 * r2 + k2 * r4 + k3 * r4 * r2
-                if rational:
-                    radial = radial / (1.0 + k4 * r2 + k5 * r4 + k6 * r4 * r2)
-                ab2 = 2.0 * a * b
-                xd = a * radial + p1 * ab2 + p2 * (r2 + 2.0 * a * a) + s1 * r2 + s2 * r4
-                yd = b * radial + p1 * (r2 + 2.0 * b * b) + p2 * ab2 + s3 * r2 + s4 * r4
-                if tilted:
-                    tx = m0 * xd + m1 * yd + m2
-                    ty = m3 * xd + m4 * yd + m5
-                    tz = m6 * xd + m7 * yd + m8
-                    inv = 1.0 / tz if tz != 0.0 else 1.0
-                    xd = tx * inv
-                    yd = ty * inv
-                a = xd
-                b = yd
-            U[i, j] = fx * a + sk * b + cx if ok else nan
-            V[i, j] = fy * b + cy if ok else nan
-            IZ[i, j] = iz if ok & known else 0.0
 
 
 @njit(cache=True, inline="always")
@@ -482,9 +342,20 @@ def rasterise(
                 ):
                     n += 1
                 if not _block(buf, ylo, yhi, U, V, IZ, i, j, n, m, max_side, plane_tol):
+                    # not planar enough: one row at a time, then halves, then each cell exactly
                     for r in range(i, i + m):
-                        if not _block(buf, ylo, yhi, U, V, IZ, r, j, n, 1, max_side, plane_tol):
-                            for k in range(j, j + n):  # not planar: each cell exactly
+                        if _block(buf, ylo, yhi, U, V, IZ, r, j, n, 1, max_side, plane_tol):
+                            continue
+                        half = n // 2
+                        for j0, nn in ((j, half), (j + half, n - half)):
+                            if nn == 0 or (
+                                nn > 1
+                                and _block(
+                                    buf, ylo, yhi, U, V, IZ, r, j0, nn, 1, max_side, plane_tol
+                                )
+                            ):
+                                continue
+                            for k in range(j0, j0 + nn):
                                 _cell(
                                     buf, reason, ylo, yhi, depth, fill, U, V, IZ, full, r, k,
                                     ratio, max_side,
@@ -546,36 +417,3 @@ def fov_polygon(U, V) -> np.ndarray:
     v = np.concatenate([V[0, :], V[1:, -1], V[-1, -2::-1], V[-2:0:-1, 0]])
     ok = np.isfinite(u) & np.isfinite(v)
     return np.clip(np.stack([u[ok], v[ok]], axis=1).astype(np.float64), -1e6, 1e6)
-
-
-@njit(cache=True, nogil=True)
-def known_mean(depth):
-    """Mean of the known (> 0) values of a depth map, or 1.0 when there are none."""
-    s = 0.0
-    n = 0
-    for v in depth.ravel():
-        if v > 0:
-            s += v
-            n += 1
-    return np.float32(s / n) if n else np.float32(1.0)
-
-
-@njit(cache=True, nogil=True)
-def row_fill(depth, fallback, out, i0, i1):
-    """A stand-in for unknown pixels: the last known value to the left in the same row (the
-    first one to the right at a row's start), or ``fallback`` for an empty row. It only places
-    holes for the support mask and never becomes output depth. Writes rows [i0, i1) of out."""
-    w = depth.shape[1]
-    for i in range(i0, i1):
-        last = np.float32(0.0)
-        first = np.float32(0.0)
-        for j in range(w):
-            if depth[i, j] > 0:
-                last = depth[i, j]
-                if first == 0:
-                    first = last
-            out[i, j] = last
-        for j in range(w):
-            if out[i, j] > 0:
-                break
-            out[i, j] = first if first > 0 else fallback

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import os
 import time
+import weakref
 from concurrent.futures import ThreadPoolExecutor
 
 import cv2
@@ -70,6 +71,8 @@ class ReprojectFitter(FitterBase):
         if not isinstance(jump, (int, float)) or not jump > 0:
             raise InputError(f"max_jump must be a positive number, got {jump!r}")
         self._rays_cache: dict = {}  # per RealSense camera: its centre and corner rays
+        self._r2_cache: dict = {}  # per mono camera: max_radius2
+        self._pool: ThreadPoolExecutor | None = None  # kept: starting threads costs each call
 
     def fit(self, mono, rs_color, rs_depth, rig: Rig | None = None) -> DepthResult:
         """Depth for the mono camera.
@@ -98,7 +101,9 @@ class ReprojectFitter(FitterBase):
             rig.transform("realsense", "mono"),
             max_jump=float(self.conf["max_jump"]),
             rays=self._rays(rs_cam),
-            threads=self.conf["threads"] or default_threads(),
+            threads=self._n_threads(),
+            pool=self._threads(),
+            r2max=self._r2max(mono_cam),
         )
         info = {"conf": dict(self.conf), "seconds_reproject": time.perf_counter() - t0}
         if self.conf["fill"]:
@@ -117,6 +122,25 @@ class ReprojectFitter(FitterBase):
         info["counts"] = counts
         info["seconds"] = time.perf_counter() - t0
         return DepthResult(depth, support, info)
+
+    def _n_threads(self) -> int:
+        return int(self.conf["threads"]) or default_threads()
+
+    def _threads(self) -> ThreadPoolExecutor | None:
+        n = self._n_threads()
+        if n <= 1:
+            return None
+        if self._pool is None:
+            self._pool = ThreadPoolExecutor(n, thread_name_prefix="rigkit-reproject")
+            weakref.finalize(self, self._pool.shutdown, wait=False)
+        return self._pool
+
+    def _r2max(self, cam: Camera) -> float:
+        key = (cam.size, cam.K.tobytes(), cam.dist.tobytes())
+        if key not in self._r2_cache:
+            self._r2_cache.clear()
+            self._r2_cache[key] = max_radius2(cam)
+        return self._r2_cache[key]
 
     def _rays(self, cam: Camera):
         key = (cam.size, cam.K.tobytes(), cam.dist.tobytes())
@@ -167,13 +191,17 @@ def reproject_depth(
     max_jump: float = 0.05,
     rays: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
     threads: int = 1,
+    pool: ThreadPoolExecutor | None = None,
+    r2max: float | None = None,
 ) -> tuple[np.ndarray, np.ndarray, dict]:
     """Z-buffered reprojection of a depth map from camera ``src`` into camera ``dst``.
 
     depth: src.height x src.width float32 metres (z along src's axis), NaN unknown. T: 4 x 4
     mapping src-frame points into dst's frame (metres). max_jump: relative depth step that
     separates two surfaces. rays: ``source_rays(src)`` if already computed. threads: how many
-    threads share the work (the kernels release the GIL; bands of target rows never overlap).
+    threads share the work (the kernels release the GIL; bands of target rows never overlap);
+    pool: an executor with that many workers to run them in (else one is made for the call);
+    r2max: ``max_radius2(dst)`` if already computed.
     Returns (depth dst.height x dst.width float32 metres, **dst's** z, NaN unknown;
     support uint8 Support codes: OBSERVED, OCCLUDED, UNKNOWN (a RealSense hole) or OUTSIDE;
     counts: Support name -> number of pixels).
@@ -185,7 +213,8 @@ def reproject_depth(
     if T.shape != (4, 4) or not np.all(np.isfinite(T)):
         raise InputError(f"T must be a finite 4x4 matrix, got shape {T.shape}")
     rx, ry, corners = rays if rays is not None else source_rays(src)
-    P = _raster.pack(dst.K, dst.dist, T[:3, :3], T[:3, 3], max_radius2(dst))
+    r2max = max_radius2(dst) if r2max is None else r2max
+    P = _raster.pack(dst.K, dst.dist, T[:3, :3], T[:3, 3], r2max)
     h, W, H = src.height, dst.width, dst.height
     fallback = _raster.known_mean(depth[::8, ::8])
     fill = np.empty_like(depth)
@@ -214,7 +243,10 @@ def reproject_depth(
         _raster.project_grid(depth, rx, ry, fill, P, U, V, IZ, a, b)
         _raster.row_span(V, lo, hi, a, b)
 
-    with ThreadPoolExecutor(threads) as pool:
+    own = pool is None and threads > 1
+    if own:
+        pool = ThreadPoolExecutor(threads)
+    try:
         _each(pool, per_rows, rows)
         _each(pool, lambda a, b: _raster.full_cells(depth, IZ, ratio, full, a, b), rows)
         _each(pool, lambda a, b: _raster.deep_cells(full, deep, a + 1, b + 1), rows)
@@ -246,6 +278,9 @@ def reproject_depth(
         )
         fin = lambda a, b: _raster.finish(buf, reason, codes, ratio, a, b)  # noqa: E731
         counts = sum(_each(pool, fin, bands))
+    finally:
+        if own:
+            pool.shutdown()
     names = ("observed", "occluded", "unknown", "outside")
     return buf, reason, {"filled": 0, **{k: int(n) for k, n in zip(names, counts, strict=True)}}
 
@@ -257,10 +292,10 @@ def _splits(n: int, parts: int) -> list[tuple[int, int]]:
     return [(a, b) for a, b in zip(edges[:-1], edges[1:], strict=True) if b > a]
 
 
-def _each(pool: ThreadPoolExecutor, fn, ranges):
+def _each(pool: ThreadPoolExecutor | None, fn, ranges):
     """Run ``fn(start, stop)`` for every range (in the pool when there are several)."""
-    if len(ranges) == 1:
-        return [fn(*ranges[0])]
+    if len(ranges) == 1 or pool is None:
+        return [fn(*r) for r in ranges]
     return list(pool.map(lambda r: fn(*r), ranges))
 
 
