@@ -71,6 +71,14 @@ def test_robust_preset_transfers_dense_depth_without_calibration(frame):
     assert (res.support == Support.OBSERVED).mean() > 0.7
 
 
+def test_fill_false_keeps_only_observed_pixels_and_cli_fill_flag_is_accepted(frame):
+    mono, color, depth, _ = frame
+    res = FITTERS["feature"](fill=False).fit(mono, color, depth)
+    assert set(np.unique(res.support).tolist()) <= {Support.UNKNOWN, Support.OBSERVED}
+    assert np.array_equal(np.isfinite(res.depth), res.support == Support.OBSERVED)
+    assert FITTERS["feature"](fill=True).conf["fill"] is True  # what `rigkit fit --fill` passes
+
+
 def test_flat_scene_falls_back_to_a_homography_transfer():
     rig = sy.example_rig(mono_size=(400, 300), rs_size=(320, 240))
     wall = [sy.plane([0, 0, 2.0], np.eye(3), 4.0, 3.0, seed=3)]

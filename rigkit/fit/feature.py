@@ -68,6 +68,7 @@ PAPER = {
     "photo_check": False,  # (robust only) pick among equally good fits by image agreement
     "upsample": "nearest",  # eq. (6); "edge": colour-guided at depth edges (feature_upsample)
     "max_gap": 0.1,  # (robust only) widest hole "background" fills, as a share of the image
+    "fill": True,  # false: keep only OBSERVED pixels (the CLI's --fill is the default here)
 }
 
 # Each change from PAPER measured on benchmarks/transfer_middlebury.py (docs/feature.md).
@@ -215,6 +216,8 @@ class FeatureFitter(FitterBase):
             work = np.where(observed, dense, filled)
         else:
             work = filled
+        if not c["fill"]:
+            work = np.where(observed, work, np.float32(np.nan))
         support = np.full((wh, ww), Support.UNKNOWN, np.uint8)
         support[np.isfinite(work)] = Support.FILLED
         support[observed & np.isfinite(work)] = Support.OBSERVED
