@@ -176,6 +176,10 @@ def test_a_playback_stopped_early_releases_the_file_and_plays_again(offset_bag):
         assert next(frames).frame_number == 1
         frames.close()  # must not hang with the playback blocked on a full queue
         assert [f.frame_number for f in rec.frames(align="none")] == list(range(1, 7))
+        depth_only = list(rec.frames(color=False))
+    assert [f.depth_frame_number for f in depth_only] == list(range(1, 7))
+    assert all(f.color is None and not f.aligned for f in depth_only)
+    assert depth_only[2].timestamp == pytest.approx(5000.0 + 2 * 33.4, abs=1e-3)
 
 
 def test_realsense_info_writes_the_recorded_intrinsics(offset_bag, tmp_path):

@@ -249,7 +249,8 @@ def _run_bag(args, fitter, rig, full_rig) -> int:
     with Recording(args.bag) as rec:
         align, fit_rig = _bag_route(args, fitter, rig, full_rig, rec)
         direct = fit_rig is not rig  # depth camera straight into the mono camera
-        frames = rec.frames(align=align, rig=full_rig)
+        # the straight route needs no colour: play the depth stream alone, paired by its time
+        frames = rec.frames(align=align, rig=full_rig, color=not direct)
         if times is None:
             first = next(frames, None)
             pairs = [] if first is None else [(0, first, 0.0)]

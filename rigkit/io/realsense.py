@@ -128,17 +128,26 @@ class Recording:
         return rig["realsense"] == rig["realsense_depth"] and np.abs(T - np.eye(4)).max() <= tol
 
     def frames(
-        self, align: str = "auto", rig: Rig | None = None, max_skew_ms: float | None = None
+        self,
+        align: str = "auto",
+        rig: Rig | None = None,
+        max_skew_ms: float | None = None,
+        color: bool = True,
     ) -> Iterator[RealSenseFrame]:
         """Play the recording once, as fast as it decodes, yielding colour + paired depth.
 
         align: one of ALIGN_MODES (see the module docstring). rig: for align="rigkit", a rig
         with cameras ``realsense`` and ``realsense_depth`` (default: the factory calibration).
         max_skew_ms: drop colour frames with no depth this close in time (default: half the
-        colour frame period). Counts land in ``self.stats``.
+        colour frame period). color=False plays the depth stream alone (about half the
+        decoding): one frame per depth frame, ``color`` None, its own time and number, depth in
+        the depth camera's grid. Counts land in ``self.stats``.
         """
         if align not in ALIGN_MODES:
             raise RigkitError(f"align must be one of {', '.join(ALIGN_MODES)}, got {align!r}")
+        if not color:
+            yield from self._depth_only()
+            return
         for need, what in (("realsense", "colour"), ("realsense_depth", "depth")):
             if need not in self.fps:
                 raise RigkitError(
@@ -170,7 +179,29 @@ class Recording:
             )
         self.stats["dropped"] = self.stats["color"] - self.stats["pairs"]
 
-    def _events(self):
+    def _depth_only(self) -> Iterator[RealSenseFrame]:
+        if "realsense_depth" not in self.fps:
+            raise RigkitError(
+                f"{self.path.name} has no depth stream (it has: {', '.join(self.streams)})"
+            )
+        self.stats = {"color": 0, "depth": 0, "pairs": 0, "align": "none", "max_skew_ms": 0.0}
+        registered = self.depth_registered()
+        for _, t, (f, depth) in self._events(kinds=("depth",)):
+            self.stats["pairs"] += 1
+            yield RealSenseFrame(
+                color=None,
+                depth=depth,
+                timestamp=t,
+                frame_number=int(f.get_frame_number()),
+                depth_timestamp=t,
+                depth_frame_number=int(f.get_frame_number()),
+                depth_units=float(f.as_depth_frame().get_units() or self.depth_units),
+                domain=enum_name(f.get_frame_timestamp_domain()),
+                aligned=registered,
+            )
+        self.stats["dropped"] = 0
+
+    def _events(self, kinds=("color", "depth")):
         """Each colour / depth frame once, in file order: ("color"|"depth", ms, payload).
 
         The sensors of a freshly loaded playback device are started while it is paused and in
@@ -210,7 +241,7 @@ class Recording:
             profs = [
                 p
                 for p in sensor.get_stream_profiles()
-                if (enum_name(p.stream_type()), p.stream_index()) in (("color", 0), ("depth", 0))
+                if enum_name(p.stream_type()) in kinds and p.stream_index() == 0
             ]
             if profs:
                 sensor.open(profs)
