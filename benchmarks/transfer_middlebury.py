@@ -20,34 +20,22 @@ import json
 import sys
 import time
 
-import cv2
 import numpy as np
 
+from rigkit.compare import realsense_view
 from rigkit.datasets import DEV_SCENES, load_scene
 from rigkit.evaluate import depth_metrics
 from rigkit.fit import FITTERS
-from rigkit.rig import Rig
-from rigkit.synthetic import degrade_depth
 
 CONDITIONS = ("clean", "degraded")
 
 
 def realsense_inputs(scene, condition: str = "clean", seed: int = 0):
     """(mono BGR full size, RealSense colour half size, RealSense depth half size, rig with
-    cameras mono + realsense) for one scene; ``condition`` is "clean" or "degraded"."""
-    h, w = scene.right.shape[:2]
-    size = (w // 2, h // 2)
-    color = cv2.resize(scene.right, size, interpolation=cv2.INTER_AREA)
-    depth = cv2.resize(scene.depth_right, size, interpolation=cv2.INTER_NEAREST)
-    if condition == "degraded":
-        depth = degrade_depth(depth, seed=seed)
-    T = scene.rig.transform("left", "right")
-    rig = Rig(
-        {"mono": scene.rig["left"], "realsense": scene.rig["right"].scaled(*size)},
-        {"realsense": (T[:3, :3], T[:3, 3])},
-        reference="mono",
-    )
-    return scene.left, color, depth.astype(np.float32), rig
+    cameras mono + realsense) for one scene; ``condition`` is "clean" or "degraded".
+    The frame is ``rigkit.compare.realsense_view``, as in the demo and docs/comparison.md."""
+    f = realsense_view(scene, scale=0.5, degrade=condition == "degraded", seed=seed)
+    return f.mono, f.rs_color, f.rs_depth, f.rig
 
 
 def method_specs(text: str) -> list[tuple[str, str | None]]:
