@@ -10,7 +10,7 @@ ray-cast in the mono camera.
 
 Metrics (each over the mono pixels with ground truth):
 - time: median of ``--runs`` calls (warm; rigkit's one-time ray table and JIT load excluded and
-  printed separately).
+  printed separately). The peers take turns call by call, so load changes hit all alike.
 - coverage: share of *fillable* pixels that got depth. Fillable: the true surface point, seen
   from the RealSense, lands on a RealSense pixel whose depth is known and within 1 % of it (the
   RealSense measured that very surface there).
@@ -218,14 +218,17 @@ def metrics(pred, gt, fill, interior) -> dict:
     }
 
 
-def timed(fn, runs: int):
-    fn()  # warm
-    ts = []
+def timed_round_robin(fns: dict, runs: int) -> dict:
+    """name -> (median seconds, last output). The peers take turns, one call each per round,
+    so a change in the machine's load hits them all alike (the machine is shared)."""
+    outs = {name: fn() for name, fn in fns.items()}  # warm
+    times = {name: [] for name in fns}
     for _ in range(runs):
-        t0 = time.perf_counter()
-        out = fn()
-        ts.append(time.perf_counter() - t0)
-    return statistics.median(ts), out
+        for name, fn in fns.items():
+            t0 = time.perf_counter()
+            outs[name] = fn()
+            times[name].append(time.perf_counter() - t0)
+    return {name: (statistics.median(times[name]), outs[name]) for name in fns}
 
 
 def run_case(o3d, default_threads, src, gt, mono: Camera, angle: float, runs: int) -> dict:
@@ -245,12 +248,11 @@ def run_case(o3d, default_threads, src, gt, mono: Camera, angle: float, runs: in
         "rigkit reproject": lambda: fitter.fit(image, None, src, rig).depth,
         "rs.align": lambda: align.run(frames),
         "open3d (1 thread)": lambda: open3d_project(o3d, src, mono, T, 1),
-        "open3d (default)": lambda: open3d_project(o3d, src, mono, T, default_threads),
         "cv2.registerDepth": lambda: register_depth(src, mono, T),
     }
+    peers["open3d (default)"] = lambda: open3d_project(o3d, src, mono, T, default_threads)
     res = {}
-    for name, fn in peers.items():
-        sec, pred = timed(fn, runs)
+    for name, (sec, pred) in timed_round_robin(peers, runs).items():
         res[name] = (sec, metrics(pred, gt, fill, interior))
     o3d.utility.set_max_threads(default_threads)
     res["_first"] = first
