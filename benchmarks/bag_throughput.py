@@ -178,15 +178,18 @@ def main() -> None:
             "(fps: median wall-clock rate; CPU ms/frame: process CPU time, all threads)"
         )
         results = {}
-        for name, fn in rows:
-            runs, cpu = [], []
-            for _ in range(args.repeat):
+        runs = {name: [] for name, _ in rows}
+        cpus = {name: [] for name, _ in rows}
+        for _ in range(args.repeat):  # round robin: a change in load hits every row alike
+            for name, fn in rows:
                 c0 = time.process_time()
-                runs.append(fn())
-                cpu.append(1000 * (time.process_time() - c0) / max(1, runs[-1][1]))
-            fps = [n / dt for dt, n in runs]
+                runs[name].append(fn())
+                cpus[name].append(1000 * (time.process_time() - c0) / max(1, runs[name][-1][1]))
+        for name, _ in rows:
+            runs_, cpu = runs[name], cpus[name]
+            fps = [n / dt for dt, n in runs_]
             results[name] = statistics.median(fps)
-            frames = "/".join(str(n) for _, n in runs)
+            frames = "/".join(str(n) for _, n in runs_)
             print(
                 f"{name:34s} {results[name]:6.1f} {statistics.median(cpu):12.1f} {frames:>12s}   "
                 + " ".join(f"{f:.1f}" for f in fps)

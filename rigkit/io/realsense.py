@@ -226,7 +226,13 @@ class Recording:
         playback.pause()
         buf: deque = deque()
         cond = threading.Condition()
-        state = {"running": True, "cap": None}  # cap None: never block (while starting up)
+        state = {"running": True, "cap": None, "ended": False}  # cap None: never block
+
+        def on_status(status):  # wakes the reader at once instead of polling for the end
+            if state["cap"] and enum_name(status) == "stopped":
+                with cond:
+                    state["ended"] = True
+                    cond.notify_all()
 
         def on_frame(f):
             f.keep()
@@ -258,17 +264,18 @@ class Recording:
         playback.resume()
         with cond:
             state["cap"] = 4
+        playback.set_status_changed_callback(on_status)
         units = self.depth_units or 0.001
         quiet_since = time.monotonic()
         try:
             while True:
                 with cond:
-                    if not buf:
+                    if not buf and not state["ended"]:
                         cond.wait(0.1)
                     f = buf.popleft() if buf else None
                     cond.notify_all()
                 if f is None:
-                    if enum_name(playback.current_status()) == "stopped":
+                    if state["ended"] or enum_name(playback.current_status()) == "stopped":
                         with cond:
                             if not buf:
                                 return
