@@ -78,8 +78,8 @@ class Recording:
     def __init__(self, path):
         self.path = check_bag_path(path)
         rs = _rs("reading RealSense recordings")
-        # Read everything static now and let the device go: a playback device whose profiles
-        # were queried for extrinsics delayed a later playback of the same file by 10 s here.
+        # Read everything static now and let the device go: each playback loads its own, so
+        # nothing stays open between calls and a Recording needs no explicit close.
         ctx = rs.context()
         try:
             device = ctx.load_device(str(self.path))
