@@ -10,7 +10,8 @@ pixels behind it stay unknown and are marked OCCLUDED. Pixels at the border of t
 splat their own footprint, so coverage reaches the half pixel beyond the outermost centres.
 The output is the **mono camera's** z (rs.align writes the RealSense's z instead).
 
-The kernels live in ``_raster.py`` (numba). docs/reproject.md gives the decisions and figures.
+The numba kernels live in ``_raster_project.py`` (projection) and ``_raster.py`` (z-buffer);
+docs/reproject.md gives the decisions and figures.
 """
 
 from __future__ import annotations
