@@ -267,30 +267,32 @@ def _run_bag(args, fitter, rig, full_rig) -> int:
             while len(pending) > 8:  # bound the memory held by queued writes
                 pending.popleft().result()
 
-        for k, fr, skew in progress(pairs, desc=f"fit {args.method} --bag", total=len(monos)):
-            for j in range(k, min(k + 3, len(order))):
-                if j not in reads:
-                    reads[j] = pool.submit(io.read_image, monos[order[j]])
-            path = monos[order[k]]
-            mono = reads.pop(k).result()
-            for j in [j for j in reads if j < k]:  # mono frames skipped by the pairing
-                reads.pop(j)
-            if not fr.aligned and not direct:
-                raise RigkitError(
-                    "--bag-align none leaves depth unaligned; fitting needs it aligned"
+        try:
+            for k, fr, skew in progress(pairs, desc=f"fit {args.method} --bag", total=len(monos)):
+                for j in range(k, min(k + 3, len(order))):
+                    if j not in reads:
+                        reads[j] = pool.submit(io.read_image, monos[order[j]])
+                path = monos[order[k]]
+                mono = reads.pop(k).result()
+                for j in [j for j in reads if j < k]:  # mono frames skipped by the pairing
+                    reads.pop(j)
+                if not fr.aligned and not direct:
+                    raise RigkitError(
+                        "--bag-align none leaves depth unaligned; fitting needs it aligned"
+                    )
+                where = Path(f"{rec.path.name} frame {fr.frame_number}")
+                color = None if direct else fr.color
+                names = {"image": path, "depth": where, "color": where}
+                check_sizes(mono, color, fr.depth, fit_rig, names)
+                written.append(
+                    _fit_one(args, fitter, fit_rig, path.stem, many, mono, color, fr.depth, submit)
                 )
-            where = Path(f"{rec.path.name} frame {fr.frame_number}")
-            color = None if direct else fr.color
-            names = {"image": path, "depth": where, "color": where}
-            check_sizes(mono, color, fr.depth, fit_rig, names)
-            written.append(
-                _fit_one(args, fitter, fit_rig, path.stem, many, mono, color, fr.depth, submit)
-            )
-            skews.append(skew)
-        frames.close()  # stop the playback now if the mono frames ran out first
-        while pending:
-            pending.popleft().result()
-        pool.shutdown()
+                skews.append(skew)
+            while pending:
+                pending.popleft().result()
+        finally:
+            frames.close()  # stop the playback now if the mono frames ran out first
+            pool.shutdown(wait=True, cancel_futures=True)
         stats = dict(rec.stats)
     if len(written) < len(monos):
         log.warning(
