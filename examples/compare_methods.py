@@ -243,8 +243,24 @@ def render_page(metrics, calib, res, ratio, base, seconds) -> str:
         )
     )
     parts.append(
-        "\n\n### Resolution ratio\n\nThe RealSense colour at 1/2, 1/4 and 1/8 of the mono "
-        "image's size (mean good rate, degraded depth).\n\n"
+        "\n\n### Resolution ratio\n\nA 640x480 RealSense beside a mono camera 1, 2 and 4 "
+        "times its size (synthetic room, 50 mm baseline, 1° of rotation, degraded depth; good "
+        "rate). A D415 beside a 4384x3288 camera is a ratio of 6.9.\n\n"
+    )
+    parts.append(
+        table(
+            [
+                [f"{r}x ({640 * r}x{480 * r})", *(pct(v[k]) for k in METHODS)]
+                for r, v in ratio.items()
+            ],
+            ["mono / RealSense", *METHODS],
+        )
+    )
+    parts.append(
+        "\n\nThe same on the Middlebury scenes, shrinking the RealSense colour to 1/2, 1/4 and "
+        "1/8 of the mono image (mean good rate, degraded depth). Here the RealSense image itself "
+        "becomes tiny (1/8 of a 450-pixel view is 56 pixels wide), and that, more than the "
+        "ratio, is what breaks feature matching.\n\n"
     )
     parts.append(
         table(
