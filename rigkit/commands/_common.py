@@ -7,6 +7,18 @@ from pathlib import Path
 from ..errors import RigkitError
 
 
+def add_depth_scale(parser, what: str = "") -> None:
+    """The --depth-scale option every command that reads or writes depth PNGs shares."""
+    extra = f", {what}" if what else ""
+    parser.add_argument(
+        "--depth-scale",
+        type=float,
+        default=0.001,
+        metavar="M",
+        help=f"metres per unit of 16-bit depth PNGs{extra} (default 0.001 = mm)",
+    )
+
+
 def progress(iterable, desc: str, total: int | None = None):
     """A tqdm progress bar on stderr; silent when stderr is not a terminal or for one item."""
     from tqdm import tqdm

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from ._common import add_depth_scale  # stdlib only: keeps --help fast
+
 DESCRIPTION = """\
 Compare predicted depth maps with ground truth, overall and per frame. --pred and --gt are each
 a file or a folder (frames pair by file-name stem); any depth format rigkit reads (.png 16-bit in
@@ -25,13 +27,7 @@ def add_arguments(p) -> None:
     p.add_argument("--pred", required=True, help="predicted depth file or folder")
     p.add_argument("--gt", required=True, help="ground-truth depth file or folder")
     p.add_argument("--mask", help="mask image or folder (non-zero pixels are evaluated)")
-    p.add_argument(
-        "--depth-scale",
-        type=float,
-        default=0.001,
-        metavar="M",
-        help="metres per unit of 16-bit PNG depth, for both pred and gt (default 0.001)",
-    )
+    add_depth_scale(p, "for both pred and gt")
     p.add_argument(
         "--gt-depth-scale",
         type=float,

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 
+from ._common import add_depth_scale  # stdlib only: keeps --help fast
+
 DESCRIPTION = """\
 Fit a depth map for the mono camera, at its full resolution, from a RealSense colour + depth
 frame. Methods:
@@ -72,13 +74,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--out", required=True, help="output depth .png (16-bit mm) or .npy (float m), or a folder"
     )
-    p.add_argument(
-        "--depth-scale",
-        type=float,
-        default=0.001,
-        metavar="M",
-        help="metres per unit of 16-bit depth PNGs (default 0.001 = mm)",
-    )
+    add_depth_scale(p)
     p.add_argument("--mono", default="mono", metavar="NAME", help="mono camera's name in the rig")
     p.add_argument(
         "--realsense",

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 
+from ._common import add_depth_scale  # stdlib only: keeps --help fast
+
 DESCRIPTION = """\
 Depth for the left camera from a stereo pair of any two rig cameras (two mono cameras, the mono
 camera with the RealSense colour camera, or the RealSense's two IR imagers).
@@ -47,13 +49,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out-depth", metavar="Z", help="depth .png (16-bit) or .npy (or a folder)")
     p.add_argument("--out-cloud", metavar="C", help="coloured point cloud .ply (or a folder)")
     p.add_argument("--preview", metavar="P", help="picture of image + depth .png (or a folder)")
-    p.add_argument(
-        "--depth-scale",
-        type=float,
-        default=0.001,
-        metavar="M",
-        help="metres per unit of 16-bit depth PNGs (default 0.001 = mm)",
-    )
+    add_depth_scale(p)
 
 
 def run(args) -> int:
