@@ -120,3 +120,21 @@ def test_heavy_dependencies_import_without_a_system_libusb(module):
     code = f"import rigkit._deps as d; d.ensure_libusb(); import {module}; print('ok')"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert out.stdout.strip() == "ok", out.stderr[-500:]
+
+
+def test_all_zero_depth_is_refused_and_writes_nothing(tmp_path, capsys):
+    import cv2
+
+    from rigkit.synthetic import example_rig
+
+    rig = example_rig(mono_size=(64, 48), rs_size=(32, 24))
+    rig.save(tmp_path / "rig.yaml")
+    cv2.imwrite(str(tmp_path / "m.png"), np.zeros((48, 64, 3), np.uint8))
+    cv2.imwrite(str(tmp_path / "d.png"), np.zeros((24, 32), np.uint16))
+    out = tmp_path / "o.png"
+    args = ["fit", "--method", "reproject", "--rig", str(tmp_path / "rig.yaml"),
+            "--image", str(tmp_path / "m.png"), "--depth", str(tmp_path / "d.png"),
+            "--out", str(out)]  # fmt: skip
+    assert main(args) == 2
+    assert "holds no valid depth" in capsys.readouterr().err
+    assert not out.exists()

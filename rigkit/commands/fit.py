@@ -143,7 +143,7 @@ def run(args) -> int:
         mono = io.read_image(fr["image"])
         depth = io.read_depth(fr["depth"], scale=args.depth_scale)
         color = io.read_image(fr["color"]) if "color" in fr else None
-        check_sizes(mono, color, depth, rig, fr)
+        check_frame(mono, color, depth, rig, fr)
         written.append(_fit_one(args, fitter, rig, fr["image"].stem, many, mono, color, depth))
     record = {
         "method": args.method,
@@ -279,7 +279,12 @@ def _run_bag(args, fitter, rig, full_rig) -> int:
                 where = Path(f"{rec.path.name} frame {fr.frame_number}")
                 color = None if direct else fr.color
                 names = {"image": path, "depth": where, "color": where}
-                check_sizes(mono, color, fr.depth, fit_rig, names)
+                if not np.isfinite(fr.depth).any():  # a RealSense's first frames can be empty
+                    logging.getLogger("rigkit.fit").warning(
+                        "%s holds no valid depth; skipped", where
+                    )
+                    continue
+                check_frame(mono, color, fr.depth, fit_rig, names)
                 written.append(
                     _fit_one(args, fitter, fit_rig, path.stem, many, mono, color, fr.depth, submit)
                 )
@@ -361,9 +366,18 @@ def _bag_route(args, fitter, rig, full_rig, rec):
     return mode, rig
 
 
-def check_sizes(mono, color, depth, rig, names) -> None:
-    """Refuse frames whose sizes disagree with each other or with the rig, in one sentence."""
+def check_frame(mono, color, depth, rig, names) -> None:
+    """Refuse, in one sentence, a frame whose depth holds no valid pixel or whose sizes
+    disagree with each other or with the rig."""
+    import numpy as np
+
     from ..errors import RigkitError
+
+    if not np.isfinite(depth).any():
+        raise RigkitError(
+            f"{names['depth'].name} holds no valid depth (every pixel is 0 or unknown); check "
+            "that it is the depth image, its --depth-scale, and that the RealSense emitter was on"
+        )
 
     if color is not None and color.shape[:2] != depth.shape[:2]:
         raise RigkitError(
