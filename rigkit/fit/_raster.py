@@ -167,6 +167,22 @@ def deep_cells(full, deep, i0, i1):
             )  # fmt: skip
 
 
+@njit(cache=True, nogil=True)
+def border_pixels(IZ, full, count, cols, i0, i1):
+    """Pixel rows [i0, i1): the known pixels not surrounded by four full cells (the ones that
+    splat their footprint), as column lists: row i's are ``cols[i, :count[i]]`` (int32). Built
+    once per call, so the bands of ``rasterise`` need not each scan the whole grid."""
+    w = IZ.shape[1]
+    for i in range(i0, i1):
+        c = 0
+        for j in range(w):
+            cols[i, c] = j  # branch-free compaction: kept only when c advances
+            c += IZ[i, j] > 0 and not (
+                full[i, j] and full[i, j + 1] and full[i + 1, j] and full[i + 1, j + 1]
+            )
+        count[i] = c
+
+
 @njit(cache=True, inline="always")
 def _block(buf, ylo, yhi, U, V, IZ, i, j, n, m, max_side, tol):
     """Fast path for ``m`` x ``n`` deep cells (rows i .. i+m-1, columns j .. j+n-1): one box,
@@ -200,10 +216,11 @@ def _block(buf, ylo, yhi, U, V, IZ, i, j, n, m, max_side, tol):
     ymin, ymax = max(int(np.ceil(fy0)), ylo), min(int(np.floor(fy1)), yhi)
     for y in range(ymin, ymax + 1):
         r = wa + gy * (y - va) + gx * (xmin - ua)
+        row = buf[y]
+        # no loop-carried sum and an unconditional max: LLVM vectorises this (buf holds no
+        # negative footprints yet, they come after every cell of the band)
         for x in range(xmin, xmax + 1):
-            if r > buf[y, x]:
-                buf[y, x] = r
-            r += gx
+            row[x] = max(row[x], np.float32(r + gx * (x - xmin)))
     return True
 
 
@@ -300,8 +317,8 @@ def _footprint(buf, ylo, yhi, depth, corners, P, U, V, IZ, i, j, inv_ratio):
 
 @njit(cache=True, nogil=True)
 def rasterise(
-    depth, fill, U, V, IZ, corners, P, full, deep, lo, hi, ratio, max_side, reach, block,
-    plane_tol, buf, reason, ylo, yhi,
+    depth, fill, U, V, IZ, corners, P, full, deep, bcount, bcols, lo, hi, ratio, max_side, reach,
+    block, plane_tol, buf, reason, ylo, yhi,
 ):  # fmt: skip
     """Z-buffer the source grid into rows [ylo, yhi] of ``buf`` (H x W float32 1/z, 0 empty)
     and ``reason``.
@@ -315,7 +332,8 @@ def rasterise(
     rs.align covers it. Runs of ``block`` deep
     cells take the fast path (``_block``). corners: (h+1) x (w+1) x 2 float32 normalised rays at
     the pixel corners (runs of deep cells within ``plane_tol`` of a plane take the fast path);
-    fill: the stand-in depths of ``row_fill``; full, deep: ``cell_flags``; lo, hi:
+    fill: the stand-in depths of ``row_fill``; full, deep: ``full_cells``, ``deep_cells``;
+    bcount, bcols: ``border_pixels``; lo, hi:
     ``row_span(V)``; reach: how far (target rows) a footprint may lie from its pixel row's span.
 
     Bands of target rows never share a pixel, so threads may run bands at once (nogil).
@@ -342,24 +360,23 @@ def rasterise(
                 ):
                     n += 1
                 if not _block(buf, ylo, yhi, U, V, IZ, i, j, n, m, max_side, plane_tol):
-                    # not planar enough: one row at a time, then halves, then each cell exactly
+                    # not planar enough: one row at a time, in ever smaller pieces (each
+                    # failed piece is halved), down to single cells, which may still take
+                    # the exact path
                     for r in range(i, i + m):
-                        if _block(buf, ylo, yhi, U, V, IZ, r, j, n, 1, max_side, plane_tol):
-                            continue
-                        half = n // 2
-                        for j0, nn in ((j, half), (j + half, n - half)):
-                            if nn == 0 or (
-                                nn > 1
-                                and _block(
-                                    buf, ylo, yhi, U, V, IZ, r, j0, nn, 1, max_side, plane_tol
-                                )
-                            ):
-                                continue
-                            for k in range(j0, j0 + nn):
+                        k, end, size = j, j + n, n
+                        while k < end:
+                            s = min(size, end - k)
+                            if _block(buf, ylo, yhi, U, V, IZ, r, k, s, 1, max_side, plane_tol):
+                                k += s
+                            elif s > 1:
+                                size = s // 2
+                            else:
                                 _cell(
                                     buf, reason, ylo, yhi, depth, fill, U, V, IZ, full, r, k,
                                     ratio, max_side,
                                 )  # fmt: skip
+                                k += 1
                 j += n
                 continue
             for r in range(i, i + m):  # this column, one cell per row
@@ -373,12 +390,8 @@ def rasterise(
     for i in range(h):
         if lo[i] - reach > yhi or hi[i] + reach < ylo:
             continue
-        for j in range(w):
-            if IZ[i, j] == 0:
-                continue
-            if full[i, j] and full[i, j + 1] and full[i + 1, j] and full[i + 1, j + 1]:
-                continue
-            _footprint(buf, ylo, yhi, depth, corners, P, U, V, IZ, i, j, 1.0 / ratio)
+        for k in range(bcount[i]):
+            _footprint(buf, ylo, yhi, depth, corners, P, U, V, IZ, i, bcols[i, k], 1.0 / ratio)
 
 
 @njit(cache=True, nogil=True)

@@ -225,6 +225,8 @@ def reproject_depth(
     lo, hi = np.empty(h), np.empty(h)
     full = np.zeros((h + 1, src.width + 1), np.bool_)
     deep = np.zeros_like(full)
+    bcount = np.empty(h, np.int64)
+    bcols = np.empty((h, src.width), np.int32)
     buf = np.zeros((H, W), np.float32)
     reason = np.zeros((H, W), np.uint8)
     scale = max(dst.fx / src.fx, dst.fy / src.fy, 1e-3)
@@ -250,7 +252,12 @@ def reproject_depth(
     try:
         _each(pool, per_rows, rows)
         _each(pool, lambda a, b: _raster.full_cells(depth, IZ, ratio, full, a, b), rows)
-        _each(pool, lambda a, b: _raster.deep_cells(full, deep, a + 1, b + 1), rows)
+
+        def flags(a, b):
+            _raster.deep_cells(full, deep, a + 1, b + 1)
+            _raster.border_pixels(IZ, full, bcount, bcols, a, b)
+
+        _each(pool, flags, rows)
         # what the RealSense frame covers is HOLE unless depth or OCCLUDED lands on it
         poly = _raster.fov_polygon(U, V)
         if len(poly) >= 3:
@@ -266,6 +273,8 @@ def reproject_depth(
             P,
             full,
             deep,
+            bcount,
+            bcols,
             lo,
             hi,
             ratio,
