@@ -215,12 +215,14 @@ def _block(buf, ylo, yhi, U, V, IZ, i, j, n, m, max_side, tol):
     xmin, xmax = max(int(np.ceil(fx0)), 0), min(int(np.floor(fx1)), W - 1)
     ymin, ymax = max(int(np.ceil(fy0)), ylo), min(int(np.floor(fy1)), yhi)
     for y in range(ymin, ymax + 1):
-        r = wa + gy * (y - va) + gx * (xmin - ua)
+        r = np.float32(wa + gy * (y - va) + gx * (xmin - ua))
+        g = np.float32(gx)
         row = buf[y]
-        # no loop-carried sum and an unconditional max: LLVM vectorises this (buf holds no
-        # negative footprints yet, they come after every cell of the band)
+        # float32, no loop-carried sum and an unconditional max: LLVM vectorises this (buf
+        # holds no negative footprints yet, they come after every cell of the band); float32
+        # adds at most a few 1e-7 (relative) to the plane's tolerance
         for x in range(xmin, xmax + 1):
-            row[x] = max(row[x], np.float32(r + gx * (x - xmin)))
+            row[x] = max(row[x], r + g * np.float32(x - xmin))
     return True
 
 

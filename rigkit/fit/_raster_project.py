@@ -18,8 +18,10 @@ _R2MAX, _HAS_DIST, _HAS_TILT = 26, 27, 28
 _RT = 29  # 12 entries: R row-major then t
 _P_LEN = 41
 
-# fastmath without "nnan"/"ninf": NaN marks unknown depth and must keep its meaning
-_FAST = {"nsz", "arcp", "contract", "afn", "reassoc"}
+# fastmath without "nnan"/"ninf": NaN marks unknown depth and must keep its meaning; and without
+# "contract" (fused multiply-add), so the vectorised loops place pixels bit for bit where the
+# scalar loop did (checked on the benchmark scenes): a pixel on a triangle's edge stays in it
+_FAST = {"nsz", "arcp", "afn", "reassoc"}
 
 
 def tilt_matrix(tau_x: float, tau_y: float) -> np.ndarray:
@@ -93,74 +95,73 @@ def project_grid(depth, rx, ry, fill, P, U, V, IZ, i0, i1):
     normalised source rays (x/z, y/z); fill h x w float32 stand-in depth for unknown pixels
     (used only to place them, for the hole / field-of-view mask). Writes rows [i0, i1) of u, v,
     iz (h x w float32): u, v NaN where a point cannot be projected, iz = 0 where the pixel has
-    no usable depth. Branch-free loops (one per lens model), so LLVM vectorises them."""
-    w = depth.shape[1]
-    r00, r01, r02, r10, r11, r12 = (
-        P[_RT],
-        P[_RT + 1],
-        P[_RT + 2],
-        P[_RT + 3],
-        P[_RT + 4],
-        P[_RT + 5],
-    )
-    r20, r21, r22 = P[_RT + 6], P[_RT + 7], P[_RT + 8]
-    t0, t1, t2 = P[_RT + 9], P[_RT + 10], P[_RT + 11]
+    no usable depth. One branch-free loop per lens model, on 1-D rows, so LLVM vectorises it."""
+    c = P.copy()  # scalars below come from a private copy: no aliasing with the outputs
+    for i in range(i0, i1):
+        _project_row(depth[i], rx[i], ry[i], fill[i], c, U[i], V[i], IZ[i])
+
+
+@njit(cache=True, nogil=True, fastmath=_FAST)
+def _project_row(d, rx, ry, fl, P, U, V, IZ):
+    """One row of ``project_grid`` (1-D float32 arrays of one length). The lens model picks
+    one of four loops: each is branch-free, so LLVM vectorises it."""
+    if P[_HAS_DIST] == 0.0:
+        _row_loop(d, rx, ry, fl, P, U, V, IZ, False, False, False)
+    elif P[_HAS_TILT] != 0.0:
+        _row_loop(d, rx, ry, fl, P, U, V, IZ, True, True, True)
+    elif P[10] != 0.0 or P[11] != 0.0 or P[12] != 0.0:  # k4 k5 k6: the rational model
+        _row_loop(d, rx, ry, fl, P, U, V, IZ, True, True, False)
+    else:
+        _row_loop(d, rx, ry, fl, P, U, V, IZ, True, False, False)
+
+
+@njit(cache=True, inline="always", fastmath=_FAST)
+def _row_loop(d, rx, ry, fl, P, U, V, IZ, distorted, rational, tilted):
+    """The loop of ``_project_row``; the three flags are literals at each call, so every
+    call compiles to its own loop without those branches."""
+    r00, r01, r02, r10, r11, r12 = P[29], P[30], P[31], P[32], P[33], P[34]
+    r20, r21, r22, t0, t1, t2 = P[35], P[36], P[37], P[38], P[39], P[40]
     fx, fy, cx, cy, sk = P[_FX], P[_FY], P[_CX], P[_CY], P[_SKEW]
-    # scalars, not views of P: LLVM cannot prove a view does not alias the outputs
     k1, k2, p1, p2, k3, k4, k5, k6 = P[5], P[6], P[7], P[8], P[9], P[10], P[11], P[12]
     s1, s2, s3, s4 = P[13], P[14], P[15], P[16]
-    m0, m1, m2, m3, m4, m5, m6, m7, m8 = (
-        P[17],
-        P[18],
-        P[19],
-        P[20],
-        P[21],
-        P[22],
-        P[23],
-        P[24],
-        P[25],
-    )
+    m0, m1, m2, m3, m4, m5, m6, m7, m8 = P[17:26]
     r2max = P[_R2MAX]
-    distorted = P[_HAS_DIST] != 0.0
-    rational = k4 != 0.0 or k5 != 0.0 or k6 != 0.0
-    tilted = P[_HAS_TILT] != 0.0
     nan = np.float32(np.nan)
-    for i in range(i0, i1):
-        for j in range(w):
-            z = depth[i, j]
-            known = z > 0.0  # False for NaN
-            zz = z if known else fill[i, j]
-            x = rx[i, j] * zz
-            y = ry[i, j] * zz
-            X = r00 * x + r01 * y + r02 * zz + t0
-            Y = r10 * x + r11 * y + r12 * zz + t1
-            Z = r20 * x + r21 * y + r22 * zz + t2
-            ok = Z > 1e-6
-            iz = 1.0 / max(Z, 1e-6)
-            a = X * iz
-            b = Y * iz
-            if distorted:
-                r2 = a * a + b * b
-                ok = ok & (r2 <= r2max)
-                r4 = r2 * r2
-                radial = 1.0 + k1 * r2 + k2 * r4 + k3 * r4 * r2
-                if rational:
-                    radial = radial / (1.0 + k4 * r2 + k5 * r4 + k6 * r4 * r2)
-                ab2 = 2.0 * a * b
-                xd = a * radial + p1 * ab2 + p2 * (r2 + 2.0 * a * a) + s1 * r2 + s2 * r4
-                yd = b * radial + p1 * (r2 + 2.0 * b * b) + p2 * ab2 + s3 * r2 + s4 * r4
-                if tilted:
-                    tx = m0 * xd + m1 * yd + m2
-                    ty = m3 * xd + m4 * yd + m5
-                    tz = m6 * xd + m7 * yd + m8
-                    inv = 1.0 / tz if tz != 0.0 else 1.0
-                    xd = tx * inv
-                    yd = ty * inv
-                a = xd
-                b = yd
-            U[i, j] = fx * a + sk * b + cx if ok else nan
-            V[i, j] = fy * b + cy if ok else nan
-            IZ[i, j] = iz if ok & known else 0.0
+    for j in range(d.shape[0]):
+        z = d[j]
+        known = z > 0.0  # False for NaN
+        zz = z if known else fl[j]  # float32, and so are x and y (as they always were)
+        x = rx[j] * zz
+        y = ry[j] * zz
+        X = r00 * x + r01 * y + r02 * zz + t0
+        Y = r10 * x + r11 * y + r12 * zz + t1
+        Z = r20 * x + r21 * y + r22 * zz + t2
+        ok = Z > 1e-6
+        iz = 1.0 / max(Z, 1e-6)
+        a = X * iz
+        b = Y * iz
+        if distorted:
+            r2 = a * a + b * b
+            ok = ok & (r2 <= r2max)
+            r4 = r2 * r2
+            radial = 1.0 + k1 * r2 + k2 * r4 + k3 * r4 * r2
+            if rational:
+                radial = radial / (1.0 + k4 * r2 + k5 * r4 + k6 * r4 * r2)
+            ab2 = 2.0 * a * b
+            xd = a * radial + p1 * ab2 + p2 * (r2 + 2.0 * a * a) + s1 * r2 + s2 * r4
+            yd = b * radial + p1 * (r2 + 2.0 * b * b) + p2 * ab2 + s3 * r2 + s4 * r4
+            if tilted:
+                tx = m0 * xd + m1 * yd + m2
+                ty = m3 * xd + m4 * yd + m5
+                tz = m6 * xd + m7 * yd + m8
+                inv = 1.0 / tz if tz != 0.0 else 1.0
+                xd = tx * inv
+                yd = ty * inv
+            a = xd
+            b = yd
+        U[j] = np.float32(fx * a + sk * b + cx) if ok else nan
+        V[j] = np.float32(fy * b + cy) if ok else nan
+        IZ[j] = np.float32(iz) if ok & known else np.float32(0.0)
 
 
 @njit(cache=True, nogil=True)
