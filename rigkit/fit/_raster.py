@@ -168,18 +168,29 @@ def deep_cells(full, deep, i0, i1):
 
 
 @njit(cache=True, nogil=True)
-def border_pixels(IZ, full, count, cols, i0, i1):
-    """Pixel rows [i0, i1): the known pixels not surrounded by four full cells (the ones that
-    splat their footprint), as column lists: row i's are ``cols[i, :count[i]]`` (int32). Built
-    once per call, so the bands of ``rasterise`` need not each scan the whole grid."""
+def border_footprints(depth, corners, P, U, V, IZ, full, ratio, H, W, count, boxes, izs, i0, i1):
+    """Pixel rows [i0, i1): the footprints of the known pixels not surrounded by four full
+    cells (border pixels), as lists per row: row i's are ``boxes[i, :count[i]]`` (int32 xmin,
+    xmax, ymin, ymax, clipped to the H x W target) and ``izs[i, :count[i]]`` (their 1/z pushed
+    back by ``ratio``, float64). Built once per call, while these rows are in the cache, so
+    ``rasterise`` only paints them (``_footprint`` says how)."""
     w = IZ.shape[1]
+    inv_ratio = 1.0 / ratio
     for i in range(i0, i1):
-        c = 0
+        n = 0
         for j in range(w):
-            cols[i, c] = j  # branch-free compaction: kept only when c advances
-            c += IZ[i, j] > 0 and not (
+            boxes[i, n, 0] = j  # branch-free compaction of the border columns: kept when n grows
+            n += IZ[i, j] > 0 and not (
                 full[i, j] and full[i, j + 1] and full[i + 1, j] and full[i + 1, j + 1]
             )
+        c = 0
+        for k in range(n):
+            j = boxes[i, k, 0]
+            ok, x0, x1, y0, y1 = _footprint_box(depth, corners, P, U, V, IZ, i, j, H, W)
+            if ok:  # (c <= k: the columns still to read are never overwritten)
+                boxes[i, c, 0], boxes[i, c, 1], boxes[i, c, 2], boxes[i, c, 3] = x0, x1, y0, y1
+                izs[i, c] = IZ[i, j] * inv_ratio
+                c += 1
         count[i] = c
 
 
@@ -292,35 +303,32 @@ def _cell(buf, reason, ylo, yhi, depth, fill, U, V, IZ, full, i, j, ratio, max_s
 
 
 @njit(cache=True, inline="always")
-def _footprint(buf, ylo, yhi, depth, corners, P, U, V, IZ, i, j, inv_ratio):
-    """Splat pixel (i, j)'s footprint: the box spanned by its corner rays at its own depth.
+def _footprint_box(depth, corners, P, U, V, IZ, i, j, H, W):
+    """Pixel (i, j)'s footprint: the box spanned by its corner rays at its own depth, as
+    (ok, xmin, xmax, ymin, ymax) clipped to the H x W target; ok is False when a corner cannot
+    be projected.
 
-    It runs after every triangle of its band and is stored as a negative, pushed back by the
-    jump ratio: it covers the half pixel beyond the outermost centres and wins over farther
-    surfaces, but never over the triangles of its own surface, whose interpolated depth is
-    better. Footprints compare among themselves by their (pushed-back) 1/z."""
+    ``rasterise`` paints it after every triangle of its band, stored as a negative, pushed back
+    by the jump ratio: it covers the half pixel beyond the outermost centres and wins over
+    farther surfaces, but never over the triangles of its own surface, whose interpolated depth
+    is better. Footprints compare among themselves by their (pushed-back) 1/z."""
     z = depth[i, j]
     uc, vc = U[i, j], V[i, j]
     u1, v1, w1 = _project(corners[i + 1, j + 1, 0] * z, corners[i + 1, j + 1, 1] * z, z, P)
     u2, v2, w2 = _project(corners[i, j + 1, 0] * z, corners[i, j + 1, 1] * z, z, P)
     if w1 == 0 or w2 == 0:
-        return
+        return False, 0, 0, 0, 0
     du = max(abs(u1 - uc), abs(u2 - uc))
     dv = max(abs(v1 - vc), abs(v2 - vc))
-    H, W = buf.shape
     xmin, xmax = max(int(np.ceil(uc - du)), 0), min(int(np.floor(uc + du)), W - 1)
-    ymin, ymax = max(int(np.ceil(vc - dv)), ylo), min(int(np.floor(vc + dv)), yhi)
-    iz = IZ[i, j] * inv_ratio
-    for y in range(ymin, ymax + 1):
-        for x in range(xmin, xmax + 1):
-            if iz > abs(buf[y, x]):
-                buf[y, x] = -iz
+    ymin, ymax = max(int(np.ceil(vc - dv)), 0), min(int(np.floor(vc + dv)), H - 1)
+    return True, xmin, xmax, ymin, ymax
 
 
 @njit(cache=True, nogil=True)
 def rasterise(
-    depth, fill, U, V, IZ, corners, P, full, deep, bcount, bcols, lo, hi, ratio, max_side, reach,
-    block, plane_tol, buf, reason, ylo, yhi,
+    depth, fill, U, V, IZ, corners, P, full, deep, fcount, fbox, fiz, lo, hi, ratio, max_side,
+    reach, block, plane_tol, buf, reason, ylo, yhi,
 ):  # fmt: skip
     """Z-buffer the source grid into rows [ylo, yhi] of ``buf`` (H x W float32 1/z, 0 empty)
     and ``reason``.
@@ -335,7 +343,7 @@ def rasterise(
     cells take the fast path (``_block``). corners: (h+1) x (w+1) x 2 float32 normalised rays at
     the pixel corners (runs of deep cells within ``plane_tol`` of a plane take the fast path);
     fill: the stand-in depths of ``row_fill``; full, deep: ``full_cells``, ``deep_cells``;
-    bcount, bcols: ``border_pixels``; lo, hi:
+    fcount, fbox, fiz: ``border_footprints``; lo, hi:
     ``row_span(V)``; reach: how far (target rows) a footprint may lie from its pixel row's span.
 
     Bands of target rows never share a pixel, so threads may run bands at once (nogil).
@@ -389,11 +397,15 @@ def rasterise(
                     _cell(buf, reason, ylo, yhi, depth, fill, U, V, IZ, full, r, j, ratio, max_side)
             j += 1
         i += m
-    for i in range(h):
+    for i in range(h):  # footprints (``border_footprints``)
         if lo[i] - reach > yhi or hi[i] + reach < ylo:
             continue
-        for k in range(bcount[i]):
-            _footprint(buf, ylo, yhi, depth, corners, P, U, V, IZ, i, bcols[i, k], 1.0 / ratio)
+        for k in range(fcount[i]):
+            iz = fiz[i, k]
+            for y in range(max(fbox[i, k, 2], ylo), min(fbox[i, k, 3], yhi) + 1):
+                for x in range(fbox[i, k, 0], fbox[i, k, 1] + 1):
+                    if iz > abs(buf[y, x]):
+                        buf[y, x] = -iz
 
 
 @njit(cache=True, nogil=True)

@@ -225,8 +225,9 @@ def reproject_depth(
     lo, hi = np.empty(h), np.empty(h)
     full = np.zeros((h + 1, src.width + 1), np.bool_)
     deep = np.zeros_like(full)
-    bcount = np.empty(h, np.int64)
-    bcols = np.empty((h, src.width), np.int32)
+    fcount = np.empty(h, np.int64)
+    fbox = np.empty((h, src.width, 4), np.int32)  # only the border pixels' entries are touched
+    fiz = np.empty((h, src.width))
     buf = np.zeros((H, W), np.float32)
     reason = np.zeros((H, W), np.uint8)
     scale = max(dst.fx / src.fx, dst.fy / src.fy, 1e-3)
@@ -255,7 +256,9 @@ def reproject_depth(
 
         def flags(a, b):
             _raster.deep_cells(full, deep, a + 1, b + 1)
-            _raster.border_pixels(IZ, full, bcount, bcols, a, b)
+            _raster.border_footprints(
+                depth, corners, P, U, V, IZ, full, ratio, H, W, fcount, fbox, fiz, a, b
+            )
 
         _each(pool, flags, rows)
         # what the RealSense frame covers is HOLE unless depth or OCCLUDED lands on it
@@ -273,8 +276,9 @@ def reproject_depth(
             P,
             full,
             deep,
-            bcount,
-            bcols,
+            fcount,
+            fbox,
+            fiz,
             lo,
             hi,
             ratio,
