@@ -145,12 +145,21 @@ def full_cells(depth, IZ, ratio, full, i0, i1):
     zero-padded by one on each side, so pixel (i, j)'s four cells are ``full[i:i+2, j:j+2]``."""
     h, w = depth.shape
     for i in range(i0, min(i1, h - 1)):
-        for j in range(w - 1):
-            ok = False
-            if IZ[i, j] > 0 and IZ[i, j + 1] > 0 and IZ[i + 1, j] > 0 and IZ[i + 1, j + 1] > 0:
-                za, zb, zc, zd = depth[i, j], depth[i, j + 1], depth[i + 1, j], depth[i + 1, j + 1]
-                ok = _smooth(za, zb, zc, ratio) and _smooth(zb, zd, zc, ratio)
-            full[i + 1, j + 1] = ok
+        _full_row(depth[i], depth[i + 1], IZ[i], IZ[i + 1], ratio, full[i + 1, 1:])
+
+
+@njit(cache=True, inline="always")
+def _full_row(da, db, ia, ib, ratio, out):
+    """One row of ``full_cells``: ``_smooth`` on both triangles, without branches (``&``, not
+    ``and``), so LLVM vectorises it. Depths are read unguarded: where a corner is unknown the
+    mask is False whatever they hold."""
+    for j in range(da.shape[0] - 1):
+        za, zb, zc, zd = da[j], da[j + 1], db[j], db[j + 1]
+        known = (ia[j] > 0) & (ia[j + 1] > 0) & (ib[j] > 0) & (ib[j + 1] > 0)
+        lo1, lo2 = min(za, zb, zc), min(zb, zd, zc)
+        ok1 = (lo1 > 0.0) & (max(za, zb, zc) <= lo1 * ratio)
+        ok2 = (lo2 > 0.0) & (max(zb, zd, zc) <= lo2 * ratio)
+        out[j] = known & ok1 & ok2
 
 
 @njit(cache=True, nogil=True)
@@ -159,11 +168,12 @@ def deep_cells(full, deep, i0, i1):
     path may draw it as part of a larger box)."""
     h1, w1 = full.shape
     for i in range(max(i0, 1), min(i1, h1 - 1)):
-        for j in range(1, w1 - 1):
-            deep[i, j] = (
-                full[i - 1, j - 1] and full[i - 1, j] and full[i - 1, j + 1]
-                and full[i, j - 1] and full[i, j] and full[i, j + 1]
-                and full[i + 1, j - 1] and full[i + 1, j] and full[i + 1, j + 1]
+        f0, f1, f2, out = full[i - 1], full[i], full[i + 1], deep[i]
+        for j in range(1, w1 - 1):  # "&", not "and": no branches, so LLVM vectorises it
+            out[j] = (
+                f0[j - 1] & f0[j] & f0[j + 1]
+                & f1[j - 1] & f1[j] & f1[j + 1]
+                & f2[j - 1] & f2[j] & f2[j + 1]
             )  # fmt: skip
 
 
@@ -176,18 +186,25 @@ def border_footprints(depth, corners, P, U, V, IZ, full, ratio, H, W, count, box
     ``rasterise`` only paints them (``_footprint`` says how)."""
     w = IZ.shape[1]
     inv_ratio = 1.0 / ratio
+    one = np.uint8(1)
+    mask = np.empty(w, np.uint8)
+    cols = np.empty(w, np.int32)
     for i in range(i0, i1):
+        # a uint8 mask in one branch-free (vectorised) loop, then a branch-free compaction:
+        # five times faster than one loop with "and"
+        iz, f1, f2 = IZ[i], full[i], full[i + 1]
+        for j in range(w):
+            four = np.uint8(f1[j] & f1[j + 1] & f2[j] & f2[j + 1])
+            mask[j] = np.uint8(iz[j] > 0) & (one - four)
         n = 0
         for j in range(w):
-            boxes[i, n, 0] = j  # branch-free compaction of the border columns: kept when n grows
-            n += IZ[i, j] > 0 and not (
-                full[i, j] and full[i, j + 1] and full[i + 1, j] and full[i + 1, j + 1]
-            )
+            cols[n] = j
+            n += mask[j]
         c = 0
         for k in range(n):
-            j = boxes[i, k, 0]
+            j = cols[k]
             ok, x0, x1, y0, y1 = _footprint_box(depth, corners, P, U, V, IZ, i, j, H, W)
-            if ok:  # (c <= k: the columns still to read are never overwritten)
+            if ok:
                 boxes[i, c, 0], boxes[i, c, 1], boxes[i, c, 2], boxes[i, c, 3] = x0, x1, y0, y1
                 izs[i, c] = IZ[i, j] * inv_ratio
                 c += 1
