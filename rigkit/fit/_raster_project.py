@@ -181,17 +181,20 @@ def row_fill(depth, fallback, out, i0, i1):
     """A stand-in for unknown pixels: the last known value to the left in the same row (the
     first one to the right at a row's start), or ``fallback`` for an empty row. It only places
     holes for the support mask and never becomes output depth. Writes rows [i0, i1) of out."""
-    w = depth.shape[1]
+    zero = np.float32(0.0)
     for i in range(i0, i1):
-        last = np.float32(0.0)
-        first = np.float32(0.0)
-        for j in range(w):
-            if depth[i, j] > 0:
-                last = depth[i, j]
-                if first == 0:
-                    first = last
-            out[i, j] = last
-        for j in range(w):
-            if out[i, j] > 0:
+        d, o = depth[i], out[i]
+        last = zero
+        for j in range(d.shape[0]):  # a select, not a branch, per pixel
+            z = d[j]
+            last = z if z > zero else last
+            o[j] = last
+        first = zero
+        for j in range(d.shape[0]):
+            if d[j] > zero:
+                first = d[j]
                 break
-            out[i, j] = first if first > 0 else fallback
+        for j in range(d.shape[0]):
+            if o[j] > zero:
+                break
+            o[j] = first if first > zero else fallback
