@@ -214,3 +214,52 @@ def test_middlebury_motorcycle_view1_depth_transfers_into_view0(data_root):
     # what view 0 sees but view 1 does not is mostly marked occluded, not given depth
     occluded = ~sc.nocc_left & np.isfinite(sc.depth_left)
     assert np.mean(np.isnan(res.depth[occluded])) > 0.5
+
+
+@pytest.mark.parametrize(
+    "dist",
+    [
+        [],  # pinhole
+        [-0.12, 0.08, 0.0008, -0.0006, -0.02],  # Brown-Conrady
+        FULL_DIST[:8],  # rational
+        [*FULL_DIST, 0.01, -0.02],  # thin prism and tilt
+    ],
+    ids=["pinhole", "brown", "rational", "tilt"],
+)
+def test_each_lens_loop_of_the_grid_projection_matches_projectpoints(dist):
+    # project_grid runs one vectorised loop per lens model: each must agree with OpenCV, place
+    # unknown pixels through their stand-in depth, and leave them out of 1/z
+    K = np.array([[800.0, 0.0, 320.0], [0, 790.0, 240.0], [0, 0, 1]])
+    rng = np.random.default_rng(2)
+    P3 = np.column_stack([rng.uniform(-0.5, 0.5, (37, 2)), rng.uniform(1, 3, 37)])
+    R = cv2.Rodrigues(np.array([0.01, -0.02, 0.015]))[0]
+    t = np.array([0.05, -0.01, 0.02])
+    ref, _ = cv2.projectPoints(P3, cv2.Rodrigues(R)[0], t, K, np.array(dist, float))
+    rx = (P3[:, 0] / P3[:, 2]).reshape(1, -1).astype(np.float32)
+    ry = (P3[:, 1] / P3[:, 2]).reshape(1, -1).astype(np.float32)
+    stand_in = P3[:, 2].reshape(1, -1).astype(np.float32)
+    depth = stand_in.copy()
+    depth[0, ::3] = np.nan  # unknown: placed through the stand-in, 1/z = 0
+    U, V, IZ = (np.empty((1, 37), np.float32) for _ in range(3))
+    params = _raster.pack(K, np.array(dist, float), R, t, np.inf)
+    _raster.project_grid(depth, rx, ry, stand_in, params, U, V, IZ, 0, 1)
+    np.testing.assert_allclose(np.column_stack([U[0], V[0]]), ref.reshape(-1, 2), atol=2e-3)
+    known = np.isfinite(depth[0])
+    np.testing.assert_allclose(1 / IZ[0, known], (P3[known] @ R.T + t)[:, 2], rtol=1e-5)
+    assert np.all(IZ[0, ~known] == 0)
+
+
+def test_row_stand_in_and_row_span_follow_their_definitions():
+    nan = np.nan
+    depth = np.array(
+        [[nan, nan, 2.0, nan, 3.0, nan], [nan] * 6, [1.0, nan, nan, nan, nan, 4.0]], np.float32
+    )
+    out = np.empty_like(depth)
+    _raster.row_fill(depth, np.float32(7.0), out, 0, 3)
+    expect = [[2, 2, 2, 2, 3, 3], [7] * 6, [1, 1, 1, 1, 1, 4]]  # last known to the left
+    np.testing.assert_array_equal(out, np.array(expect, np.float32))
+    V = np.array([[nan, 5.0, -1.5, 2.0, nan, 9.25], [nan] * 6, [3.0] * 6], np.float32)
+    lo, hi = np.empty(3), np.empty(3)
+    _raster.row_span(V, lo, hi, 0, 3)
+    np.testing.assert_array_equal(lo, [-1.5, np.inf, 3.0])
+    np.testing.assert_array_equal(hi, [9.25, -np.inf, 3.0])
