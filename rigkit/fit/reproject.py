@@ -228,8 +228,8 @@ def reproject_depth(
     fcount = np.empty(h, np.int64)
     fbox = np.empty((h, src.width, 4), np.int32)  # only the border pixels' entries are touched
     fiz = np.empty((h, src.width))
-    buf = np.zeros((H, W), np.float32)
-    reason = np.zeros((H, W), np.uint8)
+    buf = np.empty((H, W), np.float32)  # each band zeroes its own rows (in its thread)
+    reason = np.empty((H, W), np.uint8)
     scale = max(dst.fx / src.fx, dst.fy / src.fy, 1e-3)
     max_side = float(np.ceil(_MAX_SIDE_FOOTPRINTS * max(scale, 1.0)))
     reach = float(np.ceil(scale)) + 2.0
@@ -263,9 +263,7 @@ def reproject_depth(
         _each(pool, flags, rows)
         # what the RealSense frame covers is HOLE unless depth or OCCLUDED lands on it
         poly = _raster.fov_polygon(U, V)
-        if len(poly) >= 3:
-            pts = np.round(poly * 16).astype(np.int32)  # 4 fractional bits
-            cv2.fillPoly(reason, [pts], int(_raster.REASON_HOLE), cv2.LINE_8, 4)
+        pts = np.round(poly * 16).astype(np.int32) if len(poly) >= 3 else None  # 4 fraction bits
         args = (
             depth,
             fill,
@@ -285,13 +283,20 @@ def reproject_depth(
             max_side,
             reach,
         )
-        _each(
-            pool,
-            lambda a, b: _raster.rasterise(*args, block, _PLANE_TOL, buf, reason, a, b - 1),
-            bands,
-        )
-        fin = lambda a, b: _raster.finish(buf, reason, codes, ratio, a, b)  # noqa: E731
-        counts = sum(_each(pool, fin, bands))
+
+        def band(a, b):
+            # One task per band of target rows, from zeroing to the support codes, so the
+            # band's rows stay in this core's cache; the polygon is moved by whole pixels
+            # (exact in fixed point), which fills the band's rows as it fills the full image.
+            buf[a:b] = 0
+            reason[a:b] = 0
+            if pts is not None:
+                shifted = pts - np.array([0, a * 16], np.int32)
+                cv2.fillPoly(reason[a:b], [shifted], int(_raster.REASON_HOLE), cv2.LINE_8, 4)
+            _raster.rasterise(*args, block, _PLANE_TOL, buf, reason, a, b - 1)
+            return _raster.finish(buf, reason, codes, ratio, a, b)
+
+        counts = sum(_each(pool, band, bands))
     finally:
         if own:
             pool.shutdown()
