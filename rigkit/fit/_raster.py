@@ -248,7 +248,7 @@ def _block(buf, ylo, yhi, U, V, IZ, i, j, n, m, max_side, tol):
         row = buf[y]
         # float32, no loop-carried sum and an unconditional max (buf holds no negative
         # footprints yet, they come after every cell of the band): about 6 % faster in all than
-        # the float64 running sum, though rows of about 20 pixels still run scalar; float32
+        # the same loop in float64, though rows of about 20 pixels still run scalar; float32
         # adds at most a few 1e-7 (relative) to the plane's tolerance
         for x in range(xmin, xmax + 1):
             row[x] = max(row[x], r + g * np.float32(x - xmin))
