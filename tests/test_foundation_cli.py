@@ -15,6 +15,13 @@ def run(*args, **kw):
     )
 
 
+def reproject_args(tmp_path, image="x.png", depth="y.png") -> list[str]:
+    """`rigkit fit --method reproject` arguments with the rig and output in tmp_path."""
+    rig, out = str(tmp_path / "rig.yaml"), str(tmp_path / "o.png")
+    return ["fit", "--method", "reproject", "--rig", rig, "--image", image, "--depth", depth,
+            "--out", out]  # fmt: skip
+
+
 def test_help_lists_every_command_and_imports_no_heavy_module():
     code = (
         "import sys, rigkit.cli as c; c.build_parser();"
@@ -34,19 +41,7 @@ def test_version():
 
 
 def test_missing_input_file_is_one_sentence_without_traceback(tmp_path):
-    r = run(
-        "fit",
-        "--method",
-        "reproject",
-        "--rig",
-        str(tmp_path / "rig.yaml"),
-        "--image",
-        "x.png",
-        "--depth",
-        "y.png",
-        "--out",
-        str(tmp_path / "o.png"),
-    )
+    r = run(*reproject_args(tmp_path))
     assert r.returncode != 0
     assert "Traceback" not in r.stderr
     assert r.stderr.strip().count("\n") == 0 and "does not exist" in r.stderr
@@ -54,21 +49,7 @@ def test_missing_input_file_is_one_sentence_without_traceback(tmp_path):
 
 def test_empty_rig_file_is_refused_clearly(tmp_path, capsys):
     (tmp_path / "rig.yaml").write_text("")
-    code = main(
-        [
-            "fit",
-            "--method",
-            "reproject",
-            "--rig",
-            str(tmp_path / "rig.yaml"),
-            "--image",
-            "x.png",
-            "--depth",
-            "y.png",
-            "--out",
-            str(tmp_path / "o.png"),
-        ]
-    )
+    code = main(reproject_args(tmp_path))
     assert code == 2
     assert "empty" in capsys.readouterr().err
     assert not (tmp_path / "o.png").exists()
@@ -132,9 +113,6 @@ def test_all_zero_depth_is_refused_and_writes_nothing(tmp_path, capsys):
     cv2.imwrite(str(tmp_path / "m.png"), np.zeros((48, 64, 3), np.uint8))
     cv2.imwrite(str(tmp_path / "d.png"), np.zeros((24, 32), np.uint16))
     out = tmp_path / "o.png"
-    args = ["fit", "--method", "reproject", "--rig", str(tmp_path / "rig.yaml"),
-            "--image", str(tmp_path / "m.png"), "--depth", str(tmp_path / "d.png"),
-            "--out", str(out)]  # fmt: skip
-    assert main(args) == 2
+    assert main(reproject_args(tmp_path, str(tmp_path / "m.png"), str(tmp_path / "d.png"))) == 2
     assert "holds no valid depth" in capsys.readouterr().err
     assert not out.exists()
