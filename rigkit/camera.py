@@ -24,7 +24,7 @@ class Camera:
     """Image size, intrinsics and distortion of one camera.
 
     width, height: image size in pixels (> 0).
-    K: 3 x 3 float64 camera matrix ``[[fx, s, cx], [0, fy, cy], [0, 0, 1]]``.
+    K: 3 x 3 float64 camera matrix ``[[fx, 0, cx], [0, fy, cy], [0, 0, 1]]`` (no skew).
     dist: OpenCV distortion vector of length 0, 4, 5, 8, 12 or 14 (float64).
     """
 
@@ -45,7 +45,11 @@ class Camera:
         if K[0, 0] <= 0 or K[1, 1] <= 0:
             raise InputError(f"K must have positive fx and fy, got fx={K[0, 0]}, fy={K[1, 1]}")
         if not np.allclose(K[2], [0, 0, 1]) or K[1, 0] != 0:
-            raise InputError("K must have the form [[fx, s, cx], [0, fy, cy], [0, 0, 1]]")
+            raise InputError("K must have the form [[fx, 0, cx], [0, fy, cy], [0, 0, 1]]")
+        if K[0, 1] != 0:
+            # cv2.projectPoints and undistortPoints ignore K[0][1]; accepting it would make
+            # project and backproject disagree. OpenCV's calibration never produces skew.
+            raise InputError(f"K has a skew K[0][1] = {K[0, 1]}; rigkit (like OpenCV) needs 0")
         dist = np.asarray(self.dist, dtype=np.float64).ravel()
         if dist.size not in _DIST_LENGTHS or not np.all(np.isfinite(dist)):
             raise InputError(
@@ -108,7 +112,7 @@ class Camera:
         if p.shape[0] == 0:
             return np.zeros((0, 2))
         if not self.has_distortion:
-            x = (p[:, 0] - self.cx - self.K[0, 1] * (p[:, 1] - self.cy) / self.fy) / self.fx
+            x = (p[:, 0] - self.cx) / self.fx
             y = (p[:, 1] - self.cy) / self.fy
             return np.stack([x, y], axis=1)
         # OpenCV 5 folded undistortPointsIter into undistortPoints(criteria=...); without the
@@ -145,7 +149,6 @@ class Camera:
         sx, sy = width / self.width, height / self.height
         K = self.K.copy()
         K[0, 0] *= sx
-        K[0, 1] *= sx
         K[1, 1] *= sy
         K[0, 2] = (K[0, 2] + 0.5) * sx - 0.5
         K[1, 2] = (K[1, 2] + 0.5) * sy - 0.5

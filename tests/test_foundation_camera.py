@@ -82,6 +82,7 @@ def test_pixel_rays_cover_the_image_grid():
         (dict(width=640, height=480, K=np.eye(2)), "K"),
         (dict(width=640, height=480, K=[[0, 0, 1], [0, 1, 1], [0, 0, 1]]), "fx"),
         (dict(width=640, height=480, K=K, dist=[0.1, 0.2, 0.3]), "dist"),
+        (dict(width=640, height=480, K=[[500, 0.5, 320], [0, 500, 240], [0, 0, 1]]), "skew"),
     ],
 )
 def test_invalid_camera_raises_value_error_naming_the_field(kwargs, word):
