@@ -17,7 +17,6 @@ from __future__ import annotations
 import argparse
 import glob
 import sys
-import tempfile
 import time
 import tomllib
 from pathlib import Path
@@ -188,37 +187,32 @@ def caliscope(root: Path) -> None:
             f"{it.std['fx']:.1f} cx {it.std['cx']:.1f} px, cross-val max {cv['max_px']:.0f} px"
             f" (median {cv['median_px']:.1f})"
         )
+    _print_extrinsics(cal)
+    _compare(cal.rig, theirs, "everything from the videos vs camera_array.toml")
+    cal2 = calibrate_sources(
+        board,
+        sources,
+        timestamps=str(ext / "timestamps.csv"),
+        fixed=dict(theirs.cameras),
+        cross_validation=False,
+    )
+    _print_extrinsics(cal2, " (their K)")
+    _compare(cal2.rig, theirs, "their intrinsics fixed, our poses vs theirs")
+
+
+def _print_extrinsics(cal, tag: str = "") -> None:
+    """One line per camera pair (common views, stereo RMS) and the bundle adjustment's RMS."""
     for p in cal.pairs:
         print(
-            f"  pair {p.parent}-{p.child}: {len(p.views)} common views, stereo RMS {p.rms:.3f} px"
+            f"  pair {p.parent}-{p.child}{tag}: {len(p.views)} common views, "
+            f"stereo RMS {p.rms:.3f} px"
         )
     if cal.bundle:
         b = cal.bundle
         print(
-            f"  bundle adjustment: {b.frames} moments, RMS {b.rms_before:.3f} -> "
+            f"  bundle adjustment{tag}: {b.frames} moments, RMS {b.rms_before:.3f} -> "
             f"{b.rms_after:.3f} px"
         )
-    _compare(cal.rig, theirs, "everything from the videos vs camera_array.toml")
-    with tempfile.TemporaryDirectory() as tmp:
-        theirs.save(Path(tmp) / "theirs.yaml")
-        from rigkit.rig import Rig
-
-        fixed = Rig.load(Path(tmp) / "theirs.yaml").cameras
-    cal2 = calibrate_sources(
-        board, sources, timestamps=str(ext / "timestamps.csv"), fixed=fixed, cross_validation=False
-    )
-    for p in cal2.pairs:
-        print(
-            f"  pair {p.parent}-{p.child} (their K): stereo RMS {p.rms:.3f} px over "
-            f"{len(p.views)} views"
-        )
-    if cal2.bundle:
-        b = cal2.bundle
-        print(
-            f"  bundle adjustment (their K): {b.frames} moments, RMS {b.rms_before:.3f} -> "
-            f"{b.rms_after:.3f} px"
-        )
-    _compare(cal2.rig, theirs, "their intrinsics fixed, our poses vs theirs")
 
 
 def main() -> int:
