@@ -46,6 +46,7 @@ def run_demo(out: Path, degrade: bool = True, log=print) -> dict:
     near, far = float(np.percentile(known, 1)), float(np.percentile(known, 99))
 
     metrics, depth_tiles, error_tiles = {}, [], []
+    gt_written = io.read_depth(out / "gt_depth.png")  # the mm-rounded truth that eval scores
     for label, r in results.items():
         path = io.write_depth(out / f"depth_{label}.png", r["depth"])
         io.write_image(out / f"preview_{label}.png", io.colorize_depth(r["depth"], near, far))
@@ -53,9 +54,7 @@ def run_demo(out: Path, degrade: bool = True, log=print) -> dict:
         metrics[label] = dict(rep["overall"], seconds=r["seconds"])
         read_back = io.read_depth(path)  # the file as written (mm), which eval also reads
         depth_tiles.append((label, io.colorize_depth(read_back, near, far)))
-        error_tiles.append(
-            (f"{label} error", error_map(read_back, io.read_depth(out / "gt_depth.png")))
-        )
+        error_tiles.append((f"{label} error", error_map(read_back, gt_written)))
 
     from .io.cloud import write_ply
 
