@@ -163,21 +163,6 @@ def _full_row(da, db, ia, ib, ratio, out):
 
 
 @njit(cache=True, nogil=True)
-def deep_cells(full, deep, i0, i1):
-    """Padded rows [i0, i1) of ``deep``: the cell and its eight neighbours are full (the fast
-    path may draw it as part of a larger box)."""
-    h1, w1 = full.shape
-    for i in range(max(i0, 1), min(i1, h1 - 1)):
-        f0, f1, f2, out = full[i - 1], full[i], full[i + 1], deep[i]
-        for j in range(1, w1 - 1):  # "&", not "and": no branches, so LLVM vectorises it
-            out[j] = (
-                f0[j - 1] & f0[j] & f0[j + 1]
-                & f1[j - 1] & f1[j] & f1[j + 1]
-                & f2[j - 1] & f2[j] & f2[j + 1]
-            )  # fmt: skip
-
-
-@njit(cache=True, nogil=True)
 def border_footprints(depth, corners, P, U, V, IZ, full, ratio, H, W, count, boxes, izs, i0, i1):
     """Pixel rows [i0, i1): the footprints of the known pixels not surrounded by four full
     cells (border pixels), as lists per row: row i's are ``boxes[i, :count[i]]`` (int32 xmin,
@@ -211,48 +196,92 @@ def border_footprints(depth, corners, P, U, V, IZ, full, ratio, H, W, count, box
         count[i] = c
 
 
+_MIN_AREA = 1e-3  # px²: thinner cells take the scalar float64 path, where rounding is harmless
+
+
 @njit(cache=True, inline="always")
-def _block(buf, ylo, yhi, U, V, IZ, i, j, n, m, max_side, tol):
-    """Fast path for ``m`` x ``n`` deep cells (rows i .. i+m-1, columns j .. j+n-1): one box,
-    1/z from the plane through three of its corners. Taken only when every corner of the run
-    lies within ``tol`` (relative, on 1/z) of that plane: the exact result interpolates those
-    corners linearly, so it then differs from the plane by less than ``tol`` everywhere. The box
-    may overlap neighbouring cells by a fraction of a pixel; they are deep too, so it only
-    writes the same surface there (nearest wins). Returns False, drawing nothing, when the run
-    is not planar."""
-    ua, va, wa = U[i, j], V[i, j], IZ[i, j]
-    e1x, e1y, d1 = U[i, j + n] - ua, V[i, j + n] - va, IZ[i, j + n] - wa
-    e2x, e2y, d2 = U[i + m, j] - ua, V[i + m, j] - va, IZ[i + m, j] - wa
-    area = e1x * e2y - e1y * e2x
-    if abs(area) < 1e-12:
-        return False
-    ia = 1.0 / area
-    gx = (e2y * d1 - e1y * d2) * ia
-    gy = (e1x * d2 - e2x * d1) * ia
-    fx0, fx1, fy0, fy1 = np.inf, -np.inf, np.inf, -np.inf
-    for r in range(i, i + m + 1):
-        for k in range(j, j + n + 1):
-            u, v, iz = U[r, k], V[r, k], IZ[r, k]
-            if abs(wa + gx * (u - ua) + gy * (v - va) - iz) > tol * iz:
-                return False
-            fx0, fx1 = min(fx0, u), max(fx1, u)
-            fy0, fy1 = min(fy0, v), max(fy1, v)
-    if fx1 - fx0 > max_side or fy1 - fy0 > max_side:
-        return True
-    W = buf.shape[1]
-    xmin, xmax = max(int(np.ceil(fx0)), 0), min(int(np.floor(fx1)), W - 1)
-    ymin, ymax = max(int(np.ceil(fy0)), ylo), min(int(np.floor(fy1)), yhi)
-    for y in range(ymin, ymax + 1):
-        r = np.float32(wa + gy * (y - va) + gx * (xmin - ua))
-        g = np.float32(gx)
-        row = buf[y]
-        # float32, no loop-carried sum and an unconditional max (buf holds no negative
-        # footprints yet, they come after every cell of the band): about 6 % faster in all than
-        # the same loop in float64, though rows of about 20 pixels still run scalar; float32
-        # adds at most a few 1e-7 (relative) to the plane's tolerance
-        for x in range(xmin, xmax + 1):
-            row[x] = max(row[x], r + g * np.float32(x - xmin))
-    return True
+def _cell_row(U, V, IZ, full, i, W, ylo, yhi, max_side, val, K):
+    """Cell row i (the cells between source rows i and i + 1), all cells at once, for the
+    full cells no larger than ``K`` x ``K`` target pixels: the 1/z each of the ``K`` x ``K``
+    pixels from (x0, y0) gets from the cell's triangles (a b c) and (b d c), 0 where it is
+    outside both. Into ``val`` ((K*K + 3) x (w-1) float32): rows 0 .. K*K-1 the values (row-major
+    over the K x K pixels), then x0, y0 and a flag (1: done here; 0: the cell needs ``_cell``).
+
+    Branch-free, so LLVM vectorises it over the cells (16 lanes of float32); ``K`` is a literal
+    at each call (``cell_row2`` .. ``cell_row4``), so the K x K loop unrolls. (x0, y0) is the
+    cell's box corner clamped so that all K x K pixels lie in the image and in rows
+    [ylo, yhi]: writing 0 to a pixel outside the cell then leaves it as it was. The same
+    barycentric tests as ``_quad`` (shared edges belong to both triangles), in float32 on
+    coordinates relative to the cell's own corners: the rounding stays near 1e-7 of the
+    tolerance's 1e-6 for cells of at least ``_MIN_AREA``."""
+    n = U.shape[1] - 1
+    eps = np.float32(_BARY_EPS)
+    zero, one = np.float32(0.0), np.float32(1.0)
+    side, fk = np.float32(max_side), np.float32(K)
+    xhi, ylo_, yhi_ = np.float32(W - K), np.float32(ylo), np.float32(yhi - K + 1)
+    min_area = np.float32(_MIN_AREA)
+    for j in range(n):
+        ua, ub, uc, ud = U[i, j], U[i, j + 1], U[i + 1, j], U[i + 1, j + 1]
+        va, vb, vc, vd = V[i, j], V[i, j + 1], V[i + 1, j], V[i + 1, j + 1]
+        wa, wb, wc, wd = IZ[i, j], IZ[i, j + 1], IZ[i + 1, j], IZ[i + 1, j + 1]
+        fx0, fx1 = min(min(ua, ub), min(uc, ud)), max(max(ua, ub), max(uc, ud))
+        fy0, fy1 = min(min(va, vb), min(vc, vd)), max(max(va, vb), max(vc, vd))
+        xmin, xmax, ymin, ymax = np.ceil(fx0), np.floor(fx1), np.ceil(fy0), np.floor(fy1)
+        e1x, e1y, e2x, e2y = ub - ua, vb - va, uc - ua, vc - va
+        f1x, f1y, f2x, f2y = ud - ub, vd - vb, uc - ub, vc - vb
+        area1 = e1x * e2y - e1y * e2x
+        area2 = f1x * f2y - f1y * f2x
+        ok = full[i + 1, j + 1] & (abs(area1) >= min_area) & (abs(area2) >= min_area)
+        ok = ok & (fx1 - fx0 <= side) & (fy1 - fy0 <= side)
+        ok = ok & (xmax - xmin < fk) & (ymax - ymin < fk)
+        i1 = one / (area1 if ok else one)
+        i2 = one / (area2 if ok else one)
+        x0 = min(max(xmin, zero), xhi) if ok else zero
+        y0 = min(max(ymin, ylo_), yhi_) if ok else ylo_
+        ax, ay, bx, by = x0 - ua, y0 - va, x0 - ub, y0 - vb  # small and exact: near each other
+        d1b, d1c, d2d, d2c = wb - wa, wc - wa, wd - wb, wc - wb
+        for dy in range(K):
+            for dx in range(K):
+                fdx, fdy = np.float32(dx), np.float32(dy)
+                xa, ya, xb, yb = ax + fdx, ay + fdy, bx + fdx, by + fdy
+                l1 = (xa * e2y - e2x * ya) * i1  # weight of b in (a, b, c)
+                l2 = (e1x * ya - e1y * xa) * i1  # weight of c
+                in1 = (l1 >= eps) & (l2 >= eps) & (one - l1 - l2 >= eps)
+                m1 = (xb * f2y - f2x * yb) * i2  # weight of d in (b, d, c)
+                m2 = (f1x * yb - f1y * xb) * i2  # weight of c
+                in2 = (m1 >= eps) & (m2 >= eps) & (one - m1 - m2 >= eps)
+                iz = (wa + l1 * d1b + l2 * d1c) if in1 else (wb + m1 * d2d + m2 * d2c)
+                x, y = x0 + fdx, y0 + fdy
+                inbox = (x >= xmin) & (x <= xmax) & (y >= ymin) & (y <= ymax)
+                val[dy * K + dx, j] = iz if ok & (in1 | in2) & inbox else zero
+        val[K * K, j] = x0
+        val[K * K + 1, j] = y0
+        val[K * K + 2, j] = one if ok else zero
+
+
+@njit(cache=True, nogil=True)
+def cell_row2(U, V, IZ, full, i, W, ylo, yhi, max_side, val):
+    """``_cell_row`` for K = 2 (targets up to about 1.6x the source's pixel density)."""
+    _cell_row(U, V, IZ, full, i, W, ylo, yhi, max_side, val, 2)
+
+
+@njit(cache=True, nogil=True)
+def cell_row3(U, V, IZ, full, i, W, ylo, yhi, max_side, val):
+    """``_cell_row`` for K = 3 (up to about 2.5x)."""
+    _cell_row(U, V, IZ, full, i, W, ylo, yhi, max_side, val, 3)
+
+
+@njit(cache=True, nogil=True)
+def cell_row4(U, V, IZ, full, i, W, ylo, yhi, max_side, val):
+    """``_cell_row`` for K = 4 (up to about 3.3x; denser targets take the scalar path more)."""
+    _cell_row(U, V, IZ, full, i, W, ylo, yhi, max_side, val, 4)
+
+
+def cells_per_side(scale: float) -> int:
+    """K for ``rasterise``: the K x K target pixels a full cell covers at most, at a target
+    with ``scale`` times the source's pixel density (a cell's box spans about ``scale`` pixels,
+    some more on slanted surfaces, hence the 20 % margin). Larger cells take the scalar path."""
+    return int(min(4, max(2, int(1.2 * scale) + 1)))
 
 
 @njit(cache=True, nogil=True)
@@ -354,77 +383,61 @@ def _footprint_box(depth, corners, P, U, V, IZ, i, j, H, W):
 
 
 @njit(cache=True, nogil=True)
+def _scatter_row(buf, reason, ylo, yhi, depth, fill, U, V, IZ, full, i, ratio, max_side, val, K):
+    """Cell row i: paint what ``cell_rowK`` computed (K x K pixels per cell, nearest wins) and
+    draw the other cells one by one (``_cell``). ``K`` = 0: every cell one by one."""
+    kk = K * K
+    for j in range(U.shape[1] - 1):
+        if K > 0 and val[kk + 2, j] != 0:
+            x0, y0 = int(val[kk, j]), int(val[kk + 1, j])
+            for dy in range(K):
+                for dx in range(K):
+                    # unconditional (writing 0 or an equal value changes nothing): no branch to
+                    # mispredict
+                    buf[y0 + dy, x0 + dx] = max(buf[y0 + dy, x0 + dx], val[dy * K + dx, j])
+        else:
+            _cell(buf, reason, ylo, yhi, depth, fill, U, V, IZ, full, i, j, ratio, max_side)
+
+
+@njit(cache=True, nogil=True)
 def rasterise(
-    depth, fill, U, V, IZ, corners, P, full, deep, fcount, fbox, fiz, lo, hi, ratio, max_side,
-    reach, block, plane_tol, buf, reason, ylo, yhi,
+    depth, fill, U, V, IZ, full, fcount, fbox, fiz, lo, hi, ratio, max_side, reach, K, buf, reason,
+    ylo, yhi,
 ):  # fmt: skip
     """Z-buffer the source grid into rows [ylo, yhi] of ``buf`` (H x W float32 1/z, 0 empty)
     and ``reason``.
 
-    A cell whose triangle corners lie within ``ratio`` of each other in depth draws it. A
-    triangle spanning a larger jump is never drawn; it marks the target pixels it would cover as
-    OCCLUDED (the mono camera sees there what the RealSense could not); ``reason`` already holds
-    HOLE over the RealSense's field of view (``fov_polygon``). A known pixel not surrounded by
-    four fully drawn cells (a border pixel) then splats its own footprint, the square between
-    its corner rays at its depth, so the half pixel beyond the outermost centres is covered as
-    rs.align covers it. Runs of ``block`` deep
-    cells take the fast path (``_block``). corners: (h+1) x (w+1) x 2 float32 normalised rays at
-    the pixel corners (runs of deep cells within ``plane_tol`` of a plane take the fast path);
-    fill: the stand-in depths of ``row_fill``; full, deep: ``full_cells``, ``deep_cells``;
-    fcount, fbox, fiz: ``border_footprints``; lo, hi:
+    A cell whose triangle corners lie within ``ratio`` of each other in depth draws it, with
+    1/z interpolated. A triangle spanning a larger jump is never drawn; it marks the target
+    pixels it would cover as OCCLUDED (the mono camera sees there what the RealSense could
+    not); ``reason`` already holds HOLE over the RealSense's field of view (``fov_polygon``).
+    A known pixel not surrounded by four fully drawn cells (a border pixel) then splats its
+    own footprint, the square between its corner rays at its depth, so the half pixel beyond
+    the outermost centres is covered as rs.align covers it.
+
+    Full cells of at most K x K target pixels, nearly all of them, are computed a cell row at
+    a time in vector lanes (``cell_rowK``); the rest go one by one through ``_cell`` (K = 0:
+    all of them, the reference the tests compare with). fill: the stand-in depths of
+    ``row_fill``; full: ``full_cells``; fcount, fbox, fiz: ``border_footprints``; lo, hi:
     ``row_span(V)``; reach: how far (target rows) a footprint may lie from its pixel row's span.
 
     Bands of target rows never share a pixel, so threads may run bands at once (nogil).
     """
     h, w = depth.shape
-    i = 0
-    while i < h - 1:
-        m = 2 if i + 2 < h else 1  # cells of two rows at once: half the boxes and checks
-        if min(lo[i], lo[i + m]) > yhi or max(hi[i], hi[i + m]) < ylo:
-            if m == 2 and not (min(lo[i], lo[i + 1]) > yhi or max(hi[i], hi[i + 1]) < ylo):
-                m = 1  # (only the first row reaches this band)
-            else:
-                i += m
-                continue
-        j = 0
-        while j < w - 1:
-            if deep[i + 1, j + 1] and (m == 1 or deep[i + 2, j + 1]):
-                n = 1
-                while (
-                    n < block
-                    and j + n < w - 1
-                    and deep[i + 1, j + n + 1]
-                    and (m == 1 or deep[i + 2, j + n + 1])
-                ):
-                    n += 1
-                if not _block(buf, ylo, yhi, U, V, IZ, i, j, n, m, max_side, plane_tol):
-                    # not planar enough: one row at a time, in ever smaller pieces (each
-                    # failed piece is halved), down to single cells, which may still take
-                    # the exact path
-                    for r in range(i, i + m):
-                        k, end, size = j, j + n, n
-                        while k < end:
-                            s = min(size, end - k)
-                            if _block(buf, ylo, yhi, U, V, IZ, r, k, s, 1, max_side, plane_tol):
-                                k += s
-                            elif s > 1:
-                                size = s // 2
-                            else:
-                                _cell(
-                                    buf, reason, ylo, yhi, depth, fill, U, V, IZ, full, r, k,
-                                    ratio, max_side,
-                                )  # fmt: skip
-                                k += 1
-                j += n
-                continue
-            for r in range(i, i + m):  # this column, one cell per row
-                if not (
-                    deep[r + 1, j + 1]
-                    and _block(buf, ylo, yhi, U, V, IZ, r, j, 1, 1, max_side, plane_tol)
-                ):
-                    _cell(buf, reason, ylo, yhi, depth, fill, U, V, IZ, full, r, j, ratio, max_side)
-            j += 1
-        i += m
+    W = buf.shape[1]
+    if yhi - ylo + 1 < K or W < K:  # a band or image too small for K x K pixels
+        K = 0
+    val = np.zeros((K * K + 3, w - 1), np.float32)
+    for i in range(h - 1):
+        if min(lo[i], lo[i + 1]) > yhi or max(hi[i], hi[i + 1]) < ylo:
+            continue
+        if K == 2:
+            cell_row2(U, V, IZ, full, i, W, ylo, yhi, max_side, val)
+        elif K == 3:
+            cell_row3(U, V, IZ, full, i, W, ylo, yhi, max_side, val)
+        elif K == 4:
+            cell_row4(U, V, IZ, full, i, W, ylo, yhi, max_side, val)
+        _scatter_row(buf, reason, ylo, yhi, depth, fill, U, V, IZ, full, i, ratio, max_side, val, K)
     for i in range(h):  # footprints (``border_footprints``)
         if lo[i] - reach > yhi or hi[i] + reach < ylo:
             continue

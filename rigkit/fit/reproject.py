@@ -37,11 +37,6 @@ _R_MARGIN = 1.5
 # A triangle wider or taller than this many source-pixel footprints in the target is a wrap
 # or a point next to the mono camera's plane, never a real surface patch.
 _MAX_SIDE_FOOTPRINTS = 24
-# Deep-interior cells are drawn in runs about this many target pixels wide (one box per run).
-_BLOCK_PX = 20.0
-# ... when all their corners lie this close (relative 1/z) to one plane; the output then differs
-# from exact triangle-by-triangle interpolation by less than this (0.1 mm at 1 m).
-_PLANE_TOL = 1e-4
 
 
 @register("reproject")
@@ -224,7 +219,6 @@ def reproject_depth(
     IZ = np.empty_like(U)
     lo, hi = np.empty(h), np.empty(h)
     full = np.zeros((h + 1, src.width + 1), np.bool_)
-    deep = np.zeros_like(full)
     fcount = np.empty(h, np.int64)
     fbox = np.empty((h, src.width, 4), np.int32)  # only the border pixels' entries are touched
     fiz = np.empty((h, src.width))
@@ -233,7 +227,7 @@ def reproject_depth(
     scale = max(dst.fx / src.fx, dst.fy / src.fy, 1e-3)
     max_side = float(np.ceil(_MAX_SIDE_FOOTPRINTS * max(scale, 1.0)))
     reach = float(np.ceil(scale)) + 2.0
-    block = int(np.clip(_BLOCK_PX / scale, 1, 16))
+    K = _raster.cells_per_side(scale)
     ratio = 1.0 + max_jump
     codes = np.array(
         [Support.OBSERVED, Support.OCCLUDED, Support.UNKNOWN, Support.OUTSIDE], np.uint8
@@ -255,7 +249,6 @@ def reproject_depth(
         _each(pool, lambda a, b: _raster.full_cells(depth, IZ, ratio, full, a, b), rows)
 
         def flags(a, b):
-            _raster.deep_cells(full, deep, a + 1, b + 1)
             _raster.border_footprints(
                 depth, corners, P, U, V, IZ, full, ratio, H, W, fcount, fbox, fiz, a, b
             )
@@ -264,25 +257,7 @@ def reproject_depth(
         # what the RealSense frame covers is HOLE unless depth or OCCLUDED lands on it
         poly = _raster.fov_polygon(U, V)
         pts = np.round(poly * 16).astype(np.int32) if len(poly) >= 3 else None  # 4 fraction bits
-        args = (
-            depth,
-            fill,
-            U,
-            V,
-            IZ,
-            corners,
-            P,
-            full,
-            deep,
-            fcount,
-            fbox,
-            fiz,
-            lo,
-            hi,
-            ratio,
-            max_side,
-            reach,
-        )
+        args = (depth, fill, U, V, IZ, full, fcount, fbox, fiz, lo, hi, ratio, max_side, reach, K)
 
         def band(a, b):
             # One task per band of target rows, from zeroing to the support codes, so the
@@ -293,7 +268,7 @@ def reproject_depth(
             if pts is not None:
                 shifted = pts - np.array([0, a * 16], np.int32)
                 cv2.fillPoly(reason[a:b], [shifted], int(_raster.REASON_HOLE), cv2.LINE_8, 4)
-            _raster.rasterise(*args, block, _PLANE_TOL, buf, reason, a, b - 1)
+            _raster.rasterise(*args, buf, reason, a, b - 1)
             return _raster.finish(buf, reason, codes, ratio, a, b)
 
         counts = sum(_each(pool, band, bands))
