@@ -172,19 +172,24 @@ def border_footprints(depth, corners, P, U, V, IZ, full, ratio, H, W, count, box
     w = IZ.shape[1]
     inv_ratio = 1.0 / ratio
     one = np.uint8(1)
-    mask = np.empty(w, np.uint8)
+    w8 = (w + 7) // 8 * 8
+    mask = np.zeros(w8, np.uint8)  # padded to whole 8-byte words, which stay 0
+    words = mask.view(np.uint64)
     cols = np.empty(w, np.int32)
     for i in range(i0, i1):
-        # a uint8 mask in one branch-free (vectorised) loop, then a branch-free compaction:
-        # five times faster than one loop with "and"
+        # a uint8 mask in one branch-free (vectorised) loop, then a compaction that skips
+        # 8 pixels at a time where none is a border pixel (most of a row): five times faster
+        # than one loop with "and"
         iz, f1, f2 = IZ[i], full[i], full[i + 1]
         for j in range(w):
             four = np.uint8(f1[j] & f1[j + 1] & f2[j] & f2[j + 1])
             mask[j] = np.uint8(iz[j] > 0) & (one - four)
         n = 0
-        for j in range(w):
-            cols[n] = j
-            n += mask[j]
+        for k in range(w8 // 8):
+            if words[k] != 0:
+                for j in range(8 * k, 8 * k + 8):
+                    cols[n] = j
+                    n += mask[j]
         c = 0
         for k in range(n):
             j = cols[k]
@@ -205,7 +210,8 @@ def _cell_row(U, V, IZ, full, i, W, ylo, yhi, max_side, val, K):
     full cells no larger than ``K`` x ``K`` target pixels: the 1/z each of the ``K`` x ``K``
     pixels from (x0, y0) gets from the cell's triangles (a b c) and (b d c), 0 where it is
     outside both. Into ``val`` ((K*K + 3) x (w-1) float32): rows 0 .. K*K-1 the values (row-major
-    over the K x K pixels), then x0, y0 and a flag (1: done here; 0: the cell needs ``_cell``).
+    over the K x K pixels), then x0, y0 and a flag: 1 done here; 0 the cell needs ``_cell``
+    (``idle_cells`` then sets 2 where that would do nothing).
 
     Branch-free, so LLVM vectorises it over the cells (16 lanes of float32); ``K`` is a literal
     at each call (``cell_row2`` .. ``cell_row4``), so the K x K loop unrolls. (x0, y0) is the
@@ -257,6 +263,26 @@ def _cell_row(U, V, IZ, full, i, W, ylo, yhi, max_side, val, K):
         val[K * K, j] = x0
         val[K * K + 1, j] = y0
         val[K * K + 2, j] = one if ok else zero
+
+
+@njit(cache=True, nogil=True)
+def idle_cells(U, IZ, fill, i, ratio, flags):
+    """Cell row i: set ``flags[j]`` (float32, 0 where ``_cell_row`` left the cell) to 2 where
+    ``_cell`` would do nothing: at most two known corners, and no stand-in depth jump to mark.
+    Same float64 arithmetic as ``_smooth``, so both decide alike. (Its own loop: with these
+    rows added, ``_cell_row`` reads too many arrays for LLVM to vectorise it.)"""
+    zero = np.float32(0.0)
+    for j in range(U.shape[1] - 1):
+        wa, wb, wc, wd = IZ[i, j], IZ[i, j + 1], IZ[i + 1, j], IZ[i + 1, j + 1]
+        ua, ub, uc, ud = U[i, j], U[i, j + 1], U[i + 1, j], U[i + 1, j + 1]
+        nk = (wa > zero) + (wb > zero) + (wc > zero) + (wd > zero)
+        placed = (ua == ua) & (ub == ub) & (uc == uc) & (ud == ud)
+        fa, fb, fc, fd = fill[i, j], fill[i, j + 1], fill[i + 1, j], fill[i + 1, j + 1]
+        lo1, lo2 = min(min(fa, fb), fc), min(min(fb, fd), fc)
+        sm1 = (lo1 > zero) & (max(max(fa, fb), fc) <= np.float64(lo1) * ratio)
+        sm2 = (lo2 > zero) & (max(max(fb, fd), fc) <= np.float64(lo2) * ratio)
+        idle = (flags[j] == zero) & (nk <= 2) & ((placed ^ True) | (sm1 & sm2))
+        flags[j] = np.float32(2.0) if idle else flags[j]
 
 
 @njit(cache=True, nogil=True)
@@ -382,13 +408,17 @@ def _footprint_box(depth, corners, P, U, V, IZ, i, j, H, W):
     return True, xmin, xmax, ymin, ymax
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, inline="always")
 def _scatter_row(buf, reason, ylo, yhi, depth, fill, U, V, IZ, full, i, ratio, max_side, val, K):
     """Cell row i: paint what ``cell_rowK`` computed (K x K pixels per cell, nearest wins) and
-    draw the other cells one by one (``_cell``). ``K`` = 0: every cell one by one."""
+    draw the cells it left one by one (``_cell``). ``K`` = 0: every cell one by one. A literal
+    at each call (``scatter_row0`` .. ``scatter_row4``), so the K x K loop unrolls."""
     kk = K * K
     for j in range(U.shape[1] - 1):
-        if K > 0 and val[kk + 2, j] != 0:
+        flag = val[kk + 2, j] if K > 0 else 0.0
+        if flag == 2.0:
+            continue
+        if flag == 1.0:
             x0, y0 = int(val[kk, j]), int(val[kk + 1, j])
             for dy in range(K):
                 for dx in range(K):
@@ -397,6 +427,30 @@ def _scatter_row(buf, reason, ylo, yhi, depth, fill, U, V, IZ, full, i, ratio, m
                     buf[y0 + dy, x0 + dx] = max(buf[y0 + dy, x0 + dx], val[dy * K + dx, j])
         else:
             _cell(buf, reason, ylo, yhi, depth, fill, U, V, IZ, full, i, j, ratio, max_side)
+
+
+@njit(cache=True, nogil=True)
+def scatter_row0(buf, reason, ylo, yhi, depth, fill, U, V, IZ, full, i, ratio, max_side, val):
+    """``_scatter_row`` for K = 0: every cell through ``_cell``."""
+    _scatter_row(buf, reason, ylo, yhi, depth, fill, U, V, IZ, full, i, ratio, max_side, val, 0)
+
+
+@njit(cache=True, nogil=True)
+def scatter_row2(buf, reason, ylo, yhi, depth, fill, U, V, IZ, full, i, ratio, max_side, val):
+    """``_scatter_row`` for K = 2."""
+    _scatter_row(buf, reason, ylo, yhi, depth, fill, U, V, IZ, full, i, ratio, max_side, val, 2)
+
+
+@njit(cache=True, nogil=True)
+def scatter_row3(buf, reason, ylo, yhi, depth, fill, U, V, IZ, full, i, ratio, max_side, val):
+    """``_scatter_row`` for K = 3."""
+    _scatter_row(buf, reason, ylo, yhi, depth, fill, U, V, IZ, full, i, ratio, max_side, val, 3)
+
+
+@njit(cache=True, nogil=True)
+def scatter_row4(buf, reason, ylo, yhi, depth, fill, U, V, IZ, full, i, ratio, max_side, val):
+    """``_scatter_row`` for K = 4."""
+    _scatter_row(buf, reason, ylo, yhi, depth, fill, U, V, IZ, full, i, ratio, max_side, val, 4)
 
 
 @njit(cache=True, nogil=True)
@@ -431,13 +485,21 @@ def rasterise(
     for i in range(h - 1):
         if min(lo[i], lo[i + 1]) > yhi or max(hi[i], hi[i + 1]) < ylo:
             continue
+        args = (buf, reason, ylo, yhi, depth, fill, U, V, IZ, full, i, ratio, max_side, val)
         if K == 2:
             cell_row2(U, V, IZ, full, i, W, ylo, yhi, max_side, val)
+            idle_cells(U, IZ, fill, i, ratio, val[6])
+            scatter_row2(*args)
         elif K == 3:
             cell_row3(U, V, IZ, full, i, W, ylo, yhi, max_side, val)
+            idle_cells(U, IZ, fill, i, ratio, val[11])
+            scatter_row3(*args)
         elif K == 4:
             cell_row4(U, V, IZ, full, i, W, ylo, yhi, max_side, val)
-        _scatter_row(buf, reason, ylo, yhi, depth, fill, U, V, IZ, full, i, ratio, max_side, val, K)
+            idle_cells(U, IZ, fill, i, ratio, val[18])
+            scatter_row4(*args)
+        else:
+            scatter_row0(*args)
     for i in range(h):  # footprints (``border_footprints``)
         if lo[i] - reach > yhi or hi[i] + reach < ylo:
             continue
