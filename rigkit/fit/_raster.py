@@ -21,6 +21,7 @@ from numba import njit
 # the projection half lives in _raster_project; re-exported so callers use one module
 from ._raster_project import (  # noqa: F401
     _project,
+    _project_row,
     known_mean,
     pack,
     project_grid,
@@ -176,6 +177,23 @@ def border_footprints(depth, corners, P, U, V, IZ, full, ratio, H, W, count, box
     mask = np.zeros(w8, np.uint8)  # padded to whole 8-byte words, which stay 0
     words = mask.view(np.uint64)
     cols = np.empty(w, np.int32)
+    # the two corners' rays and depths of a row's border pixels, gathered, so that one call of
+    # the vectorised ``_project_row`` per corner places them all
+    t = np.empty((11, w), np.float32)
+    rx1, ry1, rx2, ry2, z, u1, v1, w1, u2, v2, w2 = (
+        t[0],
+        t[1],
+        t[2],
+        t[3],
+        t[4],
+        t[5],
+        t[6],
+        t[7],
+        t[8],
+        t[9],
+        t[10],
+    )
+    c = P.copy()  # scalars from a private copy: no aliasing with the outputs
     for i in range(i0, i1):
         # a uint8 mask in one branch-free (vectorised) loop, then a compaction that skips
         # 8 pixels at a time where none is a border pixel (most of a row): five times faster
@@ -190,15 +208,24 @@ def border_footprints(depth, corners, P, U, V, IZ, full, ratio, H, W, count, box
                 for j in range(8 * k, 8 * k + 8):
                     cols[n] = j
                     n += mask[j]
-        c = 0
         for k in range(n):
             j = cols[k]
-            ok, x0, x1, y0, y1 = _footprint_box(depth, corners, P, U, V, IZ, i, j, H, W)
+            rx1[k], ry1[k] = corners[i + 1, j + 1, 0], corners[i + 1, j + 1, 1]
+            rx2[k], ry2[k] = corners[i, j + 1, 0], corners[i, j + 1, 1]
+            z[k] = depth[i, j]
+        _project_row(z[:n], rx1[:n], ry1[:n], z[:n], c, u1[:n], v1[:n], w1[:n])
+        _project_row(z[:n], rx2[:n], ry2[:n], z[:n], c, u2[:n], v2[:n], w2[:n])
+        m = 0
+        for k in range(n):
+            j = cols[k]
+            ok, x0, x1, y0, y1 = _footprint_box(
+                U[i, j], V[i, j], u1[k], v1[k], w1[k], u2[k], v2[k], w2[k], H, W
+            )
             if ok:
-                boxes[i, c, 0], boxes[i, c, 1], boxes[i, c, 2], boxes[i, c, 3] = x0, x1, y0, y1
-                izs[i, c] = IZ[i, j] * inv_ratio
-                c += 1
-        count[i] = c
+                boxes[i, m, 0], boxes[i, m, 1], boxes[i, m, 2], boxes[i, m, 3] = x0, x1, y0, y1
+                izs[i, m] = IZ[i, j] * inv_ratio
+                m += 1
+        count[i] = m
 
 
 _MIN_AREA = 1e-3  # px²: thinner cells take the scalar float64 path, where rounding is harmless
@@ -386,19 +413,16 @@ def _cell(buf, reason, ylo, yhi, depth, fill, U, V, IZ, full, i, j, ratio, max_s
 
 
 @njit(cache=True, inline="always")
-def _footprint_box(depth, corners, P, U, V, IZ, i, j, H, W):
-    """Pixel (i, j)'s footprint: the box spanned by its corner rays at its own depth, as
-    (ok, xmin, xmax, ymin, ymax) clipped to the H x W target; ok is False when a corner cannot
-    be projected.
+def _footprint_box(uc, vc, u1, v1, w1, u2, v2, w2, H, W):
+    """A border pixel's footprint: the box spanned by its corner rays at its own depth, as
+    (ok, xmin, xmax, ymin, ymax) clipped to the H x W target, from its centre (uc, vc) and two
+    of its corners (u, v, 1/z; 1/z = 0: not projectable, then ok is False), the lower right and
+    the upper right (the box is symmetric about the centre).
 
     ``rasterise`` paints it after every triangle of its band, stored as a negative, pushed back
     by the jump ratio: it covers the half pixel beyond the outermost centres and wins over
     farther surfaces, but never over the triangles of its own surface, whose interpolated depth
     is better. Footprints compare among themselves by their (pushed-back) 1/z."""
-    z = depth[i, j]
-    uc, vc = U[i, j], V[i, j]
-    u1, v1, w1 = _project(corners[i + 1, j + 1, 0] * z, corners[i + 1, j + 1, 1] * z, z, P)
-    u2, v2, w2 = _project(corners[i, j + 1, 0] * z, corners[i, j + 1, 1] * z, z, P)
     if w1 == 0 or w2 == 0:
         return False, 0, 0, 0, 0
     du = max(abs(u1 - uc), abs(u2 - uc))
