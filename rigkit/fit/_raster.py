@@ -232,7 +232,7 @@ _MIN_AREA = 1e-3  # px²: thinner cells take the scalar float64 path, where roun
 
 
 @njit(cache=True, inline="always")
-def _cell_row(U, V, IZ, full, i, W, ylo, yhi, max_side, val, K):
+def _cell_row(U, V, IZ, full, i, W, ylo, yhi, max_side, val, K, dy0, dy1):
     """Cell row i (the cells between source rows i and i + 1), all cells at once, for the
     full cells no larger than ``K`` x ``K`` target pixels: the 1/z each of the ``K`` x ``K``
     pixels from (x0, y0) gets from the cell's triangles (a b c) and (b d c), 0 where it is
@@ -240,8 +240,11 @@ def _cell_row(U, V, IZ, full, i, W, ylo, yhi, max_side, val, K):
     over the K x K pixels), then x0, y0 and a flag: 1 done here; 0 the cell needs ``_cell``
     (``idle_cells`` then sets 2 where that would do nothing).
 
-    Branch-free, so LLVM vectorises it over the cells (16 lanes of float32); ``K`` is a literal
-    at each call (``cell_row2`` .. ``cell_row4``), so the K x K loop unrolls. (x0, y0) is the
+    Only the pixel rows dy0 .. dy1 - 1 of the K x K (x0, y0 and the flag with the first).
+    Branch-free, so LLVM vectorises it over the cells (16 lanes of float32), as long as a loop
+    writes at most about seven rows of ``val`` (more, and it stays scalar: 20x slower, measured),
+    hence one call per pixel row for K > 2. ``K``, dy0 and dy1 are literals at each call
+    (``cell_row2`` .. ``cell_row4``), so the loops over the K x K unroll. (x0, y0) is the
     cell's box corner clamped so that all K x K pixels lie in the image and in rows
     [ylo, yhi]: writing 0 to a pixel outside the cell then leaves it as it was. The same
     barycentric tests as ``_quad`` (shared edges belong to both triangles), in float32 on
@@ -273,7 +276,7 @@ def _cell_row(U, V, IZ, full, i, W, ylo, yhi, max_side, val, K):
         y0 = min(max(ymin, ylo_), yhi_) if ok else ylo_
         ax, ay, bx, by = x0 - ua, y0 - va, x0 - ub, y0 - vb  # small and exact: near each other
         d1b, d1c, d2d, d2c = wb - wa, wc - wa, wd - wb, wc - wb
-        for dy in range(K):
+        for dy in range(dy0, dy1):
             for dx in range(K):
                 fdx, fdy = np.float32(dx), np.float32(dy)
                 xa, ya, xb, yb = ax + fdx, ay + fdy, bx + fdx, by + fdy
@@ -287,9 +290,10 @@ def _cell_row(U, V, IZ, full, i, W, ylo, yhi, max_side, val, K):
                 x, y = x0 + fdx, y0 + fdy
                 inbox = (x >= xmin) & (x <= xmax) & (y >= ymin) & (y <= ymax)
                 val[dy * K + dx, j] = iz if ok & (in1 | in2) & inbox else zero
-        val[K * K, j] = x0
-        val[K * K + 1, j] = y0
-        val[K * K + 2, j] = one if ok else zero
+        if dy0 == 0:
+            val[K * K, j] = x0
+            val[K * K + 1, j] = y0
+            val[K * K + 2, j] = one if ok else zero
 
 
 @njit(cache=True, nogil=True)
@@ -315,19 +319,24 @@ def idle_cells(U, IZ, fill, i, ratio, flags):
 @njit(cache=True, nogil=True)
 def cell_row2(U, V, IZ, full, i, W, ylo, yhi, max_side, val):
     """``_cell_row`` for K = 2 (targets up to about 1.6x the source's pixel density)."""
-    _cell_row(U, V, IZ, full, i, W, ylo, yhi, max_side, val, 2)
+    _cell_row(U, V, IZ, full, i, W, ylo, yhi, max_side, val, 2, 0, 2)
 
 
 @njit(cache=True, nogil=True)
 def cell_row3(U, V, IZ, full, i, W, ylo, yhi, max_side, val):
     """``_cell_row`` for K = 3 (up to about 2.5x)."""
-    _cell_row(U, V, IZ, full, i, W, ylo, yhi, max_side, val, 3)
+    _cell_row(U, V, IZ, full, i, W, ylo, yhi, max_side, val, 3, 0, 1)
+    _cell_row(U, V, IZ, full, i, W, ylo, yhi, max_side, val, 3, 1, 2)
+    _cell_row(U, V, IZ, full, i, W, ylo, yhi, max_side, val, 3, 2, 3)
 
 
 @njit(cache=True, nogil=True)
 def cell_row4(U, V, IZ, full, i, W, ylo, yhi, max_side, val):
     """``_cell_row`` for K = 4 (up to about 3.3x; denser targets take the scalar path more)."""
-    _cell_row(U, V, IZ, full, i, W, ylo, yhi, max_side, val, 4)
+    _cell_row(U, V, IZ, full, i, W, ylo, yhi, max_side, val, 4, 0, 1)
+    _cell_row(U, V, IZ, full, i, W, ylo, yhi, max_side, val, 4, 1, 2)
+    _cell_row(U, V, IZ, full, i, W, ylo, yhi, max_side, val, 4, 2, 3)
+    _cell_row(U, V, IZ, full, i, W, ylo, yhi, max_side, val, 4, 3, 4)
 
 
 def cells_per_side(scale: float) -> int:
