@@ -220,11 +220,17 @@ def metrics(pred, gt, fill, interior) -> dict:
 
 def timed_round_robin(fns: dict, runs: int) -> dict:
     """name -> (median seconds, last output). The peers take turns, one call each per round,
-    so a change in the machine's load hits them all alike (the machine is shared)."""
+    so a change in the machine's load hits them all alike (the machine is shared); the order
+    is shuffled every round, so no peer always runs right after the same other one (whose
+    cache use or spinning worker threads it would inherit)."""
     outs = {name: fn() for name, fn in fns.items()}  # warm
     times = {name: [] for name in fns}
+    order = list(fns)
+    rng = np.random.default_rng(0)
     for _ in range(runs):
-        for name, fn in fns.items():
+        rng.shuffle(order)
+        for name in order:
+            fn = fns[name]
             t0 = time.perf_counter()
             outs[name] = fn()
             times[name].append(time.perf_counter() - t0)

@@ -134,9 +134,10 @@ def _mark(reason, ylo, yhi, code, x0, y0, x1, y1, x2, y2, max_side):
 
 @njit(cache=True, inline="always")
 def _smooth(za, zb, zc, ratio):
-    """True when three known source depths lie within a factor ``ratio`` of each other."""
+    """True when three known source depths lie within a factor ``ratio`` of each other (in
+    float32, as ``_full_row`` and ``idle_cells`` test it, so all three decide alike)."""
     lo = min(za, zb, zc)
-    return lo > 0.0 and max(za, zb, zc) <= lo * ratio
+    return lo > 0.0 and max(za, zb, zc) <= lo * np.float32(ratio)
 
 
 @njit(cache=True, nogil=True)
@@ -154,12 +155,13 @@ def _full_row(da, db, ia, ib, ratio, out):
     """One row of ``full_cells``: ``_smooth`` on both triangles, without branches (``&``, not
     ``and``), so LLVM vectorises it. Depths are read unguarded: where a corner is unknown the
     mask is False whatever they hold."""
+    r32 = np.float32(ratio)
     for j in range(da.shape[0] - 1):
         za, zb, zc, zd = da[j], da[j + 1], db[j], db[j + 1]
         known = (ia[j] > 0) & (ia[j + 1] > 0) & (ib[j] > 0) & (ib[j + 1] > 0)
         lo1, lo2 = min(za, zb, zc), min(zb, zd, zc)
-        ok1 = (lo1 > 0.0) & (max(za, zb, zc) <= lo1 * ratio)
-        ok2 = (lo2 > 0.0) & (max(zb, zd, zc) <= lo2 * ratio)
+        ok1 = (lo1 > 0.0) & (max(za, zb, zc) <= lo1 * r32)
+        ok2 = (lo2 > 0.0) & (max(zb, zd, zc) <= lo2 * r32)
         out[j] = known & ok1 & ok2
 
 
@@ -300,9 +302,9 @@ def _cell_row(U, V, IZ, full, i, W, ylo, yhi, max_side, val, K, dy0, dy1):
 def idle_cells(U, IZ, fill, i, ratio, flags):
     """Cell row i: set ``flags[j]`` (float32, 0 where ``_cell_row`` left the cell) to 2 where
     ``_cell`` would do nothing: at most two known corners, and no stand-in depth jump to mark.
-    Same float64 arithmetic as ``_smooth``, so both decide alike. (Its own loop: with these
+    The same float32 test as ``_smooth``, so both decide alike. (Its own loop: with these
     rows added, ``_cell_row`` reads too many arrays for LLVM to vectorise it.)"""
-    zero = np.float32(0.0)
+    zero, r32 = np.float32(0.0), np.float32(ratio)
     for j in range(U.shape[1] - 1):
         wa, wb, wc, wd = IZ[i, j], IZ[i, j + 1], IZ[i + 1, j], IZ[i + 1, j + 1]
         ua, ub, uc, ud = U[i, j], U[i, j + 1], U[i + 1, j], U[i + 1, j + 1]
@@ -310,8 +312,8 @@ def idle_cells(U, IZ, fill, i, ratio, flags):
         placed = (ua == ua) & (ub == ub) & (uc == uc) & (ud == ud)
         fa, fb, fc, fd = fill[i, j], fill[i, j + 1], fill[i + 1, j], fill[i + 1, j + 1]
         lo1, lo2 = min(min(fa, fb), fc), min(min(fb, fd), fc)
-        sm1 = (lo1 > zero) & (max(max(fa, fb), fc) <= np.float64(lo1) * ratio)
-        sm2 = (lo2 > zero) & (max(max(fb, fd), fc) <= np.float64(lo2) * ratio)
+        sm1 = (lo1 > zero) & (max(max(fa, fb), fc) <= lo1 * r32)
+        sm2 = (lo2 > zero) & (max(max(fb, fd), fc) <= lo2 * r32)
         idle = (flags[j] == zero) & (nk <= 2) & ((placed ^ True) | (sm1 & sm2))
         flags[j] = np.float32(2.0) if idle else flags[j]
 
