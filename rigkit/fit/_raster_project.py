@@ -91,14 +91,22 @@ def _project(x, y, z, P):
 
 @njit(cache=True, nogil=True, fastmath=_FAST)
 def project_grid(depth, rx, ry, fill, P, U, V, IZ, i0, i1):
-    """Project every source pixel. depth h x w float32 (NaN/<=0 unknown); rx, ry h x w float32
-    normalised source rays (x/z, y/z); fill h x w float32 stand-in depth for unknown pixels
-    (used only to place them, for the hole / field-of-view mask). Writes rows [i0, i1) of u, v,
-    iz (h x w float32): u, v NaN where a point cannot be projected, iz = 0 where the pixel has
-    no usable depth. One branch-free loop per lens model, on 1-D rows, so LLVM vectorises it."""
+    """Project every source pixel. depth h x w float32 (NaN/<=0 unknown); rx, ry float32
+    normalised source rays (x/z, y/z), h x w each, or for a source without distortion, whose x/z
+    depends on the column only and y/z on the row only, 1 x w and h x 1 (7 MB less to read at
+    1280x720); fill h x w float32 stand-in depth for unknown pixels (used only to place them,
+    for the hole / field-of-view mask). Writes rows [i0, i1) of u, v, iz (h x w float32): u, v
+    NaN where a point cannot be projected, iz = 0 where the pixel has no usable depth. One
+    branch-free loop per lens model, on 1-D rows, so LLVM vectorises it."""
     c = P.copy()  # scalars below come from a private copy: no aliasing with the outputs
+    row = np.empty(depth.shape[1], np.float32)  # a pinhole source's y/z, repeated along a row
     for i in range(i0, i1):
-        _project_row(depth[i], rx[i], ry[i], fill[i], c, U[i], V[i], IZ[i])
+        if ry.shape[1] == 1:
+            row[:] = ry[i, 0]
+            ryi = row
+        else:
+            ryi = ry[i]
+        _project_row(depth[i], rx[min(i, rx.shape[0] - 1)], ryi, fill[i], c, U[i], V[i], IZ[i])
 
 
 @njit(cache=True, nogil=True, fastmath=_FAST)

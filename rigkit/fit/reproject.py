@@ -153,15 +153,19 @@ class ReprojectFitter(FitterBase):
 
 
 def source_rays(cam: Camera) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Normalised rays of a camera's pixel centres, x/z and y/z as two h x w float32 arrays,
-    and of its pixel corners ((h+1) x (w+1) x 2 float32). Undistorting is the costly part, so
-    fitters cache these."""
-    centres = cam.pixel_rays()
+    """Normalised rays of a camera's pixel centres, x/z and y/z as two h x w float32 arrays
+    (1 x w and h x 1 when x/z depends on the column only and y/z on the row only, as without
+    distortion), and of its pixel corners ((h+1) x (w+1) x 2 float32). Undistorting is the
+    costly part, so fitters cache these."""
+    centres = cam.pixel_rays().astype(np.float32)
     u, v = np.meshgrid(np.arange(cam.width + 1) - 0.5, np.arange(cam.height + 1) - 0.5)
     corners = cam.undistort_points(np.stack([u.ravel(), v.ravel()], axis=1))
+    rx, ry = centres[..., 0], centres[..., 1]
+    if np.all(rx == rx[:1]) and np.all(ry == ry[:, :1]):  # exactly separable: read less
+        rx, ry = rx[:1], ry[:, :1]
     return (
-        np.ascontiguousarray(centres[..., 0], dtype=np.float32),
-        np.ascontiguousarray(centres[..., 1], dtype=np.float32),
+        np.ascontiguousarray(rx),
+        np.ascontiguousarray(ry),
         corners.reshape(cam.height + 1, cam.width + 1, 2).astype(np.float32),
     )
 
