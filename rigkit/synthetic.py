@@ -166,9 +166,9 @@ def _intersect(p, C, d):
     if isinstance(p, Quad):
         nrm = np.cross(p.u, p.v)
         denom = d @ nrm
-        with np.errstate(divide="ignore", invalid="ignore"):
+        with np.errstate(divide="ignore", invalid="ignore"):  # rays parallel to the quad
             s = ((p.origin - C) @ nrm) / denom
-        w = C - p.origin + s[:, None] * d
+            w = C - p.origin + s[:, None] * d
         uu, uv, vv = p.u @ p.u, p.u @ p.v, p.v @ p.v
         det = uu * vv - uv * uv
         wu, wv = w @ p.u, w @ p.v

@@ -263,3 +263,28 @@ def test_row_stand_in_and_row_span_follow_their_definitions():
     _raster.row_span(V, lo, hi, 0, 3)
     np.testing.assert_array_equal(lo, [-1.5, np.inf, 3.0])
     np.testing.assert_array_equal(hi, [9.25, -np.inf, 3.0])
+
+
+@pytest.mark.parametrize(("mono_size", "K"), [((150, 112), 2), ((240, 180), 3), ((330, 248), 4)])
+def test_vectorised_cell_rows_match_the_scalar_float64_path(mono_size, K):
+    # The fast path rasterises full cells a cell row at a time in float32 lanes; the scalar
+    # path draws each cell in float64. Same pixels, same depth to float32 rounding, same
+    # support, on a scene with slanted planes, a sphere, noise, holes, occluding edges and
+    # distortion on both sides.
+    rig = syn.example_rig(
+        mono_size=mono_size, rs_size=(100, 75), angle_deg=2.0,
+        mono_dist=[-0.12, 0.08, 0.0008, -0.0006, -0.02], rs_dist=[0.05, -0.02, 0, 0],
+    )  # fmt: skip
+    rs, mono = rig["realsense"], rig["mono"]
+    assert _raster.cells_per_side(mono.fx / rs.fx) == K
+    _, rs_depth = syn.render(syn.default_scene(), rs, *rig.poses["realsense"])
+    rs_depth = syn.degrade_depth(rs_depth, seed=3, sigma_at_1m=0.002, quantum=1e-3)
+    T = rig.transform("realsense", "mono")
+    fast, s_fast, _ = reproject_depth(rs_depth, rs, mono, T, threads=2)
+    ref, s_ref, _ = reproject_depth(rs_depth, rs, mono, T, threads=2, scalar_only=True)
+    same = np.isfinite(fast) == np.isfinite(ref)
+    assert np.count_nonzero(~same) <= 2  # a pixel exactly on a surface's outline may flip
+    both = np.isfinite(fast) & np.isfinite(ref)
+    assert both.sum() > 0.5 * fast.size
+    np.testing.assert_allclose(fast[both], ref[both], rtol=2e-6)
+    assert np.count_nonzero(s_fast != s_ref) <= 2

@@ -200,6 +200,7 @@ def reproject_depth(
     pool: ThreadPoolExecutor | None = None,
     r2max: float | None = None,
     work: dict | None = None,
+    scalar_only: bool = False,
 ) -> tuple[np.ndarray, np.ndarray, dict]:
     """Z-buffered reprojection of a depth map from camera ``src`` into camera ``dst``.
 
@@ -209,7 +210,9 @@ def reproject_depth(
     threads share the work (the kernels release the GIL; bands of target rows never overlap);
     pool: an executor with that many workers to run them in (else one is made for the call);
     r2max: ``max_radius2(dst)`` if already computed; work: a dict this function may keep its
-    scratch arrays in between calls (about 40 MB at 1280x720; not shared by concurrent calls).
+    scratch arrays in between calls (about 40 MB at 1280x720; not shared by concurrent calls);
+    scalar_only: draw every cell one at a time in float64 instead of a cell row at a time in
+    float32 vector lanes (the reference the tests compare the fast path with; 4-5x slower).
     Returns (depth dst.height x dst.width float32 metres, **dst's** z, NaN unknown;
     support uint8 Support codes: OBSERVED, OCCLUDED, UNKNOWN (a RealSense hole) or OUTSIDE;
     counts: Support name -> number of pixels).
@@ -238,7 +241,7 @@ def reproject_depth(
     scale = max(dst.fx / src.fx, dst.fy / src.fy, 1e-3)
     max_side = float(np.ceil(_MAX_SIDE_FOOTPRINTS * max(scale, 1.0)))
     reach = float(np.ceil(scale)) + 2.0
-    K = _raster.cells_per_side(scale)
+    K = 0 if scalar_only else _raster.cells_per_side(scale)
     ratio = 1.0 + max_jump
     codes = np.array(
         [Support.OBSERVED, Support.OCCLUDED, Support.UNKNOWN, Support.OUTSIDE], np.uint8
