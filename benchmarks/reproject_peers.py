@@ -2,8 +2,9 @@
 
 Peers: librealsense ``rs.align`` (through ``pyrealsense2.software_device``), Open3D
 ``t.geometry.PointCloud.project_to_depth_image`` (1 thread and its default), and
-``cv2.registerDepth`` (with dilation). All get the same 1280x720 RealSense depth (fx 921.6,
-noise-free, 0.1 mm steps, with holes where a D415 has them) of ``rigkit.synthetic.default_scene``
+``cv2.registerDepth`` (with dilation), and rigkit with all its threads and with one. All get the
+same 1280x720 RealSense depth (fx 921.6, noise-free with 0.1 mm steps, or with ``--noise``
+D415-like noise and 1 mm steps; holes where a D415 has them) of ``rigkit.synthetic.default_scene``
 and write 1920x1080 (fx 1400) or 4096x3072 (fx 3000) mono depth, 50 mm to the left, turned 0° or
 2°, with and without Brown-Conrady distortion on the mono lens. Ground truth: the scene
 ray-cast in the mono camera.
@@ -24,6 +25,7 @@ rs.align gets the mono distortion as ``modified_brown_conrady`` (it ignores ``br
 the target), the closest it can model.
 
 usage: .venv/bin/python benchmarks/reproject_peers.py [--runs 9] [--sizes 1080p 4k] [--cache DIR]
+                                                     [--angles 0 2] [--noise]
 """
 
 from __future__ import annotations
@@ -248,10 +250,12 @@ def run_case(o3d, default_threads, src, gt, mono: Camera, angle: float, runs: in
     t0 = time.perf_counter()
     fitter.fit(image, None, src, rig)
     first = time.perf_counter() - t0
+    single = FITTERS["reproject"](threads=1)
     align = RsAlign(mono, T)
     frames = align.frameset(src)
     peers = {
         "rigkit reproject": lambda: fitter.fit(image, None, src, rig).depth,
+        "rigkit, 1 thread": lambda: single.fit(image, None, src, rig).depth,
         "rs.align": lambda: align.run(frames),
         "open3d (1 thread)": lambda: open3d_project(o3d, src, mono, T, 1),
         "cv2.registerDepth": lambda: register_depth(src, mono, T),
@@ -271,6 +275,11 @@ def main(argv=None) -> int:
     ap.add_argument("--sizes", nargs="+", default=["1080p", "4k"], choices=list(MONO))
     ap.add_argument("--angles", nargs="+", type=float, default=[0.0, 2.0])
     ap.add_argument("--cache", type=Path, help="folder to keep the ray-cast ground truth in")
+    ap.add_argument(
+        "--noise",
+        action="store_true",
+        help="D415-like depth noise (2.4 mm at 1 m, growing with z²; 1 mm steps) instead of none",
+    )
     args = ap.parse_args(argv)
     o3d = open3d("the benchmark")
     default_threads = o3d.utility.get_max_threads()
@@ -278,7 +287,10 @@ def main(argv=None) -> int:
     for angle in args.angles:
         R, t = make_rig(MONO["1080p"], angle).poses["realsense"]
         gt_rs = cached(args.cache, f"rs_{angle:g}", lambda R=R, t=t: syn.render(scene, RS, R, t)[1])
-        src = syn.degrade_depth(gt_rs, seed=1, sigma_at_1m=0.0, quantum=1e-4, blob_fraction=0.05)
+        sigma, quantum = (0.0024, 1e-3) if args.noise else (0.0, 1e-4)
+        src = syn.degrade_depth(
+            gt_rs, seed=1, sigma_at_1m=sigma, quantum=quantum, blob_fraction=0.05
+        )
         print(f"angle {angle:g}°: source holes {np.isnan(src).mean():.1%}", flush=True)
         for size in args.sizes:
             for distorted in (False, True):
