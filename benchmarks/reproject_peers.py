@@ -11,7 +11,10 @@ ray-cast in the mono camera.
 
 Metrics (each over the mono pixels with ground truth):
 - time: median of ``--runs`` calls (warm; rigkit's one-time ray table and JIT load excluded and
-  printed separately). The peers take turns call by call, so load changes hit all alike.
+  printed separately). The peers take turns call by call in a shuffled order, so load changes
+  hit all alike, in three rounds: rigkit with rs.align, rigkit on one thread with rs.align,
+  the other peers with rs.align (a third job in a round slows the others; see ``run_case``).
+  "x align" is against rs.align's median in the same round.
 - coverage: share of *fillable* pixels that got depth. Fillable: the true surface point, seen
   from the RealSense, lands on a RealSense pixel whose depth is known and within 1 % of it (the
   RealSense measured that very surface there).
@@ -253,17 +256,37 @@ def run_case(o3d, default_threads, src, gt, mono: Camera, angle: float, runs: in
     single = FITTERS["reproject"](threads=1)
     align = RsAlign(mono, T)
     frames = align.frameset(src)
-    peers = {
-        "rigkit reproject": lambda: fitter.fit(image, None, src, rig).depth,
-        "rigkit, 1 thread": lambda: single.fit(image, None, src, rig).depth,
-        "rs.align": lambda: align.run(frames),
-        "open3d (1 thread)": lambda: open3d_project(o3d, src, mono, T, 1),
-        "cv2.registerDepth": lambda: register_depth(src, mono, T),
-    }
-    peers["open3d (default)"] = lambda: open3d_project(o3d, src, mono, T, default_threads)
+    # Three rounds, each shuffled call by call: rigkit against rs.align alone; rigkit on one
+    # thread against rs.align; the other peers against rs.align. Everything in a round shares
+    # the last level cache and the two cores, so a third job in the rotation slows the other
+    # two: the other peers allocate and free tens of MB per call, and the job right after one
+    # of them runs slower on this 2-core machine (rigkit: 11.0 -> 15.2 ms right after
+    # cv2.registerDepth, for the same CPU time: its two threads overlap less); a second rigkit
+    # fitter brings its own 40 MB of scratch (rigkit 10.8 -> 15.1 ms with it in the round).
+    # Each peer's "x rs.align" uses rs.align's median from its own round.
+    rounds = [
+        {
+            "rigkit reproject": lambda: fitter.fit(image, None, src, rig).depth,
+            "rs.align": lambda: align.run(frames),
+        },
+        {
+            "rigkit, 1 thread": lambda: single.fit(image, None, src, rig).depth,
+            "rs.align": lambda: align.run(frames),
+        },
+        {
+            "rs.align": lambda: align.run(frames),
+            "open3d (1 thread)": lambda: open3d_project(o3d, src, mono, T, 1),
+            "cv2.registerDepth": lambda: register_depth(src, mono, T),
+            "open3d (default)": lambda: open3d_project(o3d, src, mono, T, default_threads),
+        },
+    ]
     res = {}
-    for name, (sec, pred) in timed_round_robin(peers, runs).items():
-        res[name] = (sec, metrics(pred, gt, fill, interior))
+    for peers in rounds:
+        timed = timed_round_robin(peers, runs)
+        base = timed["rs.align"][0]
+        for name, (sec, pred) in timed.items():
+            if name not in res:
+                res[name] = (sec, sec / base, metrics(pred, gt, fill, interior))
     o3d.utility.set_max_threads(default_threads)
     res["_first"] = first
     return res
@@ -301,15 +324,14 @@ def main(argv=None) -> int:
                 gt = cached(args.cache, f"mono_{tag}", lambda m=mono: syn.render(scene, m)[1])
                 res = run_case(o3d, default_threads, src, gt, mono, angle, args.runs)
                 first = res.pop("_first")
-                base = res["rs.align"][0]
                 print(f"\n{tag}, {angle:g}°  (rigkit first call {first * 1000:.0f} ms)")
                 print(
                     f"{'method':20s} {'ms':>8s} {'x align':>8s} {'cover':>7s} "
                     f"{'med|dz|mm':>10s} {'bg':>7s} {'salt':>7s} {'off1%':>7s}"
                 )
-                for name, (sec, m) in res.items():
+                for name, (sec, ratio, m) in res.items():
                     print(
-                        f"{name:20s} {sec * 1000:8.1f} {sec / base:8.2f} {m['coverage']:7.2%} "
+                        f"{name:20s} {sec * 1000:8.1f} {ratio:8.2f} {m['coverage']:7.2%} "
                         f"{m['med_mm']:10.3f} {m['bg']:7.3%} {m['salt']:7.3%} {m['off1']:7.2%}",
                         flush=True,
                     )
