@@ -48,8 +48,8 @@ def test_identity_rig_returns_the_input_unchanged():
     res = _fit(cam, cam, np.eye(3), np.zeros(3), depth)
     known = np.isfinite(depth)
     assert np.array_equal(np.isfinite(res.depth), known)
-    # exact up to the fast path's documented plane tolerance (1e-4 of 1/z)
-    np.testing.assert_allclose(res.depth[known], depth[known], rtol=1e-4)
+    # every pixel centre lands on a source pixel centre: exact up to float32 rounding
+    np.testing.assert_allclose(res.depth[known], depth[known], rtol=1e-6)
     assert np.all(res.support[known] == Support.OBSERVED)
     assert np.all(res.support[~known] == Support.UNKNOWN)
 

@@ -488,7 +488,6 @@ def scatter_row4(buf, reason, ylo, yhi, depth, fill, U, V, IZ, full, i, ratio, m
     _scatter_row(buf, reason, ylo, yhi, depth, fill, U, V, IZ, full, i, ratio, max_side, val, 4)
 
 
-@njit(cache=True, nogil=True)
 def rasterise(
     depth, fill, U, V, IZ, full, fcount, fbox, fiz, lo, hi, ratio, max_side, reach, K, buf, reason,
     ylo, yhi,
@@ -511,30 +510,34 @@ def rasterise(
     ``row_span(V)``; reach: how far (target rows) a footprint may lie from its pixel row's span.
 
     Bands of target rows never share a pixel, so threads may run bands at once (nogil).
+    One compiled kernel per K (``_RASTERISE``), so a process compiles only the K its cameras
+    need: compiling all of them took 33 s on first use, one about 10 s.
     """
+    if yhi - ylo + 1 < K or buf.shape[1] < K:  # a band or image too small for K x K pixels
+        K = 0
+    _RASTERISE[K](
+        depth, fill, U, V, IZ, full, fcount, fbox, fiz, lo, hi, ratio, max_side, reach, buf,
+        reason, ylo, yhi,
+    )  # fmt: skip
+
+
+@njit(cache=True, inline="always")
+def _rasterise(
+    depth, fill, U, V, IZ, full, fcount, fbox, fiz, lo, hi, ratio, max_side, reach, buf, reason,
+    ylo, yhi, cell_row, scatter_row, K,
+):  # fmt: skip
+    """The body of ``rasterise`` for one K (a literal), with its ``cell_rowK`` and
+    ``scatter_rowK``."""
     h, w = depth.shape
     W = buf.shape[1]
-    if yhi - ylo + 1 < K or W < K:  # a band or image too small for K x K pixels
-        K = 0
     val = np.zeros((K * K + 3, w - 1), np.float32)
     for i in range(h - 1):
         if min(lo[i], lo[i + 1]) > yhi or max(hi[i], hi[i + 1]) < ylo:
             continue
-        args = (buf, reason, ylo, yhi, depth, fill, U, V, IZ, full, i, ratio, max_side, val)
-        if K == 2:
-            cell_row2(U, V, IZ, full, i, W, ylo, yhi, max_side, val)
-            idle_cells(U, IZ, fill, i, ratio, val[6])
-            scatter_row2(*args)
-        elif K == 3:
-            cell_row3(U, V, IZ, full, i, W, ylo, yhi, max_side, val)
-            idle_cells(U, IZ, fill, i, ratio, val[11])
-            scatter_row3(*args)
-        elif K == 4:
-            cell_row4(U, V, IZ, full, i, W, ylo, yhi, max_side, val)
-            idle_cells(U, IZ, fill, i, ratio, val[18])
-            scatter_row4(*args)
-        else:
-            scatter_row0(*args)
+        if K > 0:
+            cell_row(U, V, IZ, full, i, W, ylo, yhi, max_side, val)
+            idle_cells(U, IZ, fill, i, ratio, val[K * K + 2])
+        scatter_row(buf, reason, ylo, yhi, depth, fill, U, V, IZ, full, i, ratio, max_side, val)
     for i in range(h):  # footprints (``border_footprints``)
         if lo[i] - reach > yhi or hi[i] + reach < ylo:
             continue
@@ -544,6 +547,25 @@ def rasterise(
                 for x in range(fbox[i, k, 0], fbox[i, k, 1] + 1):
                     if iz > abs(buf[y, x]):
                         buf[y, x] = -iz
+
+
+@njit(cache=True, nogil=True)
+def _no_cells(U, V, IZ, full, i, W, ylo, yhi, max_side, val):
+    """The ``cell_rowK`` of K = 0: every cell goes through ``_cell``."""
+
+
+def _rasterise_for(cell_row, scatter_row, K):
+    @njit(cache=True, nogil=True)
+    def kernel(
+        depth, fill, U, V, IZ, full, fcount, fbox, fiz, lo, hi, ratio, max_side, reach, buf,
+        reason, ylo, yhi,
+    ):  # fmt: skip
+        _rasterise(
+            depth, fill, U, V, IZ, full, fcount, fbox, fiz, lo, hi, ratio, max_side, reach, buf,
+            reason, ylo, yhi, cell_row, scatter_row, K,
+        )  # fmt: skip
+
+    return kernel
 
 
 @njit(cache=True, nogil=True)
@@ -582,3 +604,11 @@ def fov_polygon(U, V) -> np.ndarray:
     v = np.concatenate([V[0, :], V[1:, -1], V[-1, -2::-1], V[-2:0:-1, 0]])
     ok = np.isfinite(u) & np.isfinite(v)
     return np.clip(np.stack([u[ok], v[ok]], axis=1).astype(np.float64), -1e6, 1e6)
+
+
+_RASTERISE = {
+    0: _rasterise_for(_no_cells, scatter_row0, 0),
+    2: _rasterise_for(cell_row2, scatter_row2, 2),
+    3: _rasterise_for(cell_row3, scatter_row3, 3),
+    4: _rasterise_for(cell_row4, scatter_row4, 4),
+}
