@@ -446,8 +446,8 @@ def _footprint_box(uc, vc, u1, v1, w1, u2, v2, w2, H, W):
 @njit(cache=True, inline="always")
 def _scatter_row(buf, reason, ylo, yhi, depth, fill, U, V, IZ, full, i, ratio, max_side, val, K):
     """Cell row i: paint what ``cell_rowK`` computed (K x K pixels per cell, nearest wins) and
-    draw the cells it left one by one (``_cell``). ``K`` = 0: every cell one by one. A literal
-    at each call (``scatter_row0`` .. ``scatter_row4``), so the K x K loop unrolls."""
+    draw the cells it left one by one (``_cell``). ``K`` = 0: every cell one by one. A constant
+    in each compiled copy (``_scatter_for``), so the K x K loop unrolls."""
     kk = K * K
     for j in range(U.shape[1] - 1):
         flag = val[kk + 2, j] if K > 0 else 0.0
@@ -464,28 +464,14 @@ def _scatter_row(buf, reason, ylo, yhi, depth, fill, U, V, IZ, full, i, ratio, m
             _cell(buf, reason, ylo, yhi, depth, fill, U, V, IZ, full, i, j, ratio, max_side)
 
 
-@njit(cache=True, nogil=True)
-def scatter_row0(buf, reason, ylo, yhi, depth, fill, U, V, IZ, full, i, ratio, max_side, val):
-    """``_scatter_row`` for K = 0: every cell through ``_cell``."""
-    _scatter_row(buf, reason, ylo, yhi, depth, fill, U, V, IZ, full, i, ratio, max_side, val, 0)
+def _scatter_for(K):
+    """``_scatter_row`` compiled for one K (a constant of the closure, so its loops unroll)."""
 
+    @njit(cache=True, nogil=True)
+    def scatter_row(buf, reason, ylo, yhi, depth, fill, U, V, IZ, full, i, ratio, max_side, val):
+        _scatter_row(buf, reason, ylo, yhi, depth, fill, U, V, IZ, full, i, ratio, max_side, val, K)
 
-@njit(cache=True, nogil=True)
-def scatter_row2(buf, reason, ylo, yhi, depth, fill, U, V, IZ, full, i, ratio, max_side, val):
-    """``_scatter_row`` for K = 2."""
-    _scatter_row(buf, reason, ylo, yhi, depth, fill, U, V, IZ, full, i, ratio, max_side, val, 2)
-
-
-@njit(cache=True, nogil=True)
-def scatter_row3(buf, reason, ylo, yhi, depth, fill, U, V, IZ, full, i, ratio, max_side, val):
-    """``_scatter_row`` for K = 3."""
-    _scatter_row(buf, reason, ylo, yhi, depth, fill, U, V, IZ, full, i, ratio, max_side, val, 3)
-
-
-@njit(cache=True, nogil=True)
-def scatter_row4(buf, reason, ylo, yhi, depth, fill, U, V, IZ, full, i, ratio, max_side, val):
-    """``_scatter_row`` for K = 4."""
-    _scatter_row(buf, reason, ylo, yhi, depth, fill, U, V, IZ, full, i, ratio, max_side, val, 4)
+    return scatter_row
 
 
 def rasterise(
@@ -607,8 +593,8 @@ def fov_polygon(U, V) -> np.ndarray:
 
 
 _RASTERISE = {
-    0: _rasterise_for(_no_cells, scatter_row0, 0),
-    2: _rasterise_for(cell_row2, scatter_row2, 2),
-    3: _rasterise_for(cell_row3, scatter_row3, 3),
-    4: _rasterise_for(cell_row4, scatter_row4, 4),
+    0: _rasterise_for(_no_cells, _scatter_for(0), 0),
+    2: _rasterise_for(cell_row2, _scatter_for(2), 2),
+    3: _rasterise_for(cell_row3, _scatter_for(3), 3),
+    4: _rasterise_for(cell_row4, _scatter_for(4), 4),
 }
