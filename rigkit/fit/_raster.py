@@ -2,8 +2,9 @@
 
 Private module. Why numba: forward warping is a scatter with a depth test per target pixel, which
 numpy can only do with ``np.minimum.at`` (slow, and it leaves salt holes) and OpenCV offers only
-as ``registerDepth`` (4-8x slower than rs.align at 4K). One pass over the source cells in a JIT
-loop writes each target pixel about once.
+as ``registerDepth`` (4-8x slower than rs.align at 4K). The cells of one source row are set up
+and tested against their candidate pixels in vector lanes (``cell_rowK``), then painted in one
+scalar pass; the few cells at holes and edges go one by one (``_cell``).
 
 Conventions. The source grid is h x w (RealSense depth); the target is H x W (mono). A *cell* is
 the square between four neighbouring source pixel centres; it becomes two triangles in the target.
@@ -20,7 +21,6 @@ from numba import njit
 
 # the projection half lives in _raster_project; re-exported so callers use one module
 from ._raster_project import (  # noqa: F401
-    _project,
     _project_row,
     known_mean,
     pack,

@@ -52,43 +52,6 @@ def pack(K, dist, R, t, r2max: float) -> np.ndarray:
     return P
 
 
-@njit(cache=True, inline="always")
-def _project(x, y, z, P):
-    """Source-frame point -> (u, v, 1/z_target); 1/z = 0 when it cannot be projected."""
-    X = P[_RT] * x + P[_RT + 1] * y + P[_RT + 2] * z + P[_RT + 9]
-    Y = P[_RT + 3] * x + P[_RT + 4] * y + P[_RT + 5] * z + P[_RT + 10]
-    Z = P[_RT + 6] * x + P[_RT + 7] * y + P[_RT + 8] * z + P[_RT + 11]
-    if not Z > 1e-6:
-        return 0.0, 0.0, 0.0
-    iz = 1.0 / Z
-    a = X * iz
-    b = Y * iz
-    if P[_HAS_DIST] != 0.0:
-        r2 = a * a + b * b
-        if r2 > P[_R2MAX]:
-            return 0.0, 0.0, 0.0
-        r4 = r2 * r2
-        r6 = r4 * r2
-        k = P[_DIST:]
-        radial = (1.0 + k[0] * r2 + k[1] * r4 + k[4] * r6) / (
-            1.0 + k[5] * r2 + k[6] * r4 + k[7] * r6
-        )
-        ab2 = 2.0 * a * b
-        xd = a * radial + k[2] * ab2 + k[3] * (r2 + 2.0 * a * a) + k[8] * r2 + k[9] * r4
-        yd = b * radial + k[2] * (r2 + 2.0 * b * b) + k[3] * ab2 + k[10] * r2 + k[11] * r4
-        if P[_HAS_TILT] != 0.0:
-            m = P[_TILT:]
-            tx = m[0] * xd + m[1] * yd + m[2]
-            ty = m[3] * xd + m[4] * yd + m[5]
-            tz = m[6] * xd + m[7] * yd + m[8]
-            inv = 1.0 / tz if tz != 0.0 else 1.0
-            xd = tx * inv
-            yd = ty * inv
-        a = xd
-        b = yd
-    return P[_FX] * a + P[_SKEW] * b + P[_CX], P[_FY] * b + P[_CY], iz
-
-
 @njit(cache=True, nogil=True, fastmath=_FAST)
 def project_grid(depth, rx, ry, fill, P, U, V, IZ, i0, i1):
     """Project every source pixel. depth h x w float32 (NaN/<=0 unknown); rx, ry float32
