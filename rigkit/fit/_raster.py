@@ -49,25 +49,38 @@ def _box(x0, x1, x2, x3, y0, y1, y2, y3, W, ylo, yhi, max_side):
     return xmin, xmax, ymin, ymax
 
 
+@njit(cache=True, inline="always")
+def _edges(x0, y0, x1, y1, x2, y2):
+    """Edge vectors of triangle (p0, p1, p2) from p0, and its doubled signed area."""
+    e1x, e1y, e2x, e2y = x1 - x0, y1 - y0, x2 - x0, y2 - y0
+    return e1x, e1y, e2x, e2y, e1x * e2y - e1y * e2x
+
+
+@njit(cache=True, inline="always")
+def _weights(xa, ya, e1x, e1y, e2x, e2y, ia, eps):
+    """Barycentric weights (l1, l2) of p1 and p2 at offset (xa, ya) from p0, and whether the
+    point is inside, ``eps`` (<= 0) of slack on every side so shared edges belong to both
+    triangles. Float64: the scalar paths (``_cell_row`` spells the same tests out in float32)."""
+    l1 = (xa * e2y - e2x * ya) * ia
+    l2 = (e1x * ya - e1y * xa) * ia
+    return (l1 >= eps) & (l2 >= eps) & (1.0 - l1 - l2 >= eps), l1, l2
+
+
 @njit(cache=True, nogil=True)
 def _tri(buf, ylo, yhi, x0, y0, w0, x1, y1, w1, x2, y2, w2, max_side):
     """Rasterise one triangle into rows [ylo, yhi] of the 1/z buffer; the largest 1/z wins."""
     xmin, xmax, ymin, ymax = _box(x0, x1, x2, x2, y0, y1, y2, y2, buf.shape[1], ylo, yhi, max_side)
     if xmin > xmax or ymin > ymax:
         return
-    e1x, e1y, e2x, e2y = x1 - x0, y1 - y0, x2 - x0, y2 - y0
-    area = e1x * e2y - e1y * e2x
+    e1x, e1y, e2x, e2y, area = _edges(x0, y0, x1, y1, x2, y2)
     if abs(area) < 1e-12:
         return
     ia = 1.0 / area
     d1, d2 = w1 - w0, w2 - w0
     for y in range(ymin, ymax + 1):
-        ya = y - y0
         for x in range(xmin, xmax + 1):
-            xa = x - x0
-            l1 = (xa * e2y - e2x * ya) * ia
-            l2 = (e1x * ya - e1y * xa) * ia
-            if l1 >= _BARY_EPS and l2 >= _BARY_EPS and 1.0 - l1 - l2 >= _BARY_EPS:
+            inside, l1, l2 = _weights(x - x0, y - y0, e1x, e1y, e2x, e2y, ia, _BARY_EPS)
+            if inside:
                 iz = w0 + l1 * d1 + l2 * d2
                 if iz > buf[y, x]:
                     buf[y, x] = iz
@@ -80,10 +93,8 @@ def _quad(buf, ylo, yhi, ua, va, wa, ub, vb, wb, uc, vc, wc, ud, vd, wd, max_sid
     xmin, xmax, ymin, ymax = _box(ua, ub, uc, ud, va, vb, vc, vd, buf.shape[1], ylo, yhi, max_side)
     if xmin > xmax or ymin > ymax:
         return
-    e1x, e1y, e2x, e2y = ub - ua, vb - va, uc - ua, vc - va
-    f1x, f1y, f2x, f2y = ud - ub, vd - vb, uc - ub, vc - vb
-    area1 = e1x * e2y - e1y * e2x
-    area2 = f1x * f2y - f1y * f2x
+    e1x, e1y, e2x, e2y, area1 = _edges(ua, va, ub, vb, uc, vc)
+    f1x, f1y, f2x, f2y, area2 = _edges(ub, vb, ud, vd, uc, vc)
     if abs(area1) < 1e-12 or abs(area2) < 1e-12:
         _tri(buf, ylo, yhi, ua, va, wa, ub, vb, wb, uc, vc, wc, max_side)
         _tri(buf, ylo, yhi, ub, vb, wb, ud, vd, wd, uc, vc, wc, max_side)
@@ -91,17 +102,14 @@ def _quad(buf, ylo, yhi, ua, va, wa, ub, vb, wb, uc, vc, wc, ud, vd, wd, max_sid
     i1, i2 = 1.0 / area1, 1.0 / area2
     dw1b, dw1c, dw2d, dw2c = wb - wa, wc - wa, wd - wb, wc - wb
     for y in range(ymin, ymax + 1):
-        ya, yb = y - va, y - vb
         for x in range(xmin, xmax + 1):
-            xa, xb = x - ua, x - ub
-            l1 = (xa * e2y - e2x * ya) * i1  # weight of b in (a, b, c)
-            l2 = (e1x * ya - e1y * xa) * i1  # weight of c
-            if l1 >= _BARY_EPS and l2 >= _BARY_EPS and 1.0 - l1 - l2 >= _BARY_EPS:
+            # weights of b and c in (a, b, c), else of d and c in (b, d, c)
+            in1, l1, l2 = _weights(x - ua, y - va, e1x, e1y, e2x, e2y, i1, _BARY_EPS)
+            if in1:
                 iz = wa + l1 * dw1b + l2 * dw1c
             else:
-                m1 = (xb * f2y - f2x * yb) * i2  # weight of d in (b, d, c)
-                m2 = (f1x * yb - f1y * xb) * i2  # weight of c
-                if m1 >= _BARY_EPS and m2 >= _BARY_EPS and 1.0 - m1 - m2 >= _BARY_EPS:
+                in2, m1, m2 = _weights(x - ub, y - vb, f1x, f1y, f2x, f2y, i2, _BARY_EPS)
+                if in2:
                     iz = wb + m1 * dw2d + m2 * dw2c
                 else:
                     continue
@@ -116,18 +124,13 @@ def _mark(reason, ylo, yhi, code, x0, y0, x1, y1, x2, y2, max_side):
     xmin, xmax, ymin, ymax = _box(x0, x1, x2, x2, y0, y1, y2, y2, W, ylo, yhi, max_side)
     if xmin > xmax or ymin > ymax:
         return
-    e1x, e1y, e2x, e2y = x1 - x0, y1 - y0, x2 - x0, y2 - y0
-    area = e1x * e2y - e1y * e2x
+    e1x, e1y, e2x, e2y, area = _edges(x0, y0, x1, y1, x2, y2)
     if abs(area) < 1e-12:
         return
     ia = 1.0 / area
     for y in range(ymin, ymax + 1):
-        ya = y - y0
         for x in range(xmin, xmax + 1):
-            xa = x - x0
-            l1 = (xa * e2y - e2x * ya) * ia
-            l2 = (e1x * ya - e1y * xa) * ia
-            if l1 >= _BARY_EPS and l2 >= _BARY_EPS and 1.0 - l1 - l2 >= _BARY_EPS:
+            if _weights(x - x0, y - y0, e1x, e1y, e2x, e2y, ia, _BARY_EPS)[0]:
                 if reason[y, x] < code:
                     reason[y, x] = code
 
@@ -265,10 +268,8 @@ def _cell_row(U, V, IZ, full, i, W, ylo, yhi, max_side, val, K, dy0, dy1):
         fx0, fx1 = min(min(ua, ub), min(uc, ud)), max(max(ua, ub), max(uc, ud))
         fy0, fy1 = min(min(va, vb), min(vc, vd)), max(max(va, vb), max(vc, vd))
         xmin, xmax, ymin, ymax = np.ceil(fx0), np.floor(fx1), np.ceil(fy0), np.floor(fy1)
-        e1x, e1y, e2x, e2y = ub - ua, vb - va, uc - ua, vc - va
-        f1x, f1y, f2x, f2y = ud - ub, vd - vb, uc - ub, vc - vb
-        area1 = e1x * e2y - e1y * e2x
-        area2 = f1x * f2y - f1y * f2x
+        e1x, e1y, e2x, e2y, area1 = _edges(ua, va, ub, vb, uc, vc)
+        f1x, f1y, f2x, f2y, area2 = _edges(ub, vb, ud, vd, uc, vc)
         ok = full[i + 1, j + 1] & (abs(area1) >= min_area) & (abs(area2) >= min_area)
         ok = ok & (fx1 - fx0 <= side) & (fy1 - fy0 <= side)
         ok = ok & (xmax - xmin < fk) & (ymax - ymin < fk)
@@ -281,6 +282,8 @@ def _cell_row(U, V, IZ, full, i, W, ylo, yhi, max_side, val, K, dy0, dy1):
         for dy in range(dy0, dy1):
             for dx in range(K):
                 fdx, fdy = np.float32(dx), np.float32(dy)
+                # the tests of ``_weights``, spelled out in float32 (its 1.0 would make them
+                # float64 and halve the lanes)
                 xa, ya, xb, yb = ax + fdx, ay + fdy, bx + fdx, by + fdy
                 l1 = (xa * e2y - e2x * ya) * i1  # weight of b in (a, b, c)
                 l2 = (e1x * ya - e1y * xa) * i1  # weight of c
