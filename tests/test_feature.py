@@ -212,34 +212,29 @@ def test_middlebury_cones_accuracy_guard(data_root):
         assert robust["coverage"] > 0.9 and robust["abs_rel"] < 0.04
 
 
-def test_cli_fit_feature_writes_depth_support_and_preview(frame, tmp_path):
+def _paper_fit_args(tmp_path, mono, color, depth) -> list[str]:
+    """Write the three inputs into tmp_path; the ``rigkit fit`` arguments that read them."""
     from rigkit import io
-    from rigkit.cli import main
 
-    mono, color, depth, _ = frame
     io.write_image(tmp_path / "mono.png", mono)
     io.write_image(tmp_path / "color.png", color)
     np.save(tmp_path / "depth.npy", depth)
+    args = ["fit", "--method", "feature", "--preset", "paper"]
+    return args + [
+        "--image", str(tmp_path / "mono.png"),
+        "--color", str(tmp_path / "color.png"),
+        "--depth", str(tmp_path / "depth.npy"),
+    ]  # fmt: skip
+
+
+def test_cli_fit_feature_writes_depth_support_and_preview(frame, tmp_path):
+    from rigkit.cli import main
+
+    mono, color, depth, _ = frame
     rc = main(
-        [
-            "fit",
-            "--method",
-            "feature",
-            "--preset",
-            "paper",
-            "--image",
-            str(tmp_path / "mono.png"),
-            "--color",
-            str(tmp_path / "color.png"),
-            "--depth",
-            str(tmp_path / "depth.npy"),
-            "--out",
-            str(tmp_path / "out.npy"),
-            "--out-support",
-            str(tmp_path / "support.png"),
-            "--preview",
-            str(tmp_path / "preview.png"),
-        ]
+        _paper_fit_args(tmp_path, mono, color, depth)
+        + ["--out", str(tmp_path / "out.npy"), "--out-support", str(tmp_path / "support.png")]
+        + ["--preview", str(tmp_path / "preview.png")]
     )
     assert rc == 0
     out = np.load(tmp_path / "out.npy")
@@ -248,23 +243,10 @@ def test_cli_fit_feature_writes_depth_support_and_preview(frame, tmp_path):
 
 
 def test_cli_refuses_aspect_mismatch_for_paper_in_one_sentence(frame, tmp_path, capsys):
-    from rigkit import io
     from rigkit.cli import main
 
     mono, color, depth, _ = frame
-    io.write_image(tmp_path / "mono.png", cv2.resize(mono, (480, 270)))
-    io.write_image(tmp_path / "color.png", color)
-    np.save(tmp_path / "depth.npy", depth)
-    args = [
-        "fit",
-        "--method",
-        "feature",
-        "--preset",
-        "paper",
-        "--image",
-        str(tmp_path / "mono.png"),
-    ]
-    args += ["--color", str(tmp_path / "color.png"), "--depth", str(tmp_path / "depth.npy")]
+    args = _paper_fit_args(tmp_path, cv2.resize(mono, (480, 270)), color, depth)
     rc = main(args + ["--out", str(tmp_path / "out.npy")])
     err = capsys.readouterr().err
     assert rc != 0 and "aspect ratio" in err and "Traceback" not in err
