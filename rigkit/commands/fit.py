@@ -5,6 +5,9 @@ from __future__ import annotations
 import argparse
 
 from ._common import add_depth_scale  # stdlib only: keeps --help fast
+from .fit_bag import add_bag_arguments
+
+MAX_DEPTH_M = 20.0  # = rigkit.io.realsense_frames.MAX_DEPTH_M, copied to keep --help fast
 
 DESCRIPTION = """\
 Fit a depth map for the mono camera, at its full resolution, from a RealSense colour + depth
@@ -43,38 +46,18 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help="RealSense depth aligned to its colour (.png/.npy/.pfm) or folder (or use --bag)",
     )
     p.add_argument(
-        "--bag",
-        metavar="REC",
-        help="RealSense recording (.db3 or .bag) instead of --color/--depth; mono frames pair "
-        "with its frames by timestamp",
-    )
-    p.add_argument(
-        "--bag-align",
-        choices=("auto", "rs", "rigkit", "none"),
-        default="auto",
-        help="how --bag depth reaches the mono camera. auto: reproject takes it straight from "
-        "the depth camera (factory or rig pose); other methods get it aligned to colour by "
-        "rigkit when the rig has 'realsense_depth', else by rs.align (none when registered)",
-    )
-    p.add_argument(
-        "--max-skew",
-        type=float,
-        default=50.0,
-        metavar="MS",
-        help="with --bag: skip mono frames farther than this from every recorded frame "
-        "(default 50 ms)",
-    )
-    p.add_argument(
-        "--time-offset",
-        type=float,
-        default=0.0,
-        metavar="MS",
-        help="with --bag: added to the mono timestamps to bring them onto the recording's clock",
-    )
-    p.add_argument(
         "--out", required=True, help="output depth .png (16-bit mm) or .npy (float m), or a folder"
     )
     add_depth_scale(p)
+    p.add_argument(
+        "--max-depth",
+        type=float,
+        default=MAX_DEPTH_M,
+        metavar="M",
+        help="depth farther than this is unknown, as is the z16 maximum 65535 in recordings: "
+        f"beyond any RealSense's range (default {MAX_DEPTH_M:g} m; stated in the .conf.yaml)",
+    )
+    add_bag_arguments(p)
     p.add_argument("--mono", default="mono", metavar="NAME", help="mono camera's name in the rig")
     p.add_argument(
         "--realsense",
@@ -104,6 +87,7 @@ def run(args) -> int:
     from ..errors import RigkitError
     from ..fit import FITTERS
     from ..fit.base import rig_for_fit
+    from ..io.realsense_frames import limit_depth
     from ..rig import Rig
     from ._common import parse_sets, progress
 
@@ -122,7 +106,9 @@ def run(args) -> int:
             raise RigkitError(
                 f"method '{args.method}' needs --rig (make one with 'rigkit calibrate')"
             )
-        return _run_bag(args, fitter, rig, full_rig)
+        from .fit_bag import run_bag
+
+        return run_bag(args, fitter, rig, full_rig)
     if not args.depth:
         raise RigkitError("--depth is required (or give a RealSense recording with --bag)")
     inputs = {
@@ -141,7 +127,7 @@ def run(args) -> int:
     written = []
     for fr in progress(frames, desc=f"fit {args.method}"):
         mono = io.read_image(fr["image"])
-        depth = io.read_depth(fr["depth"], scale=args.depth_scale)
+        depth = limit_depth(io.read_depth(fr["depth"], scale=args.depth_scale), args.max_depth)
         color = io.read_image(fr["color"]) if "color" in fr else None
         check_frame(mono, color, depth, rig, fr)
         written.append(_fit_one(args, fitter, rig, fr["image"].stem, many, mono, color, depth))
@@ -150,6 +136,7 @@ def run(args) -> int:
         "conf": _plain(fitter.conf),
         "rig": args.rig,
         "depth_scale": args.depth_scale,
+        "max_depth_m": args.max_depth,
         "frames": len(frames),
     }
     conf_path = _write_record(written, many, record)
@@ -211,159 +198,6 @@ def _write_record(written, many, record):
     )
     io.atomic_write_text(conf_path, yaml.safe_dump(record, sort_keys=False))
     return conf_path
-
-
-def _run_bag(args, fitter, rig, full_rig) -> int:
-    """``rigkit fit --bag``: mono images paired by timestamp with a recording's frames."""
-    import logging
-    from collections import deque
-    from concurrent.futures import ThreadPoolExecutor
-    from pathlib import Path
-
-    import numpy as np
-
-    from .. import io
-    from ..errors import RigkitError
-    from ..io.realsense import Recording
-    from ..io.realsense_frames import assign_nearest, read_timestamps
-    from ._common import progress
-
-    log = logging.getLogger("rigkit.fit")
-    monos = io.list_files(args.image, io.images.IMAGE_EXTS)
-    times = read_timestamps(monos, args.image)
-    if times is None:
-        if len(monos) > 1:
-            raise RigkitError(
-                f"the mono images in {args.image} carry no timestamps: add timestamps.csv "
-                "(columns file,timestamp_ms, as 'rigkit capture' writes) or name them by their "
-                "time in milliseconds"
-            )
-        times = None  # one image without a time: it takes the first recorded frame
-    order = sorted(range(len(monos)), key=lambda i: times[i]) if times else [0]
-    many = len(monos) > 1
-    written, skews = [], []
-    with Recording(args.bag) as rec:
-        align, fit_rig = _bag_route(args, fitter, rig, full_rig, rec)
-        direct = fit_rig is not rig  # depth camera straight into the mono camera
-        # the straight route needs no colour: play the depth stream alone, paired by its time
-        frames = rec.frames(align=align, rig=full_rig, color=not direct)
-        if times is None:
-            first = next(frames, None)
-            pairs = [] if first is None else [(0, first, 0.0)]
-        else:
-            sorted_t = [times[i] + args.time_offset for i in order]
-            pairs = assign_nearest(sorted_t, frames, lambda f: f.timestamp, args.max_skew)
-        # Reading mono PNGs and writing outputs (cv2 releases the GIL) overlap with fitting.
-        pool = ThreadPoolExecutor(max_workers=2, thread_name_prefix="rigkit-fit-io")
-        reads: dict = {}
-        pending: deque = deque()
-
-        def submit(fn, *a):
-            pending.append(pool.submit(fn, *a))
-            while len(pending) > 8:  # bound the memory held by queued writes
-                pending.popleft().result()
-
-        try:
-            for k, fr, skew in progress(pairs, desc=f"fit {args.method} --bag", total=len(monos)):
-                for j in range(k, min(k + 3, len(order))):
-                    if j not in reads:
-                        reads[j] = pool.submit(io.read_image, monos[order[j]])
-                path = monos[order[k]]
-                mono = reads.pop(k).result()
-                for j in [j for j in reads if j < k]:  # mono frames skipped by the pairing
-                    reads.pop(j)
-                if not fr.aligned and not direct:
-                    raise RigkitError(
-                        "--bag-align none leaves depth unaligned; fitting needs it aligned"
-                    )
-                where = Path(f"{rec.path.name} frame {fr.frame_number}")
-                color = None if direct else fr.color
-                names = {"image": path, "depth": where, "color": where}
-                if not np.isfinite(fr.depth).any():  # a RealSense's first frames can be empty
-                    logging.getLogger("rigkit.fit").warning(
-                        "%s holds no valid depth; skipped", where
-                    )
-                    continue
-                check_frame(mono, color, fr.depth, fit_rig, names)
-                written.append(
-                    _fit_one(args, fitter, fit_rig, path.stem, many, mono, color, fr.depth, submit)
-                )
-                skews.append(skew)
-            while pending:
-                pending.popleft().result()
-        finally:
-            frames.close()  # stop the playback now if the mono frames ran out first
-            pool.shutdown(wait=True, cancel_futures=True)
-        stats = dict(rec.stats)
-    if len(written) < len(monos):
-        log.warning(
-            "%d of %d mono frames had no recorded frame within %g ms and were skipped",
-            len(monos) - len(written),
-            len(monos),
-            args.max_skew,
-        )
-    abs_skew = np.abs(np.asarray(skews, dtype=np.float64))
-    record = {
-        "method": args.method,
-        "conf": _plain(fitter.conf),
-        "rig": args.rig,
-        "bag": str(args.bag),
-        "bag_align": "direct (depth camera reprojected into mono)"
-        if direct
-        else stats.get("align"),
-        "frames": len(written),
-        "pairing_skew_ms": {
-            "median": float(np.median(abs_skew)) if abs_skew.size else None,
-            "max": float(abs_skew.max()) if abs_skew.size else None,
-        },
-    }
-    conf_path = _write_record(written, many, record)
-    print(
-        f"wrote {len(written)} depth map(s) ({written[0] if not many else written[0].parent}) "
-        f"from {len(written)} of {len(monos)} mono frames paired with {args.bag} "
-        f"(|skew| median {record['pairing_skew_ms']['median']:.1f} ms, max "
-        f"{record['pairing_skew_ms']['max']:.1f} ms); configuration in {conf_path}"
-    )
-    return 0
-
-
-def _bag_route(args, fitter, rig, full_rig, rec):
-    """(align mode for the recording, rig for the fitter) of ``rigkit fit --bag``.
-
-    A calibrated fitter that needs no colour (reproject) takes unregistered depth straight from
-    the depth camera into the mono camera: one resampling instead of two, and no rs.align. The
-    depth camera's pose comes from the rig when it has a ``realsense_depth`` camera, else from
-    the recording's factory extrinsics chained to the rig's mono -> realsense pose.
-    """
-    from ..rig import Rig
-
-    mode = args.bag_align
-    straight = (
-        mode in ("auto", "rigkit")
-        and rig is not None
-        and getattr(fitter, "needs_rig", False)
-        and not getattr(fitter, "needs_color", False)
-        and not rec.depth_registered()
-    )
-    if straight:
-        if "realsense_depth" in full_rig.cameras:
-            depth_cam = full_rig["realsense_depth"]
-            T = full_rig.transform(args.mono, "realsense_depth")
-        else:
-            factory = rec.rig()
-            depth_cam = factory["realsense_depth"]
-            T = factory.transform("realsense", "realsense_depth") @ full_rig.transform(
-                args.mono, args.realsense
-            )
-        pair = Rig(
-            {"mono": full_rig[args.mono], "realsense": depth_cam},
-            {"realsense": (T[:3, :3], T[:3, 3])},
-            reference="mono",
-        )
-        return "none", pair
-    if mode == "auto" and full_rig is not None and "realsense_depth" in full_rig.cameras:
-        mode = "rigkit"
-    return mode, rig
 
 
 def check_frame(mono, color, depth, rig, names) -> None:

@@ -44,9 +44,11 @@ def run(args) -> int:
     if args.bag:
         if args.size:
             raise RigkitError("--size applies to a live device; a recording has one resolution")
-        with realsense.Recording(args.bag) as rec:
+        with realsense.open_recording(args.bag) as rec:
             rig = rec.rig()
+            lacks = list(rec.lacks)
     else:
+        lacks = []
         sizes = None
         if args.size:
             try:
@@ -60,6 +62,8 @@ def run(args) -> int:
         rig = realsense.device_rig(args.serial, sizes)
     path = rig.save(args.out)
     print(f"wrote {path}: {describe(rig)}")
+    if lacks:
+        print(f"note: {args.bag}: " + "; ".join(lacks))
     return 0
 
 

@@ -40,6 +40,7 @@ from .realsense_device import (
     stream_profiles,
 )
 from .realsense_frames import (
+    MAX_DEPTH_M,
     RealSenseFrame,
     color_to_bgr,
     depth_to_metres,
@@ -85,6 +86,9 @@ class Recording:
             device = ctx.load_device(str(self.path))
         except RuntimeError as exc:
             raise RigkitError(f"pyrealsense2 cannot open {self.path}: {exc}") from None
+        profiles: dict = {}
+        self.lacks: list[str] = []  # one sentence per thing a fit or rig may miss
+        self._rig, self._rig_error = None, None
         try:
             self.info = _device_info(rs, device)
             profiles = stream_profiles(device)
@@ -93,7 +97,16 @@ class Recording:
             extra = {"source": {"recording": self.path.name, **self.info}}
             if self.depth_units is not None:
                 extra["source"]["depth_units"] = self.depth_units
-            self._rig = rig_from_profiles(profiles, extra) if profiles else None
+            for need, what in (("realsense", "colour"), ("realsense_depth", "depth")):
+                if need not in profiles:
+                    self.lacks.append(f"it has no {what} stream")
+            # The factory rig is built now (the profiles die with the device) but a failure
+            # waits until rig() is called: a fit with the user's own rig may never need it.
+            try:
+                if profiles:
+                    self._rig = rig_from_profiles(profiles, extra, self.lacks)
+            except RigkitError as exc:
+                self._rig_error = str(exc)
         finally:
             del profiles
             ctx.unload_device(str(self.path))
@@ -114,16 +127,27 @@ class Recording:
         return list(self.fps)
 
     def rig(self) -> Rig:
-        """The factory intrinsics and extrinsics of every recorded stream, as a Rig."""
+        """The factory intrinsics and extrinsics of the recorded streams, as a Rig.
+
+        Streams without extrinsics to the reference are left out; ``lacks`` says so."""
+        if self._rig_error is not None:
+            raise RigkitError(f"{self.path.name}: {self._rig_error}")
         if self._rig is None:
             raise RigkitError(f"{self.path.name} has no colour, depth or infrared stream")
         return self._rig
 
+    def frame_period_ms(self) -> float:
+        """The longest frame period among the colour and depth streams, milliseconds."""
+        rates = [self.fps[n] for n in ("realsense", "realsense_depth") if self.fps.get(n)]
+        return 1000.0 / min(rates) if rates else 1000.0 / 30
+
     def depth_registered(self, tol: float = 1e-9) -> bool:
         """True when the depth stream already lies in the colour camera's pixel grid."""
-        if not {"realsense", "realsense_depth"} <= set(self.fps):
+        if not {"realsense", "realsense_depth"} <= set(self.fps) or self._rig is None:
             return False
-        rig = self.rig()
+        rig = self._rig
+        if not {"realsense", "realsense_depth"} <= set(rig.cameras):
+            return False
         T = rig.transform("realsense_depth", "realsense")
         return rig["realsense"] == rig["realsense_depth"] and np.abs(T - np.eye(4)).max() <= tol
 
@@ -133,18 +157,23 @@ class Recording:
         rig: Rig | None = None,
         max_skew_ms: float | None = None,
         color: bool = True,
+        max_depth: float | None = MAX_DEPTH_M,
     ) -> Iterator[RealSenseFrame]:
         """Play the recording once, as fast as it decodes, yielding colour + paired depth.
 
         align: one of ALIGN_MODES (see the module docstring). rig: for align="rigkit", a rig
         with cameras ``realsense`` and ``realsense_depth`` (default: the factory calibration).
-        max_skew_ms: drop colour frames with no depth this close in time (default: half the
-        colour frame period). color=False plays the depth stream alone (about half the
-        decoding): one frame per depth frame, ``color`` None, its own time and number, depth in
-        the depth camera's grid. Counts land in ``self.stats``.
+        max_skew_ms: drop colour frames with no depth this close in time (default: one frame
+        period of the slower stream, :meth:`frame_period_ms`: at 6 fps a colour frame can lie
+        more than half a period from every depth frame). color=False plays the depth stream
+        alone (about half the decoding): one frame per depth frame, ``color`` None, its own
+        time and number, depth in the depth camera's grid. max_depth: metres beyond which
+        depth is unknown (65535 always is). Counts land in ``self.stats``; ``stats["nearest_
+        unpaired"]`` holds the smallest skew of a dropped colour frame and the two frames.
         """
         if align not in ALIGN_MODES:
             raise RigkitError(f"align must be one of {', '.join(ALIGN_MODES)}, got {align!r}")
+        self._max_depth = max_depth
         if not color:
             yield from self._depth_only()
             return
@@ -158,10 +187,11 @@ class Recording:
         if align == "auto":
             align = "none" if registered else "rs"
         if max_skew_ms is None:
-            max_skew_ms = 500.0 / max(1, self.fps["realsense"])
-        aligner = _make_aligner(align, self, rig)
+            max_skew_ms = self.frame_period_ms()
+        aligner = _make_aligner(align, self, rig, max_depth)
         self.stats = {"color": 0, "depth": 0, "pairs": 0, "align": align, "max_skew_ms": 0.0}
-        for c, d, skew in pair_nearest(self._events(), max_skew_ms):
+        self.stats["window_ms"] = float(max_skew_ms)
+        for c, d, skew in pair_nearest(self._events(), max_skew_ms, self._note_drop):
             depth = aligner(c, d)
             units = d[0].get_units() if hasattr(d[0], "get_units") else self.depth_units
             self.stats["pairs"] += 1
@@ -178,6 +208,16 @@ class Recording:
                 aligned=align != "none" or registered,
             )
         self.stats["dropped"] = self.stats["color"] - self.stats["pairs"]
+
+    def _note_drop(self, c, d, skew) -> None:
+        """pair_nearest's on_drop: keep the colour frame that came nearest to a depth frame."""
+        best = self.stats.get("nearest_unpaired")
+        if skew is not None and (best is None or abs(skew) < abs(best["skew_ms"])):
+            self.stats["nearest_unpaired"] = {
+                "skew_ms": float(skew),
+                "color_frame": int(c[0].get_frame_number()),
+                "depth_frame": int(d[0].get_frame_number()),
+            }
 
     def _depth_only(self) -> Iterator[RealSenseFrame]:
         if "realsense_depth" not in self.fps:
@@ -289,7 +329,8 @@ class Recording:
                 if kind == "color":
                     payload = (f, color_to_bgr(f))
                 else:
-                    payload = (f, depth_to_metres(f, f.as_depth_frame().get_units() or units))
+                    du = f.as_depth_frame().get_units() or units
+                    payload = (f, depth_to_metres(f, du, getattr(self, "_max_depth", MAX_DEPTH_M)))
                 yield kind, f.get_timestamp(), payload
         finally:
             with cond:
@@ -308,12 +349,22 @@ class Recording:
                 pass
 
 
-def _make_aligner(mode: str, rec: Recording, rig: Rig | None):
+def open_recording(path, topics: dict | None = None):
+    """A recording opened for playback: a :class:`Recording` for librealsense's own files.
+
+    topics: {kind: topic} overrides for ROS bags (kind: color, depth, color_info, depth_info).
+    """
+    if topics:
+        raise RigkitError(f"--topic applies to ROS bags; {Path(path).name} is not one")
+    return Recording(path)
+
+
+def _make_aligner(mode: str, rec: Recording, rig: Rig | None, max_depth=MAX_DEPTH_M):
     """A function (colour payload, depth payload) -> depth array, for one alignment mode."""
     if mode == "none":
         return lambda c, d: d[1]
     if mode == "rs":
-        return _RsAlign()
+        return _RsAlign(max_depth)
     from ..fit import FITTERS
     from ..fit.base import rig_for_fit
 
@@ -327,8 +378,9 @@ class _RsAlign:
     """rs.align on a (depth, colour) pair: a processing block composes the two frames into the
     frameset that rs.align wants, since rigkit pairs frames itself."""
 
-    def __init__(self):
+    def __init__(self, max_depth=MAX_DEPTH_M):
         rs = _rs()
+        self._max_depth = max_depth
         self._pair: list = []
         self._queue = rs.frame_queue(2, keep_frames=True)
         self._composer = rs.processing_block(self._compose)
@@ -343,7 +395,9 @@ class _RsAlign:
         self._composer.invoke(d[0])
         frameset = self._queue.wait_for_frame(5000).as_frameset()
         aligned = self._align.process(frameset).get_depth_frame()
-        return depth_to_metres(aligned, aligned.get_units())
+        # rs.align keeps the nearest of the depth pixels landing on a colour pixel, so 65535
+        # and too-far pixels win only where nothing else lands: dropping them after is exact.
+        return depth_to_metres(aligned, aligned.get_units(), self._max_depth)
 
 
 __all__ = [
@@ -352,6 +406,7 @@ __all__ = [
     "RealSenseFrame",
     "Recording",
     "check_bag_path",
+    "open_recording",
     "device_rig",
     "list_devices",
     "open_device",

@@ -7,6 +7,8 @@ can hand them stand-ins; pyrealsense2 itself is imported only inside :func:`_rs`
 
 from __future__ import annotations
 
+import numpy as np
+
 from ..errors import RigkitError
 from ..rig import Rig
 from .realsense_calib import camera_from_intrinsics, pose_from_extrinsics
@@ -53,18 +55,31 @@ def stream_profiles(device, sizes: dict | None = None) -> dict:
     return {name: vp for name, (_, vp) in found.items()}
 
 
-def rig_from_profiles(profiles: dict, extra: dict | None = None) -> Rig:
+def rig_from_profiles(profiles: dict, extra: dict | None = None, lacks: list | None = None) -> Rig:
     """The factory calibration of ``profiles`` (name -> video stream profile) as a Rig.
 
     The colour camera ``realsense`` is the reference when present (else the depth camera); each
     camera's pose is the librealsense extrinsics from the reference to it
-    (``X_cam = R @ X_ref + t``, the rotation read column-major).
+    (``X_cam = R @ X_ref + t``, the rotation read column-major), or the inverse of the
+    extrinsics back from it. A stream with neither (recordings can lack them) is left out of
+    the rig, and one sentence saying so is appended to ``lacks`` when given.
     """
     if not profiles:
         raise RigkitError("the RealSense source has no colour, depth or infrared stream")
     ref = "realsense" if "realsense" in profiles else next(iter(sorted(profiles)))
     cams, poses, camera_extra = {}, {}, {}
     for name, vp in profiles.items():
+        pose = None
+        if name != ref:
+            pose = _pose_between(profiles[ref], vp)
+            if pose is None:
+                if lacks is not None:
+                    lacks.append(
+                        f"it holds no extrinsics between {ref} and {name}, so {name} is left "
+                        "out of the rig"
+                    )
+                continue
+            poses[name] = pose
         i = vp.get_intrinsics()
         cam, meta = camera_from_intrinsics(
             i.width, i.height, i.fx, i.fy, i.ppx, i.ppy, enum_name(i.model), i.coeffs
@@ -74,9 +89,6 @@ def rig_from_profiles(profiles: dict, extra: dict | None = None) -> Rig:
         meta["rs_format"] = enum_name(vp.format())
         meta["rs_fps"] = int(vp.fps())
         camera_extra[name] = meta
-        if name != ref:
-            e = profiles[ref].get_extrinsics_to(vp)
-            poses[name] = pose_from_extrinsics(e.rotation, e.translation)
     order = [ref] + sorted(n for n in cams if n != ref)
     return Rig(
         {n: cams[n] for n in order},
@@ -85,6 +97,22 @@ def rig_from_profiles(profiles: dict, extra: dict | None = None) -> Rig:
         extra=dict(extra or {}),
         camera_extra=camera_extra,
     )
+
+
+def _pose_between(ref_profile, profile):
+    """(R, t) with ``X_profile = R @ X_ref + t`` from librealsense's extrinsics in either
+    direction, or None when the source has neither (librealsense raises RuntimeError)."""
+    try:
+        e = ref_profile.get_extrinsics_to(profile)
+        return pose_from_extrinsics(e.rotation, e.translation)
+    except RuntimeError:
+        pass
+    try:
+        e = profile.get_extrinsics_to(ref_profile)
+    except RuntimeError:
+        return None
+    R, t = pose_from_extrinsics(e.rotation, e.translation)
+    return R.T, -R.T @ np.asarray(t)
 
 
 def _device_info(rs, device) -> dict:

@@ -18,6 +18,9 @@ from ..errors import RigkitError
 
 COLOR_FORMATS = ("bgr8", "rgb8", "bgra8", "rgba8", "yuyv", "uyvy", "y8")
 DEPTH_FORMATS = ("z16",)
+# Depth past this is beyond every RealSense's range (D4xx: about 10 m) and so not a measurement.
+MAX_DEPTH_M = 20.0
+Z16_INVALID = 65535  # the z16 maximum: what some D4xx units store where they measured nothing
 
 
 @dataclass
@@ -81,18 +84,36 @@ def color_to_bgr(frame) -> np.ndarray:
     return cv2.cvtColor(np.ascontiguousarray(data, dtype=np.uint8), conv)
 
 
-def depth_to_metres(frame, units: float) -> np.ndarray:
-    """A z16 depth frame as a new H x W float32 array in metres (0 becomes NaN)."""
+def depth_to_metres(frame, units: float, max_depth: float | None = MAX_DEPTH_M) -> np.ndarray:
+    """A z16 depth frame as a new H x W float32 array in metres (see :func:`z16_to_metres`)."""
     fmt = enum_name(frame.get_profile().format())
     if fmt not in DEPTH_FORMATS:
         raise RigkitError(f"the depth stream has format {fmt}, which rigkit cannot read (only z16)")
-    return z16_to_metres(np.asanyarray(frame.get_data()), units)
+    return z16_to_metres(np.asanyarray(frame.get_data()), units, max_depth)
 
 
-def z16_to_metres(raw: np.ndarray, units: float) -> np.ndarray:
-    """H x W uint16 raw depth times ``units`` metres, as float32 with NaN where raw is 0."""
+def z16_to_metres(
+    raw: np.ndarray, units: float, max_depth: float | None = MAX_DEPTH_M
+) -> np.ndarray:
+    """H x W uint16 raw depth times ``units`` metres, as float32 with NaN unknown.
+
+    Unknown: raw 0 (nothing measured), raw 65535 (the z16 maximum, which some D4xx units write
+    where they could not measure) and anything farther than ``max_depth`` metres (None: no
+    limit), beyond any RealSense's range.
+    """
     depth = raw.astype(np.float32) * np.float32(units)
-    depth[raw == 0] = np.nan
+    depth[(raw == 0) | (raw == Z16_INVALID)] = np.nan
+    return limit_depth(depth, max_depth)
+
+
+def limit_depth(depth: np.ndarray, max_depth: float | None = MAX_DEPTH_M) -> np.ndarray:
+    """``depth`` (float32 metres, NaN unknown) with every pixel beyond ``max_depth`` metres set
+    to NaN, in place; None leaves it unchanged."""
+    if max_depth is not None:
+        if not max_depth > 0:
+            raise RigkitError(f"max_depth must be a positive number of metres, got {max_depth!r}")
+        with np.errstate(invalid="ignore"):
+            depth[depth > np.float32(max_depth)] = np.nan
     return depth
 
 
@@ -104,24 +125,27 @@ def metres_to_z16(depth: np.ndarray, units: float) -> np.ndarray:
 
 
 def pair_nearest(
-    events: Iterable[tuple[str, float, object]], max_skew_ms: float | None = None
+    events: Iterable[tuple[str, float, object]],
+    max_skew_ms: float | None = None,
+    on_drop=None,
 ) -> Iterator[tuple[object, object, float]]:
     """Pair each "color" event with the "depth" event nearest in time, streaming.
 
     events: ("color" | "depth", timestamp ms, payload) in arrival order (timestamps of each kind
     increasing). Yields (color payload, depth payload, skew ms = t_color - t_depth) in colour
     order, as soon as no later depth can be nearer. A depth may serve several colour frames.
-    Colour frames with no depth within ``max_skew_ms`` are skipped.
+    Colour frames with no depth within ``max_skew_ms`` are skipped, each reported to
+    ``on_drop(color payload, nearest depth payload or None, skew ms or None)`` when given.
     """
     colors: deque = deque()
     depths: deque = deque()
     for kind, t, payload in events:
         (colors if kind == "color" else depths).append((float(t), payload))
-        yield from _drain(colors, depths, max_skew_ms, final=False)
-    yield from _drain(colors, depths, max_skew_ms, final=True)
+        yield from _drain(colors, depths, max_skew_ms, False, on_drop)
+    yield from _drain(colors, depths, max_skew_ms, True, on_drop)
 
 
-def _drain(colors: deque, depths: deque, max_skew_ms, final: bool):
+def _drain(colors: deque, depths: deque, max_skew_ms, final: bool, on_drop):
     while colors:
         tc, c = colors[0]
         # drop depths that a nearer later depth beats: they cannot serve this or later colours
@@ -130,12 +154,16 @@ def _drain(colors: deque, depths: deque, max_skew_ms, final: bool):
         if not depths or (depths[-1][0] < tc and not final):
             if final:
                 colors.popleft()
+                if on_drop is not None:
+                    on_drop(c, None, None)
                 continue
             return  # a nearer depth may still arrive
         colors.popleft()
         td, d = depths[0]
         if max_skew_ms is None or abs(tc - td) <= max_skew_ms:
             yield c, d, tc - td
+        elif on_drop is not None:
+            on_drop(c, d, tc - td)
 
 
 def pair_sorted(times_a, times_b, max_skew_ms: float | None = None) -> list[tuple[int, int, float]]:
@@ -161,14 +189,15 @@ def pair_sorted(times_a, times_b, max_skew_ms: float | None = None) -> list[tupl
 
 
 def assign_nearest(
-    times, items: Iterable, key, max_skew_ms: float | None = None
+    times, items: Iterable, key, max_skew_ms: float | None = None, on_skip=None
 ) -> Iterator[tuple[int, object, float]]:
     """Give each of the sorted ``times`` the item of the stream ``items`` nearest in time.
 
     times: increasing milliseconds (e.g. mono frames); items: iterated once, in increasing
     ``key(item)`` order (e.g. a recording's frames). Yields (index into times, item, skew ms =
     time - key(item)) as soon as each is decided, keeping only two items in memory. Times
-    farther than ``max_skew_ms`` from every item are skipped.
+    farther than ``max_skew_ms`` from every item are skipped, each reported to
+    ``on_skip(index, nearest item, skew ms)`` when given.
     """
     times = [float(t) for t in times]
     i, prev = 0, None
@@ -176,20 +205,22 @@ def assign_nearest(
         if prev is not None:
             mid = (key(prev) + key(item)) / 2.0
             while i < len(times) and times[i] <= mid:
-                yield from _assigned(i, times[i], prev, key, max_skew_ms)
+                yield from _assigned(i, times[i], prev, key, max_skew_ms, on_skip)
                 i += 1
         prev = item
         if i >= len(times):
             return
     if prev is not None:
         for j in range(i, len(times)):
-            yield from _assigned(j, times[j], prev, key, max_skew_ms)
+            yield from _assigned(j, times[j], prev, key, max_skew_ms, on_skip)
 
 
-def _assigned(i, t, item, key, max_skew_ms):
+def _assigned(i, t, item, key, max_skew_ms, on_skip):
     skew = t - key(item)
     if max_skew_ms is None or abs(skew) <= max_skew_ms:
         yield i, item, skew
+    elif on_skip is not None:
+        on_skip(i, item, skew)
 
 
 def read_timestamps(files, folder=None) -> list[float] | None:

@@ -45,7 +45,7 @@ def _stream(rs, kind, index, uid, fmt, bpp, cam: Camera, fps):
 def write_bag(
     path,
     frames: Iterable[dict],
-    color: Camera,
+    color: Camera | None,
     depth: Camera | None = None,
     depth_pose=None,
     depth_units: float = 0.001,
@@ -54,16 +54,21 @@ def write_bag(
     ir_baseline: float = 0.05,
     serial: str = "000000000000",
     model: str = "Intel RealSense (rigkit software device)",
+    streams: tuple[str, ...] | None = None,
+    extrinsics: bool = True,
 ) -> Path:
     """Record ``frames`` to a rosbag2 ``.db3`` file with pyrealsense2's recorder, atomically.
 
     frames: dicts with "color" (H x W x 3 uint8 BGR), "depth" (h x w float32 metres in the
-    depth camera, NaN unknown), optional "timestamp" (ms; default 1000 + i * 1000 / fps) and,
-    when ``ir``, "ir1" / "ir2" (h x w uint8).
+    depth camera, NaN unknown; 65.535 m is stored as 65535, the z16 maximum), optional "timestamp"
+    (ms; default 1000 + i * 1000 / fps) and, when ``ir``, "ir1" / "ir2" (h x w uint8).
     color, depth: the two cameras (Brown-Conrady, 0 or 5 coefficients); depth defaults to
     ``color`` (depth already registered to colour). depth_pose: (R, t) of the depth camera
     relative to colour, ``X_depth = R @ X_color + t`` (default identity). ir: also record
     infrared 1 (at the depth camera) and infrared 2 (``ir_baseline`` metres along +x).
+    streams: which of "color", "depth" to record (default both; ("depth",) is a depth-only
+    recording, as some D4xx set-ups write). extrinsics=False registers none between streams,
+    as in recordings whose extrinsics are missing.
     """
     from .. import _deps
 
@@ -71,41 +76,54 @@ def write_bag(
     path = Path(path)
     if path.suffix != ".db3":
         raise RigkitError(f"pyrealsense2 records only .db3 (rosbag2) files, not {path.name}")
+    streams = tuple(streams or ("color", "depth"))
+    if not set(streams) <= {"color", "depth"} or not (streams or ir):
+        raise RigkitError(f"streams must be 'color' and/or 'depth', got {streams!r}")
     depth = depth or color
+    cam = color if color is not None else depth
     R, t = depth_pose if depth_pose is not None else (np.eye(3), np.zeros(3))
 
     dev = rs.software_device()
     dev.register_info(rs.camera_info.serial_number, serial)
     dev.register_info(rs.camera_info.name, model)
     stereo = dev.add_sensor("Stereo Module")
-    rgb = dev.add_sensor("RGB Camera")
+    rgb = dev.add_sensor("RGB Camera") if "color" in streams else None
     stereo.add_read_only_option(rs.option.depth_units, float(depth_units))
-    dp = stereo.add_video_stream(_stream(rs, rs.stream.depth, 0, 0, rs.format.z16, 2, depth, fps))
-    cp = rgb.add_video_stream(_stream(rs, rs.stream.color, 0, 1, rs.format.bgr8, 3, color, fps))
-    rot, tr = extrinsics_from_pose(R, t)
-    ext = rs.extrinsics()
-    ext.rotation, ext.translation = rot, tr
-    cp.register_extrinsics_to(dp, ext)
-    profiles = {"depth": (stereo, dp, 2), "color": (rgb, cp, 3)}
+    profiles = {}
+    if "depth" in streams:
+        dp = stereo.add_video_stream(
+            _stream(rs, rs.stream.depth, 0, 0, rs.format.z16, 2, depth, fps)
+        )
+        profiles["depth"] = (stereo, dp, 2)
+    if rgb is not None:
+        cp = rgb.add_video_stream(_stream(rs, rs.stream.color, 0, 1, rs.format.bgr8, 3, cam, fps))
+        profiles["color"] = (rgb, cp, 3)
+    if extrinsics and {"color", "depth"} <= set(profiles):
+        rot, tr = extrinsics_from_pose(R, t)
+        ext = rs.extrinsics()
+        ext.rotation, ext.translation = rot, tr
+        cp.register_extrinsics_to(dp, ext)
     if ir:
         for name, idx, uid in (("ir1", 1, 2), ("ir2", 2, 3)):
             p = stereo.add_video_stream(
                 _stream(rs, rs.stream.infrared, idx, uid, rs.format.y8, 1, depth, fps)
             )
-            e = rs.extrinsics()
-            e.rotation = [1.0, 0, 0, 0, 1.0, 0, 0, 0, 1.0]
-            e.translation = [0.0, 0.0, 0.0] if idx == 1 else [-ir_baseline, 0.0, 0.0]
-            dp.register_extrinsics_to(p, e)  # depth is the IR1 imager's frame
+            if extrinsics and "depth" in profiles:
+                e = rs.extrinsics()
+                e.rotation = [1.0, 0, 0, 0, 1.0, 0, 0, 0, 1.0]
+                e.translation = [0.0, 0.0, 0.0] if idx == 1 else [-ir_baseline, 0.0, 0.0]
+                dp.register_extrinsics_to(p, e)  # depth is the IR1 imager's frame
             profiles[name] = (stereo, p, 1)
 
+    sensors = [s for s in (stereo, rgb) if any(s is v[0] for v in profiles.values())]
     with atomic_path(path) as tmp:
         tmp.unlink()  # the recorder creates the file itself
         recorder = rs.recorder(str(tmp), dev)
-        stereo.open([p for s, p, _ in profiles.values() if s is stereo])
-        rgb.open(cp)
+        for sensor in sensors:
+            sensor.open([p for s, p, _ in profiles.values() if s is sensor])
         sink = rs.frame_queue(1)
-        stereo.start(sink)
-        rgb.start(sink)
+        for sensor in sensors:
+            sensor.start(sink)
         try:
             for n, fr in enumerate(frames):
                 ts = float(fr.get("timestamp", 1000.0 + n * 1000.0 / fps))
@@ -115,10 +133,9 @@ def write_bag(
                         pix = metres_to_z16(pix, depth_units)
                     _push(rs, sensor, prof, np.ascontiguousarray(pix), bpp, ts, n + 1, depth_units)
         finally:
-            stereo.stop()
-            rgb.stop()
-            stereo.close()
-            rgb.close()
+            for sensor in sensors:
+                sensor.stop()
+                sensor.close()
             del recorder, sink
             gc.collect()  # the recorder finalises the file when it is destroyed
     return path
