@@ -7,7 +7,9 @@ Prints what issue 3's "Done when" asks for:
      the peer, run here in the same process;
   3. OpenCV's ChArUco photo: corners detected;
   4. caliscope's four cameras from video: K and relative poses against their camera_array.toml,
-     once fully from the videos and once with their intrinsics fixed (poses alone).
+     once fully from the videos and once with their intrinsics fixed (poses alone), and the
+     multi-view RMS (one rigid board pose per moment) of theirs and ours on the same
+     detections, ours also held out (2-fold over moments).
 
 Run: .venv/bin/python benchmarks/calib_real.py [--no-synthetic]
 """
@@ -37,6 +39,8 @@ from rigkit.calib import (  # noqa: E402
 )
 from rigkit.calib.caliscope import read_caliscope_array  # noqa: E402
 from rigkit.calib.extrinsics import rotation_angle_deg  # noqa: E402
+from rigkit.calib.multiview import multiview_score  # noqa: E402
+from rigkit.calib.pipeline import paired_detections  # noqa: E402
 from rigkit.datasets import find_data_root  # noqa: E402
 from rigkit.io import read_image  # noqa: E402
 
@@ -188,6 +192,11 @@ def caliscope(root: Path) -> None:
             f" (median {cv['median_px']:.1f})"
         )
     _print_extrinsics(cal)
+    dets = paired_detections(cal.views, cal.pairing)
+    their_mv = multiview_score(theirs.cameras, theirs.poses, dets)
+    _print_multiview("caliscope's camera_array.toml (in sample)", their_mv.to_dict())
+    _print_multiview("rigkit, everything from the videos, in sample", cal.multiview["in_sample"])
+    _print_multiview("rigkit, 2-fold held out over moments", cal.multiview["held_out"])
     _compare(cal.rig, theirs, "everything from the videos vs camera_array.toml")
     cal2 = calibrate_sources(
         board,
@@ -197,7 +206,18 @@ def caliscope(root: Path) -> None:
         cross_validation=False,
     )
     _print_extrinsics(cal2, " (their K)")
+    _print_multiview("rigkit's poses with their K fixed, in sample", cal2.multiview["in_sample"])
+    _print_multiview("rigkit's poses with their K fixed, held out", cal2.multiview["held_out"])
     _compare(cal2.rig, theirs, "their intrinsics fixed, our poses vs theirs")
+
+
+def _print_multiview(title: str, mv: dict) -> None:
+    """One line: the multi-view RMS overall and per camera (one rigid board pose per moment)."""
+    if "rms_px" not in mv:
+        print(f"  multi-view RMS, {title}: skipped ({mv.get('skipped')})")
+        return
+    per = "  ".join(f"{n} {r:.3f}" for n, r in mv["per_camera_rms_px"].items())
+    print(f"  multi-view RMS, {title}: {mv['rms_px']:.3f} px over {mv['moments']} moments ({per})")
 
 
 def _print_extrinsics(cal, tag: str = "") -> None:

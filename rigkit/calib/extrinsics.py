@@ -18,6 +18,7 @@ import numpy as np
 from ..camera import Camera
 from ..errors import RigkitError
 from .detect import Detection
+from .multiview import natural
 from .solve import MODELS, usable
 
 log = logging.getLogger("rigkit.calib")
@@ -64,7 +65,7 @@ def common_views(a: dict[str, Detection], b: dict[str, Detection], min_corners: 
     """Corners seen in both cameras, matched by id: key -> (object pts, img a, img b) for each
     pairing key present in both with at least ``min_corners`` common corners off one line."""
     out = {}
-    for k in sorted(set(a) & set(b), key=_natural):
+    for k in sorted(set(a) & set(b), key=natural):
         ids, ia, ib = np.intersect1d(a[k].ids, b[k].ids, return_indices=True)
         if ids.size == 0:
             continue
@@ -72,10 +73,6 @@ def common_views(a: dict[str, Detection], b: dict[str, Detection], min_corners: 
         if usable(da, min_corners) is None:
             out[k] = (da.object_points, da.corners, b[k].corners[ib])
     return out
-
-
-def _natural(k: str):
-    return (0, int(k), "") if k.isdigit() else (1, 0, k)
 
 
 def _stereo(obs, ca: Camera, cb: Camera, flags: int, R=None, t=None):

@@ -17,6 +17,7 @@ from .board import BoardSpec
 from .bundle import BundleResult, bundle_adjust
 from .detect import BoardDetector, CameraViews, Detection, detect_views, pair_keys, timestamp_keys
 from .extrinsics import PairResult, calibrate_pair, chain, spanning_tree
+from .multiview import MultiviewScore, fold_keys, multiview_score, shared_moments
 from .solve import Intrinsics, calibrate_intrinsics, cross_validate, fixed_intrinsics
 
 log = logging.getLogger("rigkit.calib")
@@ -35,6 +36,7 @@ class Calibration:
     model: str
     pairing: dict[str, dict[str, str]]
     bundle: BundleResult | None = None
+    multiview: dict | None = None
 
 
 def calibrate_sources(
@@ -97,6 +99,7 @@ def calibrate_views(
     refine: bool = True,
     cross_validation: bool = True,
     bundle_adjustment: bool = True,
+    multiview: bool = True,
 ) -> Calibration:
     """Intrinsics of every camera (or the given ``fixed`` ones), then the pose of every camera
     relative to ``reference`` (default: the first camera). With more than two cameras, the
@@ -104,6 +107,8 @@ def calibrate_views(
 
     pairing: camera -> (view key -> pairing key); views with equal pairing keys were taken at
     the same moment. min_corners: the fewest corners a view needs to count (default 6).
+    multiview: score the rig on the moments several cameras saw, in sample and by 2-fold
+    cross-validation over the moments (``Calibration.multiview``, see :func:`score_multiview`).
     """
     fixed = dict(fixed or {})
     names = list(views)
@@ -197,4 +202,81 @@ def calibrate_views(
     if bundle is not None:
         extra["calibration"]["bundle_rms_px"] = round(bundle.rms_after, 4)
     rig = Rig({n: cams[n] for n in names}, {n: poses[n] for n in names}, reference, extra)
-    return Calibration(rig, board, views, intr, pairs, cross, model, pairing, bundle)
+    cal = Calibration(rig, board, views, intr, pairs, cross, model, pairing, bundle)
+    if multiview and len(names) > 1:
+        options = dict(
+            reference=reference, fixed=fixed, model=model, min_corners=min_corners,
+            min_views=min_views, reject=reject, refine=refine,
+            bundle_adjustment=bundle_adjustment,
+        )  # fmt: skip
+        cal.multiview = score_multiview(cal, options)
+        mv = cal.multiview
+        extra["calibration"]["multiview_rms_px"] = round(mv["in_sample"]["rms_px"], 4)
+        if "rms_px" in mv["held_out"]:
+            extra["calibration"]["multiview_rms_held_out_px"] = round(mv["held_out"]["rms_px"], 4)
+    return cal
+
+
+def paired_detections(
+    views: dict[str, CameraViews], pairing: dict[str, dict[str, str]]
+) -> dict[str, dict[str, Detection]]:
+    """camera -> pairing key -> Detection, for every detected view that has a pairing key."""
+    return {
+        n: {pairing[n][k]: d for k, d in v.detections.items() if k in pairing.get(n, {})}
+        for n, v in views.items()
+    }
+
+
+def _restrict(views: dict[str, CameraViews], pairing, keys: set[str]):
+    """The views (and pairing) of the moments in ``keys`` only."""
+    sub_views, sub_pair = {}, {}
+    for n, v in views.items():
+        ks = [k for k in v.detections if pairing[n].get(k) in keys]
+        sub_views[n] = CameraViews(n, v.size, {k: v.detections[k] for k in ks}, len(ks))
+        sub_pair[n] = {k: pairing[n][k] for k in ks}
+    return sub_views, sub_pair
+
+
+def holdout_score(
+    board: BoardSpec,
+    views: dict[str, CameraViews],
+    pairing: dict[str, dict[str, str]],
+    options: dict,
+    calibrate=None,
+) -> MultiviewScore:
+    """2-fold cross-validation over the moments: calibrate on the even moments and score the
+    odd ones with :func:`rigkit.calib.multiview.multiview_score`, then the reverse; the two
+    scores pooled. ``calibrate(board, views, pairing, **options)`` defaults to
+    :func:`calibrate_views` (without its own scoring). Raises RigkitError when a half cannot be
+    calibrated."""
+    calibrate = calibrate or calibrate_views
+    mc = options.get("min_corners") or 6
+    dets = paired_detections(views, pairing)
+    folds = fold_keys(shared_moments(dets, mc))
+    score = MultiviewScore()
+    for test in folds[::-1]:
+        # a half calibrates from every view of its moments, including single-camera ones
+        train_all = {k for d in dets.values() for k in d if k not in test}
+        sub_views, sub_pair = _restrict(views, pairing, train_all)
+        half = calibrate(
+            board, sub_views, sub_pair, cross_validation=False, multiview=False, **options
+        )
+        score = score + multiview_score(half.rig.cameras, half.rig.poses, dets, test, mc)
+    return score
+
+
+def score_multiview(cal: Calibration, options: dict) -> dict:
+    """The multi-view RMS of a calibration in sample and held out (2-fold over moments), for
+    the report: {"in_sample": {...}, "held_out": {...} or {"skipped": why}}."""
+    mc = options.get("min_corners") or 6
+    dets = paired_detections(cal.views, cal.pairing)
+    inside = multiview_score(cal.rig.cameras, cal.rig.poses, dets, None, mc)
+    out = {"in_sample": inside.to_dict()}
+    if len(inside.moments) < 4:
+        out["held_out"] = {"skipped": f"only {len(inside.moments)} moments seen by two cameras"}
+        return out
+    try:
+        out["held_out"] = holdout_score(cal.board, cal.views, cal.pairing, options).to_dict()
+    except RigkitError as exc:
+        out["held_out"] = {"skipped": f"a half of the moments could not be calibrated ({exc})"}
+    return out

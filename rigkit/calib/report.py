@@ -21,6 +21,8 @@ EDGE = 0.1  # the outer 10% of each side counts as "the edge"
 # Two half-data models differ by about twice the uncertainty of the full model; warn when they
 # disagree by more than 2 px over 5% of the image (the full model is then off by ~1 px there).
 CROSS_WARN_PX = 2.0
+# warn when the held-out multi-view RMS is this many times the in-sample one
+OVERFIT_RATIO = 1.5
 
 
 def coverage(corners: np.ndarray, size: tuple[int, int], grid=GRID) -> dict:
@@ -125,8 +127,19 @@ def report_dict(cal: Calibration) -> dict:
         if b is not None
         else None
     )  # fmt: skip
+    mv = cal.multiview
+    if mv and "rms_px" in mv.get("held_out", {}):
+        ins, out = mv["in_sample"]["rms_px"], mv["held_out"]["rms_px"]
+        if out > OVERFIT_RATIO * ins and out > 0.5:
+            warnings.append(
+                f"the multi-view RMS on moments the calibration did not see is {out:.2f} px "
+                f"against {ins:.2f} px on those it saw: the poses or intrinsics fit these "
+                "moments only; capture more moments that several cameras see, over more of "
+                "each image"
+            )
     return {
         "rigkit_version": __version__,
+        "multiview": mv,
         "board": cal.board.to_dict(),
         "distortion_model": cal.model,
         "reference": rig.reference,
@@ -139,8 +152,8 @@ def report_dict(cal: Calibration) -> dict:
 
 
 def summary_text(rep: dict) -> str:
-    """The report as a few lines for the terminal."""
-    lines = []
+    """The report as a few lines for the terminal, the multi-view RMS first."""
+    lines = multiview_lines(rep.get("multiview"))
     for n, c in rep["cameras"].items():
         K = np.array(c["K"])
         std = c["std"]
@@ -195,6 +208,28 @@ def summary_text(rep: dict) -> str:
     for w in rep["warnings"]:
         lines.append(f"warning: {w}")
     return "\n".join(lines)
+
+
+def multiview_lines(mv: dict | None) -> list[str]:
+    """The headline: the multi-view RMS overall and per camera, in sample and held out."""
+    if not mv:
+        return []
+    ins, out = mv["in_sample"], mv["held_out"]
+    held = "rms_px" in out
+    head = (
+        f"multi-view RMS {ins['rms_px']:.3f} px over {ins['moments']} moments seen by two or "
+        "more cameras (one rigid board pose per moment, calibration fixed); "
+        + (
+            f"held out (2-fold over moments): {out['rms_px']:.3f} px"
+            if held
+            else f"held-out score skipped: {out['skipped']}"
+        )
+    )
+    per = ", ".join(
+        f"{n} {r:.3f}" + (f" ({out['per_camera_rms_px'].get(n, float('nan')):.3f})" if held else "")
+        for n, r in ins["per_camera_rms_px"].items()
+    )
+    return [head, f"  per camera{' (held out)' if held else ''}: {per}"]
 
 
 def coverage_image(cal: Calibration, rep: dict, height: int = 360) -> np.ndarray:
