@@ -18,6 +18,7 @@ from . import io
 from .compare import METHODS, error_map, figure_grid, realsense_view, run_fitters, stereo_depth
 from .datasets import bundled_scene
 from .evaluate import evaluate_files, format_rows
+from .rig import Rig
 
 
 def run_demo(out: Path, degrade: bool = True, log=print) -> dict:
@@ -39,8 +40,14 @@ def run_demo(out: Path, degrade: bool = True, log=print) -> dict:
     frame.rig.save(out / "rig.yaml")  # so the guide's `rigkit fit` examples run on these files
     io.write_image(out / "mono.png", frame.mono)
     io.write_image(out / "realsense_color.png", frame.rs_color)
-    io.write_depth(out / "realsense_depth.png", frame.rs_depth)
-    io.write_depth(out / "gt_depth.png", frame.gt)
+    # every depth map records the camera it lies on (docs/formats.md), which rigkit eval checks
+    mono_cam = Rig({"mono": frame.rig["mono"]})
+    io.write_depth(
+        out / "realsense_depth.png",
+        frame.rs_depth,
+        camera=Rig({"realsense": frame.rig["realsense"]}),
+    )
+    io.write_depth(out / "gt_depth.png", frame.gt, camera=mono_cam)
     io.write_image(out / "mask.png", frame.mask.astype(np.uint8) * 255)
     known = frame.gt[np.isfinite(frame.gt)]
     near, far = float(np.percentile(known, 1)), float(np.percentile(known, 99))
@@ -48,7 +55,7 @@ def run_demo(out: Path, degrade: bool = True, log=print) -> dict:
     metrics, depth_tiles, error_tiles = {}, [], []
     gt_written = io.read_depth(out / "gt_depth.png")  # the mm-rounded truth that eval scores
     for label, r in results.items():
-        path = io.write_depth(out / f"depth_{label}.png", r["depth"])
+        path = io.write_depth(out / f"depth_{label}.png", r["depth"], camera=mono_cam)
         io.write_image(out / f"preview_{label}.png", io.colorize_depth(r["depth"], near, far))
         rep = evaluate_files([{"pred": path, "gt": out / "gt_depth.png", "mask": out / "mask.png"}])
         metrics[label] = dict(rep["overall"], seconds=r["seconds"])

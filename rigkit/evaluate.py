@@ -93,15 +93,59 @@ METRIC_COLUMNS = [  # (key, header, format)
 ]
 
 
+def camera_offset_px(a, b) -> float:
+    """How far apart two cameras put the same ray: the largest distance (pixels) between where
+    camera ``a`` and camera ``b`` see the rays of ``a``'s pixels, over a 17 x 13 grid spanning
+    ``a``'s image (corners included). ``inf`` when the image sizes differ. a, b: ``Camera``."""
+    if a.size != b.size:
+        return float("inf")
+    w, h = a.size
+    u, v = np.meshgrid(np.linspace(0, w - 1, 17), np.linspace(0, h - 1, 13))
+    px = np.column_stack([u.ravel(), v.ravel()])
+    n = a.undistort_points(px)
+    back = b.project(np.column_stack([n, np.ones(len(n))]))
+    return float(np.max(np.linalg.norm(back - px, axis=1)))
+
+
+CAMERA_TOLERANCE_PX = 0.5  # two depth maps whose cameras agree this well are one pixel grid
+
+
+def check_same_camera(pred_path, gt_path) -> None:
+    """Refuse (InputError, one sentence) a prediction whose recorded camera (``NAME.rig.yaml``
+    beside it) differs from the ground truth's by more than ``CAMERA_TOLERANCE_PX`` anywhere in
+    the image. Nothing is checked when either file has no recorded camera."""
+    from .io import depth_camera_path, read_depth_camera
+
+    a, b = read_depth_camera(pred_path), read_depth_camera(gt_path)
+    if a is None or b is None:
+        return
+    off = camera_offset_px(a, b)
+    if off > CAMERA_TOLERANCE_PX:
+        apart = "" if np.isinf(off) else f"; the same ray lands up to {off:.1f} px apart"
+        raise InputError(
+            f"{pred_path} lies on another camera than its ground truth {gt_path} ("
+            f"{_describe(a)} in {depth_camera_path(pred_path).name} against {_describe(b)} in "
+            f"{depth_camera_path(gt_path).name}{apart}), so its pixels do not line up with the "
+            "truth's: write the prediction on the ground truth's camera (rigkit stereo does so "
+            "unless --rectified-grid is given)"
+        )
+
+
+def _describe(cam) -> str:
+    return f"{cam.width}x{cam.height}, fx {cam.fx:.1f}, cx {cam.cx:.1f}, cy {cam.cy:.1f}"
+
+
 def evaluate_files(
     frames, scale: float = 0.001, gt_scale: float | None = None, good_threshold: float = 0.05
 ) -> dict:
     """Metrics for paired files. frames: iterable of dicts with "pred", "gt" and optional "mask"
-    paths. Returns {"frames": {stem: metrics}, "overall": metrics over all pixels pooled}."""
+    paths. Returns {"frames": {stem: metrics}, "overall": metrics over all pixels pooled}.
+    A pair whose recorded cameras differ is refused (:func:`check_same_camera`)."""
     from .io import read_depth, read_image
 
     per, preds, gts, masks = {}, [], [], []
     for fr in frames:
+        check_same_camera(fr["pred"], fr["gt"])
         pred = read_depth(fr["pred"], scale=scale)
         gt = read_depth(fr["gt"], scale=gt_scale or scale)
         if pred.shape != gt.shape:

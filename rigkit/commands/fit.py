@@ -170,12 +170,15 @@ def _fit_one(args, fitter, rig, stem, many, mono, color, depth, submit=None):
     import numpy as np
 
     from .. import io
+    from ..rig import Rig
     from ._common import output_path
 
     submit = submit or (lambda fn, *a: fn(*a))
     result = fitter.fit(mono, color, depth, rig)
     out = output_path(args.out, stem, many, ".png")
-    submit(io.write_depth, out, result.depth)
+    # the map lies on the mono camera's pixels: record that camera beside it for 'rigkit eval'
+    camera = None if rig is None else Rig({args.mono: rig["mono"]})
+    submit(io.write_depth, out, result.depth, 0.001, camera)
     if args.out_support:
         submit(
             io.write_image,

@@ -11,9 +11,12 @@ Depth for the left camera from a stereo pair of any two rig cameras (two mono ca
 camera with the RealSense colour camera, or the RealSense's two IR imagers).
 
 The pair is rectified with the rig's calibration (maps computed once per run), matched with
-StereoSGBM (3-way), checked left-right and filtered. Disparity and depth lie on the rectified
-left grid (its K and Q go into the .conf.yaml written beside the outputs); --left-grid writes
-depth on the left camera's own pixels instead. The point cloud is in the left camera's frame.
+StereoSGBM (3-way), checked left-right and filtered. Depth and the preview lie on the left
+camera's own pixels (so they line up with 'rigkit fit' and ground truth for that camera);
+--rectified-grid keeps them on the rectified grid instead, which has another K. Each depth file
+gets its camera beside it (depth.png -> depth.rig.yaml, a rig file; docs/formats.md), which
+'rigkit eval' checks. Disparity only exists on the rectified grid (its K and Q go into the
+.conf.yaml written beside the outputs). The point cloud is in the left camera's frame.
 With --rectified (Middlebury, RealSense IR) rectification is skipped: disparity is
 x_left - x_right on the input grid and depth uses the rig's K, baseline and cx difference.
 
@@ -37,10 +40,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--right-camera", metavar="NAME", help="right camera in the rig")
     p.add_argument("--rectified", action="store_true", help="the input is already rectified")
     p.add_argument(
-        "--left-grid",
+        "--rectified-grid",
         action="store_true",
-        help="write depth and preview on the left camera's own pixels, not the rectified grid",
+        help="write depth and preview on the rectified left grid (another K: its camera goes "
+        "into DEPTH.rig.yaml) instead of the left camera's own pixels",
     )
+    # the default since the rectified grid stopped being it; kept so old command lines run
+    p.add_argument("--left-grid", action="store_true", help=argparse.SUPPRESS)
     p.add_argument("--preset", default="balanced", choices=PRESETS, help="(default: balanced)")
     p.add_argument("--near", type=float, metavar="M", help="nearest depth searched (default 0.3)")
     p.add_argument("--far", type=float, metavar="M", help="farthest depth searched (default 10)")
@@ -76,7 +82,10 @@ def run(args) -> int:
     for key in ("near", "far"):
         if getattr(args, key) is not None:
             options[key] = getattr(args, key)
+    if args.left_grid and args.rectified_grid:
+        raise RigkitError("--left-grid (the default) and --rectified-grid exclude each other")
     pipe = StereoPipeline(rig, left_cam, right_cam, args.rectified, args.preset, options)
+    depth_rig = _depth_rig(rig, left_cam, pipe.rectification, args.rectified_grid)
     frames = io.pair_by_stem(
         {
             "left": io.list_files(args.left, io.images.IMAGE_EXTS),
@@ -95,18 +104,15 @@ def run(args) -> int:
                     output_path(args.out_disparity, stem, many, ".npy"), res.disparity
                 )
             )
-        depth = res.rect.to_left_grid(res.depth) if args.left_grid else res.depth
+        depth = res.depth if args.rectified_grid else res.rect.to_left_grid(res.depth)
         if args.out_depth:
-            written.append(
-                io.write_depth(
-                    output_path(args.out_depth, stem, many, ".png"), depth, args.depth_scale
-                )
-            )
+            path = output_path(args.out_depth, stem, many, ".png")
+            written.append(io.write_depth(path, depth, args.depth_scale, camera=depth_rig))
         if args.out_cloud:
             pts, cols = point_cloud(res.disparity, res.rect.Q, res.left_rect, res.rect.R_left)
             written.append(write_ply(output_path(args.out_cloud, stem, many, ".ply"), pts, cols))
         if args.preview:
-            shown = left if args.left_grid else res.left_rect
+            shown = res.left_rect if args.rectified_grid else left
             pic = np.hstack([shown, io.colorize_depth(depth)])
             written.append(io.write_image(output_path(args.preview, stem, many, ".png"), pic))
         log.debug(
@@ -149,6 +155,23 @@ def _camera_names(rig, left: str | None, right: str | None) -> tuple[str, str]:
     return left, right
 
 
+def _depth_rig(rig, left: str, rect, rectified_grid: bool):
+    """The rig file written beside each depth map: its reference camera is the grid the map
+    lies on. The rectified grid is a pinhole camera of its own (K of the rectified view, no
+    distortion), rotated from the left camera by R_left; the left camera is listed with that
+    pose so the record says how the two relate."""
+    from ..camera import Camera
+    from ..rig import Rig
+
+    if not rectified_grid or rect.is_identity:
+        return Rig({left: rig[left]})
+    name = f"{left}_rectified"
+    w, h = rect.size
+    cams = {name: Camera(w, h, rect.K.copy(), []), left: rig[left]}
+    # X_rect = R_left @ X_left, so X_left = R_left^T @ X_rect
+    return Rig(cams, {left: (rect.R_left.T.copy(), [0.0, 0.0, 0.0])}, reference=name)
+
+
 def _write_record(path, args, pipe, left_cam: str, right_cam: str, n: int) -> None:
     """Save what reproduces the outputs: the resolved conf and the rectified geometry."""
     import yaml
@@ -162,7 +185,7 @@ def _write_record(path, args, pipe, left_cam: str, right_cam: str, n: int) -> No
         "left_camera": left_cam,
         "right_camera": right_cam,
         "rectified_input": bool(args.rectified),
-        "depth_grid": "left camera" if args.left_grid else "rectified left",
+        "depth_grid": "rectified left" if args.rectified_grid else "left camera",
         "frames": n,
         "conf": {k: (v.item() if hasattr(v, "item") else v) for k, v in pipe.conf.items()},
         "rectified_camera": {

@@ -8,7 +8,9 @@ from .atomic import atomic_path, atomic_write, atomic_write_text
 from .calibfile import read_opencv_camera, write_opencv_camera
 from .depth import (
     colorize_depth,
+    depth_camera_path,
     read_depth,
+    read_depth_camera,
     read_disparity,
     read_pfm,
     write_depth,
@@ -23,9 +25,11 @@ __all__ = [
     "atomic_write",
     "atomic_write_text",
     "colorize_depth",
+    "depth_camera_path",
     "list_files",
     "pair_by_stem",
     "read_depth",
+    "read_depth_camera",
     "read_disparity",
     "read_image",
     "read_opencv_camera",

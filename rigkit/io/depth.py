@@ -4,6 +4,10 @@ On disk: ``.png`` is 16-bit integer depth in units of ``scale`` metres (default 
 RealSense and TUM convention) with 0 unknown; ``.npy`` is float32 metres with NaN unknown;
 ``.pfm`` is Middlebury's little-endian float32 with ``inf`` unknown. In memory depth is always
 H x W float32 metres with NaN unknown, and disparity is float32 pixels with NaN unknown.
+
+Beside a depth file ``NAME.EXT`` rigkit records the camera whose pixel grid it lies on, as a rig
+file ``NAME.rig.yaml`` whose reference camera is that camera (docs/formats.md, "The depth
+camera"); ``rigkit eval`` compares it with the ground truth's.
 """
 
 from __future__ import annotations
@@ -102,11 +106,66 @@ def read_depth(path, scale: float = 0.001) -> np.ndarray:
     return depth
 
 
-def write_depth(path, depth: np.ndarray, scale: float = 0.001) -> Path:
+def write_depth(path, depth: np.ndarray, scale: float = 0.001, camera=None) -> Path:
     """Write H x W float32 metres (NaN unknown) as ``.png`` (uint16 units of ``scale``),
-    ``.npy`` or ``.pfm``, atomically. Depth beyond the PNG range is written as unknown."""
+    ``.npy`` or ``.pfm``, atomically. Depth beyond the PNG range is written as unknown.
+
+    camera: the camera the map lies on, a ``Camera`` (its rig file names it ``camera``) or a
+    ``Rig`` whose reference camera it is; written beside the map as ``NAME.rig.yaml``
+    (:func:`depth_camera_path`). Without one, a stale ``NAME.rig.yaml`` from an earlier run is
+    removed, so no file ever claims a camera the map does not have.
+    """
     depth = _check.depth(depth, "depth")
     path = Path(path)
+    rig = _depth_rig(camera, depth.shape)
+    out = _write_depth_file(path, depth, scale)
+    side = depth_camera_path(path)
+    if rig is not None:
+        rig.save(side)
+    elif side.is_file():
+        side.unlink()
+    return out
+
+
+def depth_camera_path(path) -> Path:
+    """Where the camera of depth file ``NAME.EXT`` is recorded: ``NAME.rig.yaml`` beside it."""
+    path = Path(path)
+    return path.with_name(path.stem + ".rig.yaml")
+
+
+def read_depth_camera(path):
+    """The camera depth file ``path`` lies on (a ``Camera``), from ``NAME.rig.yaml`` beside it,
+    or None when none is recorded. A broken record is an error naming it."""
+    from ..rig import Rig
+
+    side = depth_camera_path(path)
+    if not side.is_file():
+        return None
+    rig = Rig.load(side)
+    return rig[rig.reference]
+
+
+def _depth_rig(camera, shape):
+    """``camera`` (Camera, Rig or None) as the rig written beside a depth map of ``shape``."""
+    from ..camera import Camera
+    from ..rig import Rig
+
+    if camera is None:
+        return None
+    if isinstance(camera, Camera):
+        camera = Rig({"camera": camera})
+    if not isinstance(camera, Rig):
+        raise ValueError(f"camera must be a Camera, a Rig or None, got {type(camera).__name__}")
+    w, h = camera[camera.reference].size
+    if (h, w) != tuple(shape):
+        raise ValueError(
+            f"camera is {w}x{h} but the depth map is {shape[1]}x{shape[0]}; it must be the "
+            "camera whose pixel grid the map lies on"
+        )
+    return camera
+
+
+def _write_depth_file(path: Path, depth: np.ndarray, scale: float) -> Path:
     ext = path.suffix.lower()
     if ext == ".png":
         units = np.round(np.nan_to_num(depth, nan=0.0) / scale)
