@@ -20,12 +20,15 @@ frame. Methods:
 --image, --color, --depth and --out may each name a folder; frames pair by file-name stem.
 Depth PNGs are 16-bit in units of --depth-scale metres (RealSense: 0.001); .npy is float metres.
 
---bag REC.db3|REC.bag replaces --color and --depth: the RealSense recording is played once, and
-each mono image (--image, a folder with timestamps.csv as 'rigkit capture' writes it, or files
-named by their time in ms) gets the recorded frame nearest in time. The depth is aligned to the
-recording's colour camera by rs.align, or by rigkit's reprojection when the rig has a
-'realsense_depth' camera (from 'rigkit realsense-info') or --bag-align rigkit is given; the
-reproject method skips that step and reprojects the depth camera straight into the mono camera.
+--bag REC replaces --color and --depth: a RealSense recording (librealsense's .db3/.bag, or a
+ROS bag of the realsense2_camera node: .bag, .db3, .mcap or a rosbag2 folder) is played once,
+and each mono image (--image, a folder with timestamps.csv as 'rigkit capture' writes it, or
+files named by their time in ms) gets the recorded frame nearest in time (--max-skew), whose
+colour frame has the depth frame nearest to it (--depth-skew). The depth is aligned to the
+recording's colour camera by rs.align (a ROS bag's aligned_depth_to_color topic), or by
+rigkit's reprojection when the rig has a 'realsense_depth' camera (from 'rigkit realsense-info')
+or --bag-align rigkit is given; the reproject method skips that step and reprojects the depth
+camera straight into the mono camera. Depth of 65535 or past --max-depth is unknown.
 
 example:
   rigkit fit --method reproject --rig rig.yaml --image mono.png --depth rs_depth.png \\

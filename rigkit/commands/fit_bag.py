@@ -23,13 +23,7 @@ def add_bag_arguments(p: argparse.ArgumentParser) -> None:
         "bag (.bag, .db3, .mcap or a rosbag2 folder) of the realsense2_camera node; mono frames "
         "pair with its frames by timestamp",
     )
-    p.add_argument(
-        "--topic",
-        action="append",
-        metavar="KIND=TOPIC",
-        help="ROS bags: the topic of a stream, kind one of color, depth, color_info, "
-        "depth_info (repeatable; default: found from the topic names and message types)",
-    )
+    add_topic_argument(p)
     p.add_argument(
         "--bag-align",
         choices=("auto", "rs", "rigkit", "none"),
@@ -61,6 +55,17 @@ def add_bag_arguments(p: argparse.ArgumentParser) -> None:
         default=0.0,
         metavar="MS",
         help="with --bag: added to the mono timestamps to bring them onto the recording's clock",
+    )
+
+
+def add_topic_argument(p: argparse.ArgumentParser) -> None:
+    """--topic KIND=TOPIC, shared with ``rigkit realsense-info``."""
+    p.add_argument(
+        "--topic",
+        action="append",
+        metavar="KIND=TOPIC",
+        help="ROS bags: the topic of a stream, kind one of color, depth, color_info, "
+        "depth_info (repeatable; default: found from the topic names and message types)",
     )
 
 

@@ -4,10 +4,14 @@ from __future__ import annotations
 
 import argparse
 
+from .fit_bag import add_topic_argument
+
 DESCRIPTION = """\
 Write the factory intrinsics and extrinsics of a RealSense as a rig file, read from a recording
-(--bag, .db3 or .bag) or from a connected device (--serial, or the only one connected). The
-cameras are named for the streams the source has:
+(--bag: librealsense's .db3/.bag, or a ROS bag of the realsense2_camera node, .bag, .db3, .mcap
+or a rosbag2 folder, from its CameraInfo and /tf_static) or from a connected device (--serial,
+or the only one connected). The cameras are named for the streams the source has (a stream
+without extrinsics to the reference is left out, and a note says so):
   realsense        colour camera (the reference: identity pose)
   realsense_depth  depth camera
   realsense_ir1    left infrared imager
@@ -27,8 +31,13 @@ examples:
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     src = p.add_mutually_exclusive_group()
-    src.add_argument("--bag", metavar="REC", help="RealSense recording (.db3 or .bag)")
+    src.add_argument(
+        "--bag",
+        metavar="REC",
+        help="recording: librealsense .db3/.bag, or a ROS bag (.bag, .db3, .mcap, rosbag2 folder)",
+    )
     src.add_argument("--serial", metavar="S", help="serial number of a connected device")
+    add_topic_argument(p)
     p.add_argument("--out", required=True, metavar="RIG.yaml", help="rig file to write")
     p.add_argument(
         "--size",
@@ -44,7 +53,9 @@ def run(args) -> int:
     if args.bag:
         if args.size:
             raise RigkitError("--size applies to a live device; a recording has one resolution")
-        with realsense.open_recording(args.bag) as rec:
+        from .fit_bag import parse_topics
+
+        with realsense.open_recording(args.bag, parse_topics(args.topic)) as rec:
             rig = rec.rig()
             lacks = list(rec.lacks)
     else:

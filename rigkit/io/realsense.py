@@ -42,6 +42,7 @@ from .realsense_device import (
 from .realsense_frames import (
     MAX_DEPTH_M,
     RealSenseFrame,
+    RecordingBase,
     color_to_bgr,
     depth_to_metres,
     enum_name,
@@ -60,15 +61,15 @@ def check_bag_path(path) -> Path:
     p = Path(path)
     if p.suffix.lower() not in BAG_EXTS:
         raise RigkitError(
-            f"{p} is not a RealSense recording: pyrealsense2 plays .db3 (rosbag2, written by "
-            "librealsense 2.59) and .bag (ROS1, older RealSense tools)"
+            f"{p} is not a RealSense recording: rigkit plays .db3 and .bag (librealsense's own, "
+            "or ROS bags of realsense2_camera), .mcap and rosbag2 folders"
         )
     if not p.is_file():
         raise RigkitError(f"recording {p} does not exist")
     return p
 
 
-class Recording:
+class Recording(RecordingBase):
     """A RealSense recording (.db3 or .bag) opened for its streams, calibration and frames.
 
     ``Recording(path)`` reads the stream list and factory calibration at once (raising one clear
@@ -112,29 +113,10 @@ class Recording:
             ctx.unload_device(str(self.path))
         self.stats: dict = {}
 
-    def __enter__(self) -> Recording:
-        return self
-
-    def __exit__(self, *exc) -> None:
-        self.close()
-
-    def close(self) -> None:
-        """Nothing stays open between calls; kept so a Recording reads like a file."""
-
     @property
     def streams(self) -> list[str]:
         """Rig camera names of the streams recorded ("realsense", "realsense_depth", ...)."""
         return list(self.fps)
-
-    def rig(self) -> Rig:
-        """The factory intrinsics and extrinsics of the recorded streams, as a Rig.
-
-        Streams without extrinsics to the reference are left out; ``lacks`` says so."""
-        if self._rig_error is not None:
-            raise RigkitError(f"{self.path.name}: {self._rig_error}")
-        if self._rig is None:
-            raise RigkitError(f"{self.path.name} has no colour, depth or infrared stream")
-        return self._rig
 
     def frame_period_ms(self) -> float:
         """The longest frame period among the colour and depth streams, milliseconds."""
@@ -209,15 +191,9 @@ class Recording:
             )
         self.stats["dropped"] = self.stats["color"] - self.stats["pairs"]
 
-    def _note_drop(self, c, d, skew) -> None:
-        """pair_nearest's on_drop: keep the colour frame that came nearest to a depth frame."""
-        best = self.stats.get("nearest_unpaired")
-        if skew is not None and (best is None or abs(skew) < abs(best["skew_ms"])):
-            self.stats["nearest_unpaired"] = {
-                "skew_ms": float(skew),
-                "color_frame": int(c[0].get_frame_number()),
-                "depth_frame": int(d[0].get_frame_number()),
-            }
+    @staticmethod
+    def _frame_number(payload) -> int:
+        return int(payload[0].get_frame_number())
 
     def _depth_only(self) -> Iterator[RealSenseFrame]:
         if "realsense_depth" not in self.fps:
@@ -350,13 +326,25 @@ class Recording:
 
 
 def open_recording(path, topics: dict | None = None):
-    """A recording opened for playback: a :class:`Recording` for librealsense's own files.
+    """A recording opened for playback, whichever tool wrote it.
 
-    topics: {kind: topic} overrides for ROS bags (kind: color, depth, color_info, depth_info).
+    librealsense's own files (``/device_N/...`` topics, .db3 or .bag) play through
+    pyrealsense2 as a :class:`Recording`; ROS bags of the realsense2_camera node (.bag, .db3,
+    .mcap, a rosbag2 folder) through rosbags as a ``ros_bag.RosRecording``. topics: {kind:
+    topic} overrides for ROS bags (kind: color, depth, color_info, depth_info).
     """
+    from .ros_bag import RosRecording, bag_flavour, is_ros_path
+
+    p = Path(path)
+    if is_ros_path(p):
+        return RosRecording(p, topics)
+    p = check_bag_path(p)
+    flavour = bag_flavour(p)  # one sentence when it is a bag of neither kind
+    if flavour == "ros":
+        return RosRecording(p, topics)
     if topics:
-        raise RigkitError(f"--topic applies to ROS bags; {Path(path).name} is not one")
-    return Recording(path)
+        raise RigkitError(f"--topic applies to ROS bags; {p.name} is a librealsense recording")
+    return Recording(p)  # librealsense's, or unreadable by rosbags: pyrealsense2 says why
 
 
 def _make_aligner(mode: str, rec: Recording, rig: Rig | None, max_depth=MAX_DEPTH_M):

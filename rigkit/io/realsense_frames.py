@@ -54,6 +54,41 @@ class RealSenseFrame:
         return float(self.timestamp - self.depth_timestamp)
 
 
+class RecordingBase:
+    """What every recording reader shares (``realsense.Recording``, ``ros_bag.RosRecording``):
+    file-like use, the factory rig with its deferred error, and the report of the colour
+    frame that came nearest to pairing. A subclass sets ``path``, ``_rig``, ``_rig_error`` and
+    ``stats`` and defines ``_frame_number(payload)``."""
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def close(self) -> None:
+        """Nothing stays open between calls; kept so a recording reads like a file."""
+
+    def rig(self):
+        """The recording's own calibration of its streams, as a Rig. Streams without a pose
+        relative to the reference are left out; ``lacks`` says so."""
+        if self._rig_error is not None:
+            raise RigkitError(f"{self.path.name}: {self._rig_error}")
+        if self._rig is None:
+            raise RigkitError(f"{self.path.name} has no colour, depth or infrared stream")
+        return self._rig
+
+    def _note_drop(self, c, d, skew) -> None:
+        """pair_nearest's on_drop: keep the colour frame that came nearest to a depth frame."""
+        best = self.stats.get("nearest_unpaired")
+        if skew is not None and (best is None or abs(skew) < abs(best["skew_ms"])):
+            self.stats["nearest_unpaired"] = {
+                "skew_ms": float(skew),
+                "color_frame": self._frame_number(c),
+                "depth_frame": self._frame_number(d),
+            }
+
+
 def enum_name(value) -> str:
     """``rs.format.bgr8`` -> ``"bgr8"`` (works on librealsense enums and plain strings)."""
     return str(value).rsplit(".", 1)[-1]
