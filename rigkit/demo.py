@@ -84,3 +84,45 @@ def run_demo(out: Path, degrade: bool = True, log=print) -> dict:
 def format_metrics(metrics: dict) -> str:
     """The demo's table: one row per method, with its run time."""
     return format_rows(list(metrics.items()), first="method", seconds=True)
+
+
+# The sample board is calib/boards/charuco_a4.yaml, so the guide's commands use that preset.
+SAMPLE_BOARD = {
+    "type": "charuco",
+    "squares": [7, 5],
+    "square": 0.030,
+    "marker": 0.022,
+    "dictionary": "DICT_5X5_100",
+    "legacy": False,
+    "inverted": False,
+}
+
+
+def write_calibration_sample(out: Path, views: int = 20, seed: int = 7) -> Path:
+    """A calibration capture to try ``rigkit calibrate`` on, with no camera: ``views`` rendered
+    ChArUco views of a known rig, laid out as ``rigkit capture`` lays out its folders.
+
+    Writes ``out/mono/NNN.png`` (1280 x 960, barrel distortion), ``out/color/NNN.png`` (the
+    RealSense colour camera, 640 x 480, 50 mm to the right, turned 2 degrees), the same stem for
+    the same moment; ``out/board.yaml`` (the A4 preset's board) and ``out/truth.yaml``, the rig
+    the views were rendered from, to compare a calibration with. Returns ``out``.
+    """
+    import yaml
+
+    from .calib import board_from_dict
+    from .calib.views import random_board_poses, render_rig_views
+    from .synthetic import example_rig
+
+    if views < 4:
+        raise ValueError(f"views must be at least 4 (calibrate needs 4 per camera), got {views}")
+    out = Path(out)
+    spec = board_from_dict(SAMPLE_BOARD)
+    truth = example_rig(mono_size=(1280, 960), mono_dist=[-0.15, 0.03, 0, 0, 0])
+    poses = random_board_poses(spec, truth["mono"], views, seed=seed, distance=(0.35, 0.7))
+    images = render_rig_views(spec, truth, poses)
+    for name, folder in (("mono", "mono"), ("realsense", "color")):
+        for i, img in enumerate(images[name]):
+            io.write_image(out / folder / f"{i:03d}.png", img)  # same stem = same moment
+    io.atomic_write_text(out / "board.yaml", yaml.safe_dump(SAMPLE_BOARD, sort_keys=False))
+    truth.save(out / "truth.yaml")
+    return out

@@ -1,6 +1,7 @@
 """`rigkit demo` on the bundled pair: every output is written and its table equals `rigkit eval`."""
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -53,3 +54,22 @@ def test_demo_methods_reach_sane_accuracy(demo_dir):
     assert m["stereo"]["good_rate"] > 0.8
     assert m["feature-robust"]["good_rate"] > m["feature-paper"]["good_rate"]
     assert all(np.isfinite(v["seconds"]) for v in m.values())
+
+
+def test_calibration_sample_calibrates_to_its_true_rig(tmp_path):
+    from rigkit.calib import load_board
+    from rigkit.rig import Rig
+
+    d = tmp_path / "captures"
+    assert main(["demo", "--calibration-sample", str(d)]) == 0
+    assert len(list((d / "mono").glob("*.png"))) == len(list((d / "color").glob("*.png"))) == 20
+    # the guide calibrates the sample with the A4 preset: it must be the board rendered
+    repo_board = load_board(Path(__file__).resolve().parents[1] / "calib/boards/charuco_a4.yaml")
+    assert load_board(d / "board.yaml") == repo_board
+    argv = ["calibrate", "--board", str(d / "board.yaml"), "--camera", f"mono={d / 'mono'}"]
+    argv += ["--camera", f"realsense={d / 'color'}", "--out", str(tmp_path / "rig.yaml")]
+    assert main(argv) == 0
+    truth, rig = Rig.load(d / "truth.yaml"), Rig.load(tmp_path / "rig.yaml")
+    for n in ("mono", "realsense"):
+        assert abs(rig[n].fx / truth[n].fx - 1) < 0.002
+    assert abs(rig.baseline("mono", "realsense") - 0.05) < 0.0005

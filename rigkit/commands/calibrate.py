@@ -26,7 +26,7 @@ examples:
       --camera left='data/left*.jpg' --camera right='data/right*.jpg' --out rig.yaml \\
       --report report.json
   rigkit calibrate --board calib/boards/charuco_a4.yaml --camera mono=captures/mono \\
-      --camera realsense=captures/rs --fix-intrinsics realsense=realsense_factory.yaml \\
+      --camera realsense=captures/color --fix-intrinsics realsense=captures/realsense.yaml \\
       --out rig.yaml --report report.json
 """
 

@@ -16,9 +16,9 @@ host clock on arrival), and write them as files that 'rigkit fit' and 'rigkit ca
 It prints the pairing skew (median and largest). Pairs farther apart than --max-skew are skipped.
 
 example:
-  rigkit capture --out session1 --mono-device 0 --frames 50
-  rigkit fit --method reproject --rig rig.yaml --image session1/mono --depth session1/depth \\
-             --out session1/fit
+  rigkit capture --out captures --mono-device 0 --frames 50
+  rigkit fit --method reproject --rig rig.yaml --image captures/mono --depth captures/depth \\
+             --out captures/fit
 """
 
 
