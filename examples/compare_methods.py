@@ -314,8 +314,9 @@ def advice(mean, calib, res, base) -> str:
 
 PAGE_HEAD = """# Which method? rigkit's methods compared on real data
 
-Every figure and number on this page comes from `.venv/bin/python examples/compare_methods.py`, run on the six
-Middlebury dev scenes in `../shared/data` (cones, teddy, art, books, moebius, motorcycle).
+Every figure and number on this page comes from `.venv/bin/python examples/compare_methods.py`,
+run on the six Middlebury dev scenes in `../shared/data` (cones, teddy, art, books, moebius,
+motorcycle).
 
 **Set-up.** The left view plays the mono camera at full size. The right view plays a RealSense
 beside it: its colour downsampled to half size, and its depth taken from the right view's ground
