@@ -8,8 +8,14 @@ method / preset and scene it prints coverage (share of ground-truth pixels that 
 AbsRel (over covered pixels) and good rate (share of ground-truth pixels within 5%; missing
 counts as not good), from ``rigkit.evaluate.depth_metrics``.
 
+Low-texture variants (``--textures``) change both colour images the same way, leaving the depth
+alone: ``contrast`` cuts the contrast to a quarter around the mean, ``blur`` is a strong Gaussian
+blur (sigma 1% of the image width), ``patches`` pastes three large plain rectangles (each about
+an eighth of the image, in its mean colour) at the same places in both views.
+
 usage: .venv/bin/python benchmarks/transfer_middlebury.py [--scenes cones,teddy]
            [--methods feature:paper,feature:robust,reproject] [--set KEY=VALUE ...] [--json out]
+           [--textures original,contrast,blur,patches]
        .venv/bin/python benchmarks/transfer_middlebury.py --ablation   (docs/feature.md table)
 """
 
@@ -20,6 +26,7 @@ import json
 import sys
 import time
 
+import cv2
 import numpy as np
 
 from rigkit.compare import realsense_view
@@ -28,14 +35,41 @@ from rigkit.evaluate import depth_metrics
 from rigkit.fit import FITTERS
 
 CONDITIONS = ("clean", "degraded")
+TEXTURES = ("original", "contrast", "blur", "patches")
 
 
-def realsense_inputs(scene, condition: str = "clean", seed: int = 0):
+def low_texture(img: np.ndarray, kind: str, seed: int = 0) -> np.ndarray:
+    """A low-texture version of an H x W x 3 uint8 image (see the module docstring); the same
+    ``kind`` and ``seed`` give the same change at the same relative places in any image size."""
+    if kind == "original":
+        return img
+    f = img.astype(np.float32)
+    if kind == "contrast":
+        mean = f.reshape(-1, 3).mean(0)
+        return np.clip(np.round(mean + (f - mean) / 4), 0, 255).astype(np.uint8)
+    if kind == "blur":
+        return cv2.GaussianBlur(img, (0, 0), 0.01 * img.shape[1])
+    if kind == "patches":
+        h, w = img.shape[:2]
+        out = img.copy()
+        rng = np.random.default_rng(seed)
+        for _ in range(3):  # each about 1/8 of the image: (0.35 w) x (0.35 h)
+            x0, y0 = rng.uniform(0, 0.65, 2)
+            xs = slice(round(x0 * w), round((x0 + 0.35) * w))
+            ys = slice(round(y0 * h), round((y0 + 0.35) * h))
+            out[ys, xs] = np.round(f[ys, xs].reshape(-1, 3).mean(0)).astype(np.uint8)
+        return out
+    raise ValueError(f"unknown texture variant {kind!r}; choose {', '.join(TEXTURES)}")
+
+
+def realsense_inputs(scene, condition: str = "clean", seed: int = 0, texture: str = "original"):
     """(mono BGR full size, RealSense colour half size, RealSense depth half size, rig with
-    cameras mono + realsense) for one scene; ``condition`` is "clean" or "degraded".
-    The frame is ``rigkit.compare.realsense_view``, as in the demo and docs/comparison.md."""
+    cameras mono + realsense) for one scene; ``condition`` is "clean" or "degraded", ``texture``
+    one of TEXTURES. The frame is ``rigkit.compare.realsense_view``, as in the demo and
+    docs/comparison.md."""
     f = realsense_view(scene, scale=0.5, degrade=condition == "degraded", seed=seed)
-    return f.mono, f.rs_color, f.rs_depth, f.rig
+    mono, color = low_texture(f.mono, texture), low_texture(f.rs_color, texture)
+    return mono, color, f.rs_depth, f.rig
 
 
 def method_specs(text: str) -> list[tuple[str, str | None]]:
@@ -53,13 +87,16 @@ def method_specs(text: str) -> list[tuple[str, str | None]]:
     return out
 
 
-def evaluate(specs, scenes, conditions=CONDITIONS, extra: dict | None = None) -> list[dict]:
-    """Run every (method, preset) on every scene and condition; one dict of metrics per run."""
+def evaluate(
+    specs, scenes, conditions=CONDITIONS, extra: dict | None = None, textures=("original",)
+) -> list[dict]:
+    """Run every (method, preset) on every scene, condition and texture variant; one dict of
+    metrics per run (the scene named "scene" or "scene/variant")."""
     rows = []
-    for name in scenes:
+    for name, tex in ((n, t) for n in scenes for t in textures):
         scene = load_scene(name)
         for cond in conditions:
-            mono, color, depth, rig = realsense_inputs(scene, cond)
+            mono, color, depth, rig = realsense_inputs(scene, cond, texture=tex)
             for method, preset in specs:
                 opts = dict(extra or {}) if method == "feature" else {}
                 if preset:
@@ -71,7 +108,7 @@ def evaluate(specs, scenes, conditions=CONDITIONS, extra: dict | None = None) ->
                 m = depth_metrics(res.depth, scene.depth_left)
                 rows.append(
                     {
-                        "scene": name,
+                        "scene": name if tex == "original" else f"{name}/{tex}",
                         "condition": cond,
                         "method": method + (f":{preset}" if preset else ""),
                         "coverage": m["coverage"],
@@ -117,6 +154,25 @@ def print_table(rows) -> None:
                 ratio = r["good_rate"] / b["good_rate"] if b["good_rate"] > 0 else float("inf")
                 parts.append(f"{r['scene']}/{r['condition'][0]} {ratio:.2f}")
             print(f"  {meth}: " + ", ".join(parts))
+            diffs = [
+                (r["good_rate"] - _base_rate(rows, base, r), f"{r['scene']}/{r['condition']}")
+                for r in rows
+                if r["method"] == meth
+            ]
+            worst = min(diffs)
+            below = sum(d < 0 for d, _ in diffs)
+            print(
+                f"  {meth}: worse than {base} in {below} of {len(diffs)} cases; worst "
+                f"{worst[0]:+.3f} good rate ({worst[1]})"
+            )
+
+
+def _base_rate(rows, base, r) -> float:
+    return next(
+        x["good_rate"]
+        for x in rows
+        if x["method"] == base and x["scene"] == r["scene"] and x["condition"] == r["condition"]
+    )
 
 
 # One change at a time: added to ``paper``, or taken back out of ``robust`` (docs/feature.md).
@@ -174,6 +230,11 @@ def main(argv=None) -> int:
     p.add_argument("--scenes", default=",".join(DEV_SCENES))
     p.add_argument("--methods", default="feature:paper,feature:robust,reproject")
     p.add_argument("--conditions", default=",".join(CONDITIONS))
+    p.add_argument(
+        "--textures",
+        default="original",
+        help=f"texture variants, comma-separated: {', '.join(TEXTURES)} (default original)",
+    )
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     p.add_argument("--json", help="also write the rows as JSON here")
     p.add_argument("--ablation", action="store_true", help="the feature ablation table instead")
@@ -182,7 +243,13 @@ def main(argv=None) -> int:
         ablation(a.scenes.split(","))
         return 0
     extra = {k: yaml.safe_load(v) for k, v in (s.split("=", 1) for s in a.set)}
-    rows = evaluate(method_specs(a.methods), a.scenes.split(","), a.conditions.split(","), extra)
+    rows = evaluate(
+        method_specs(a.methods),
+        a.scenes.split(","),
+        a.conditions.split(","),
+        extra,
+        a.textures.split(","),
+    )
     print_table(rows)
     if a.json:
         with open(a.json, "w") as f:

@@ -103,6 +103,34 @@ def test_textureless_input_warns_and_returns_all_unknown(caplog):
         assert "all unknown" in caplog.text
 
 
+def test_low_texture_retry_with_sift_pools_matches_and_beats_paper(frame):
+    mono, color, depth, mono_z = frame
+    # a strong blur leaves ORB few corners: robust retries with SIFT and pools both sets
+    blur = [cv2.GaussianBlur(im, (0, 0), 0.008 * im.shape[1]) for im in (mono, color)]
+    rob = FITTERS["feature"]().fit(blur[0], blur[1], depth)
+    pap = FITTERS["feature"](preset="paper").fit(blur[0], blur[1], depth)
+    assert rob.info["retry"]["detector"] == "sift"
+    assert rob.info["matches_with_depth"] > rob.info["retry"]["before"]
+    g_rob = depth_metrics(rob.depth, mono_z)["good_rate"]
+    assert g_rob > 0.8 and g_rob >= depth_metrics(pap.depth, mono_z)["good_rate"]
+    assert "retry" not in FITTERS["feature"]().fit(mono, color, depth).info  # textured: one pass
+
+
+def test_no_transfer_falls_back_to_the_papers_superpixel_fill_not_all_unknown(frame):
+    mono, color, depth, mono_z = frame
+    # min_matches above any match count: no resection; the matches still fill superpixels
+    res = FITTERS["feature"](min_matches=10**6).fit(mono, color, depth)
+    assert res.info["transfer_model"] == "superpixels (paper)"
+    m = depth_metrics(res.depth, mono_z)
+    assert m["coverage"] > 0.3 and m["median_rel"] < 0.05
+    work = res.info["diagnostics"]["depth_small"]
+    labels = res.info["diagnostics"]["labels"]
+    assert labels.max() + 1 < 100  # the paper's ~50 superpixels, not robust's 600
+    for lab in np.unique(labels)[:20]:  # one mean per superpixel, as in the paper
+        vals = work[labels == lab]
+        assert np.all(np.isnan(vals)) or np.nanmax(vals) - np.nanmin(vals) < 1e-5
+
+
 def test_aspect_ratio_mismatch_refused_by_paper_handled_by_robust(frame):
     mono, color, depth, _ = frame
     wide = cv2.resize(mono, (480, 270))  # 16:9 against the RealSense's 4:3

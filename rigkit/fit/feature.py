@@ -12,8 +12,10 @@ pixels + depth to mono pixels (``feature_transfer.resect``), so *every* RealSens
 is carried across with a z-buffer, not only the matched ones. Holes (occlusions, missing
 RealSense depth) are filled from the background side along the baseline, then per superpixel;
 depth edges are enlarged guided by the mono image (``feature_upsample``). A flat scene falls
-back to a homography. Without enough matches (a blank wall) the result is all unknown with a
-warning: this method never makes up depth it did not see.
+back to a homography. Low-texture frames (under 70 matches with depth) get a second, SIFT pass
+pooled with ORB's; when nothing transfers, the matches fill the paper's superpixels. Below 8
+matches (a blank wall) the result is all unknown with a warning: this method never makes up
+depth it did not see.
 """
 
 from __future__ import annotations
@@ -37,7 +39,7 @@ from .feature_fill import (
     median_denoise,
     nearest_in_superpixel,
 )
-from .feature_match import match_features, resize_to, sample_depth
+from .feature_match import matches_with_depth, resize_to
 from .feature_transfer import photo_cost, plane_transfer, resect_candidates, transfer_depth
 from .feature_upsample import upsample_edges
 
@@ -62,6 +64,11 @@ PAPER = {
     "fill_colour": None,  # superpixels without matches stay empty ("0")
     "transfer": "none",  # only the matched pixels carry depth
     "min_matches": 8,  # the fundamental matrix needs 8
+    "fill_min_matches": 8,  # fewer matches with depth: all unknown
+    "retry": None,  # (robust only) a second detector for low-texture frames: "sift", "orb_dense"
+    "retry_below": 0,  # (robust only) run it when fewer matches than this have depth
+    "resect_min_inliers": 12,  # (robust only) fewer resection inliers: no projective transfer
+    "fallback": None,  # (robust only) superpixels for the matches when nothing transfers
     "transfer_px": 2.0,  # (robust only) RANSAC threshold of the resection
     "denoise": 0,  # (robust only) median filter size for the carried depth, 0 = none
     "hole_fill": "superpixel",  # (robust only) or "nearest" or "background" (see fill functions)
@@ -89,6 +96,18 @@ ROBUST = {
     "photo_check": True,  # guards against a bad resection when matches are few (art)
     "upsample": "edge",
     "min_matches": 12,  # a resection needs 6; 12 leaves RANSAC something to choose from
+    "retry": "sift",
+    "retry_below": 70,  # measured: 100 costs art (degraded) 0.011; 12 leaves 3 variants below paper
+    "fallback": "paper",
+}
+
+# What the superpixel fill of the matches uses when no transfer worked (``fallback``).
+FALLBACKS = {
+    "paper": {
+        k: PAPER[k]
+        for k in ("superpixels", "slic_algorithm", "slic_iterations", "slic_scale", "aggregate")
+    }
+    | {"fill_colour": None},
 }
 
 
@@ -124,48 +143,19 @@ class FeatureFitter(FitterBase):
         t["resize"] = time.perf_counter() - t0
 
         t0 = time.perf_counter()
-        m = match_features(
-            g1,
-            g2,
-            c["detector"],
-            c["n_features"],
-            c["ratio"],
-            c["ransac"],
-            c["ransac_px"],
-            c["min_matches"],
-            c["unique"],
-        )
-        z = sample_depth(rs_depth, m.rs, c["edge_jump"])
+        m, z, info = matches_with_depth(g1, g2, rs_depth, c)
         good = np.isfinite(z) & (z > 0)
         t["match"] = time.perf_counter() - t0
-        info = {
-            "conf": dict(c),
-            "working_size": (ww, wh),
-            "keypoints": m.n_keypoints,
-            "matches_ratio": m.n_ratio,
-            "matches_ransac": m.n_ransac,
-            "matches_with_depth": int(good.sum()),
-            "timings": t,
-        }
-        if good.sum() < c["min_matches"]:
+        info.update(conf=dict(c), working_size=(ww, wh), timings=t)
+        if good.sum() < c["fill_min_matches"]:
             log.warning(
                 "feature: only %d usable matches (need %d): the images share too little texture; "
                 "the result is all unknown",
                 int(good.sum()),
-                c["min_matches"],
+                c["fill_min_matches"],
             )
             info["diagnostics"] = {"mono_small": small, "mono_pts": m.mono, "rs_pts": m.rs}
             return _unknown((W, H), info)
-
-        t0 = time.perf_counter()
-        labels, n = sp.slic(
-            small,
-            c["superpixels"],
-            c["slic_algorithm"],
-            c["slic_iterations"],
-            scale=c["slic_scale"],
-        )
-        t["superpixels"] = time.perf_counter() - t0
 
         t0 = time.perf_counter()
         mp = m.mono[good]
@@ -175,13 +165,20 @@ class FeatureFitter(FitterBase):
         observed = np.zeros((wh, ww), bool)
         observed.ravel()[idx] = True
         dense, res = None, None
-        if c["transfer"] == "projective":
-            cands = resect_candidates(m.mono[good], m.rs[good], z[good], c["transfer_px"])
+        if c["transfer"] == "projective" and good.sum() >= c["min_matches"]:
+            cands = resect_candidates(
+                m.mono[good],
+                m.rs[good],
+                z[good],
+                c["transfer_px"],
+                min_inliers=max(c["min_matches"], c["resect_min_inliers"]),
+            )
             res = cands[0] if cands else None
             if c["photo_check"] and len(cands) > 1:
                 costs = [photo_cost(r.P, rs_depth, g2, g1) for r in cands]
                 res = cands[int(np.argmin(costs))]
                 info["resection_candidates"] = len(cands)
+        if c["transfer"] == "projective":
             if res is None:
                 dense = plane_transfer(m.mono[good], m.rs[good], rs_depth, (ww, wh), c)
                 info["transfer_model"] = "homography" if dense is not None else "none"
@@ -205,7 +202,22 @@ class FeatureFitter(FitterBase):
         t["transfer"] = time.perf_counter() - t0
 
         t0 = time.perf_counter()
-        filled = fill_superpixels(labels, n, idx, zs, small, c)
+        # without a transfer the matches alone fill superpixels: with few matches (the reason
+        # there is no transfer) the paper's few large superpixels cover far more than ours
+        fc = c if dense is not None or not c["fallback"] else {**c, **FALLBACKS[c["fallback"]]}
+        if fc is not c:
+            info["transfer_model"] = f"superpixels ({c['fallback']})"
+        labels, n = sp.slic(
+            small,
+            fc["superpixels"],
+            fc["slic_algorithm"],
+            fc["slic_iterations"],
+            scale=fc["slic_scale"],
+        )
+        t["superpixels"] = time.perf_counter() - t0
+
+        t0 = time.perf_counter()
+        filled = fill_superpixels(labels, n, idx, zs, small, fc)
         if dense is not None:
             if c["hole_fill"] == "nearest":
                 filled = nearest_in_superpixel(dense, labels, filled)

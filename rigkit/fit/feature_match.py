@@ -49,9 +49,11 @@ def _detector(name: str, n_features: int):
     if name == "orb":
         # FAST threshold 10 (OpenCV's 20 finds too few corners in soft, low-contrast images)
         return cv2.ORB_create(nfeatures=n_features, fastThreshold=10), cv2.NORM_HAMMING
+    if name == "orb_dense":  # the low-texture retry: more corners, a FAST threshold of 4
+        return cv2.ORB_create(nfeatures=n_features, fastThreshold=4), cv2.NORM_HAMMING
     if name == "akaze":
         return cv2.AKAZE_create(), cv2.NORM_HAMMING
-    raise ValueError(f"unknown detector {name!r}; choose sift, orb or akaze")
+    raise ValueError(f"unknown detector {name!r}; choose sift, orb, orb_dense or akaze")
 
 
 def match_features(
@@ -130,3 +132,36 @@ def sample_depth(
         bad = ~(hi[yi, xi] <= lo[yi, xi] * (1 + edge_jump))
         z[bad] = np.nan
     return z
+
+
+def matches_with_depth(g1: np.ndarray, g2: np.ndarray, rs_depth: np.ndarray, c: dict):
+    """Step 2 with the fitter's options ``c``: match the grey working mono image ``g1`` with the
+    grey RealSense image ``g2`` and read the depth (h x w float32 metres) at each match.
+
+    When fewer than ``c["retry_below"]`` matches have depth, a second detector
+    (``c["retry"]``: "sift" or "orb_dense") runs too and the two sets are pooled (a match
+    found by both counts once): low-texture frames keep what each detector finds. Returns
+    (Matches, depth N float32 with NaN, info dict of counts).
+    """
+    args = (c["ratio"], c["ransac"], c["ransac_px"], c["fill_min_matches"], c["unique"])
+    m = match_features(g1, g2, c["detector"], c["n_features"], *args)
+    z = sample_depth(rs_depth, m.rs, c["edge_jump"])
+    info = {
+        "keypoints": m.n_keypoints,
+        "matches_ratio": m.n_ratio,
+        "matches_ransac": m.n_ransac,
+    }
+    n_good = int(np.sum(np.isfinite(z) & (z > 0)))
+    if c["retry"] and n_good < c["retry_below"]:
+        m2 = match_features(g1, g2, c["retry"], 5000 if c["retry"] == "orb_dense" else 0, *args)
+        z2 = sample_depth(rs_depth, m2.rs, c["edge_jump"])
+        mono, rs = np.concatenate([m.mono, m2.mono]), np.concatenate([m.rs, m2.rs])
+        zz = np.concatenate([z, z2])
+        key = np.round(np.column_stack([mono, rs])).astype(np.int32)
+        _, first = np.unique(key, axis=0, return_index=True)
+        keep = np.sort(first)
+        m = Matches(mono[keep], rs[keep], m.n_keypoints, m.n_ratio + m2.n_ratio, len(keep))
+        z = zz[keep]
+        info["retry"] = {"detector": c["retry"], "matches": m2.n_ransac, "before": n_good}
+    info["matches_with_depth"] = int(np.sum(np.isfinite(z) & (z > 0)))
+    return m, z, info
