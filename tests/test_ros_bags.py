@@ -299,3 +299,22 @@ def test_pose_between_chains_tf_both_ways():
     T = pose_between(edges, "a", "b")
     np.testing.assert_allclose(T, np.linalg.inv(B) @ A, atol=1e-12)
     assert pose_between(edges, "a", "elsewhere") is None
+
+
+def test_topic_flag_picks_the_depth_topic_of_fit_and_refuses_unknown_ones(tmp_path, capsys):
+    bag = _bag_path(tmp_path, "ros1")  # raw and aligned depth: raw goes straight by default
+    dirs = _write_files(tmp_path)
+    base = ["fit", "--method", "reproject", "--rig", str(tmp_path / "rig.yaml")]
+    base += ["--image", str(dirs["mono"])]
+    topic = ["--topic", "depth=/camera/aligned_depth_to_color/image_raw"]
+    assert cli.main(base + ["--bag", str(bag), "--out", str(tmp_path / "bag")] + topic) == 0
+    assert cli.main(base + ["--depth", str(dirs["aligned"]), "--out", str(tmp_path / "f")]) == 0
+    for i in range(len(STAMPS)):
+        a = read_depth(tmp_path / "bag" / f"m{i}.png")
+        np.testing.assert_array_equal(a, read_depth(tmp_path / "f" / f"m{i}.png"))
+    capsys.readouterr()
+    bad = ["--topic", "depth=/camera/nothing"]
+    assert cli.main(base + ["--bag", str(bag), "--out", str(tmp_path / "x")] + bad) == 2
+    assert "--topic depth=/camera/nothing: the bag has no" in capsys.readouterr().err
+    assert cli.main(base + ["--bag", str(bag), "--out", str(tmp_path / "x"), "--topic", "x"]) == 2
+    assert "--topic expects KIND=TOPIC" in capsys.readouterr().err

@@ -9,6 +9,7 @@ the two infrared imagers) carries the given intrinsics, extrinsics and depth uni
 from __future__ import annotations
 
 import gc
+import time
 from collections.abc import Iterable
 from pathlib import Path
 
@@ -56,6 +57,7 @@ def write_bag(
     model: str = "Intel RealSense (rigkit software device)",
     streams: tuple[str, ...] | None = None,
     extrinsics: bool = True,
+    pace_s: float = 0.0,
 ) -> Path:
     """Record ``frames`` to a rosbag2 ``.db3`` file with pyrealsense2's recorder, atomically.
 
@@ -68,7 +70,11 @@ def write_bag(
     infrared 1 (at the depth camera) and infrared 2 (``ir_baseline`` metres along +x).
     streams: which of "color", "depth" to record (default both; ("depth",) is a depth-only
     recording, as some D4xx set-ups write). extrinsics=False registers none between streams,
-    as in recordings whose extrinsics are missing.
+    as in recordings whose extrinsics are missing. pace_s: seconds to wait after each frame.
+    librealsense's recorder compresses on its own thread and silently drops frames pushed
+    while it is behind: a 300-frame 1280x720 + 1920x1080 recording pushed at full speed kept
+    183 to 203 of them on a loaded 2-core machine (waiting for the frames to pass the sensors'
+    callbacks did not help).
     """
     from .. import _deps
 
@@ -132,6 +138,8 @@ def write_bag(
                     if name == "depth":
                         pix = metres_to_z16(pix, depth_units)
                     _push(rs, sensor, prof, np.ascontiguousarray(pix), bpp, ts, n + 1, depth_units)
+                if pace_s:
+                    time.sleep(pace_s)
         finally:
             for sensor in sensors:
                 sensor.stop()

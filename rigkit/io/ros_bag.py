@@ -328,6 +328,9 @@ class RosRecording(RecordingBase):
         return out
 
     def _build_rig(self) -> Rig:
+        for name, slot in self.topics.items():
+            if slot["image"] and name not in self._infos:
+                self.lacks.append(f"it has no CameraInfo for {slot['image']}")
         cams, frames = {}, {}
         for name, msg in self._infos.items():
             if name != "aligned":
