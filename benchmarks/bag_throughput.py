@@ -130,30 +130,40 @@ def run_peer(folder: Path, data: dict, bag: str) -> tuple[float, int]:
     monos = sorted(data["mono"].glob("*.png"))
     out = Path(tempfile.mkdtemp(dir=folder))
     t0 = time.perf_counter()
-    cfg = rs.config()
-    cfg.enable_device_from_file(str(folder / bag), repeat_playback=False)
-    pipe = rs.pipeline()
-    profile = pipe.start(cfg)
-    profile.get_device().as_playback().set_real_time(False)
-    align = rs.align(rs.stream.color)
-    seen, n = set(), 0
-    while True:
-        ok, fs = pipe.try_wait_for_frames(500)
-        if not ok:
-            break
-        c = fs.get_color_frame()
-        if not c or not fs.get_depth_frame() or c.get_frame_number() in seen:
-            continue
-        seen.add(c.get_frame_number())
-        d = align.process(fs).get_depth_frame()
-        z = np.asanyarray(d.get_data()).astype(np.float32) * np.float32(d.get_units())
-        z[z == 0] = np.nan
+    n = 0
+    for z in pipeline_aligned(rs, folder / bag):
         path = monos[min(n, len(monos) - 1)]  # frames are 1:1 here, in order
         res = fitter.fit(read_image(path), None, z, rig)
         write_depth(out / path.name, res.depth)
         n += 1
-    pipe.stop()
     return time.perf_counter() - t0 - 0.5, n  # minus the final timeout
+
+
+def pipeline_aligned(rs, path: Path):
+    """The peer's loop: pipeline playback + rs.align, depth in metres once per colour frame;
+    it ends after a 0.5 s wait for a frameset that does not come."""
+    cfg = rs.config()
+    cfg.enable_device_from_file(str(path), repeat_playback=False)
+    pipe = rs.pipeline()
+    profile = pipe.start(cfg)
+    profile.get_device().as_playback().set_real_time(False)
+    align = rs.align(rs.stream.color)
+    seen = set()
+    try:
+        while True:
+            ok, fs = pipe.try_wait_for_frames(500)
+            if not ok:
+                return
+            c = fs.get_color_frame()
+            if not c or not fs.get_depth_frame() or c.get_frame_number() in seen:
+                continue
+            seen.add(c.get_frame_number())
+            d = align.process(fs).get_depth_frame()
+            z = np.asanyarray(d.get_data()).astype(np.float32) * np.float32(d.get_units())
+            z[z == 0] = np.nan
+            yield z
+    finally:
+        pipe.stop()
 
 
 LONG_DEPTH = Camera(1280, 720, [[640.8, 0, 643.9], [0, 640.8, 361.2], [0, 0, 1]])
@@ -235,31 +245,15 @@ def long_rigkit(path: Path, threads: int) -> tuple[float, int]:
 def long_peer(path: Path, first_only: bool = False) -> tuple[float, int]:
     rs = _deps.realsense()
     t0 = time.perf_counter()
-    cfg = rs.config()
-    cfg.enable_device_from_file(str(path), repeat_playback=False)
-    pipe = rs.pipeline()
-    profile = pipe.start(cfg)
-    profile.get_device().as_playback().set_real_time(False)
-    align = rs.align(rs.stream.color)
-    seen, n, tail = set(), 0, 0.0
-    while True:
-        ok, fs = pipe.try_wait_for_frames(500)
-        if not ok:
-            tail = 0.5  # the final timeout
-            break
-        c = fs.get_color_frame()
-        if not c or not fs.get_depth_frame() or c.get_frame_number() in seen:
-            continue
-        seen.add(c.get_frame_number())
-        d = align.process(fs).get_depth_frame()
-        z = np.asanyarray(d.get_data()).astype(np.float32) * np.float32(d.get_units())
-        z[z == 0] = np.nan
+    n = 0
+    frames = pipeline_aligned(rs, path)
+    for _ in frames:
         n += 1
         if first_only:
-            break
-    dt = time.perf_counter() - t0 - tail
-    pipe.stop()
-    return dt, n
+            dt = time.perf_counter() - t0
+            frames.close()  # stops the pipeline (not timed: the peer has its frame)
+            return dt, n
+    return time.perf_counter() - t0 - 0.5, n  # minus the final timeout
 
 
 def long_open_rigkit(path: Path) -> tuple[float, int]:
