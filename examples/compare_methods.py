@@ -18,17 +18,9 @@ from pathlib import Path
 
 import numpy as np
 
-from rigkit import io
+from rigkit import io, viz
 from rigkit import synthetic as syn
-from rigkit.compare import (
-    METHODS,
-    RigFrame,
-    error_map,
-    figure_grid,
-    realsense_view,
-    run_fitters,
-    stereo_depth,
-)
+from rigkit.compare import METHODS, RigFrame, realsense_view, run_fitters, stereo_depth
 from rigkit.datasets import DEV_SCENES, find_data_root, load_scene
 from rigkit.evaluate import depth_metrics
 from rigkit.rig import Rig
@@ -57,8 +49,8 @@ def run_scene(scene, degrade: bool) -> tuple[RigFrame, dict]:
 
 def scene_figure(frame: RigFrame, results: dict, path: Path) -> None:
     known = frame.gt[np.isfinite(frame.gt)]
-    near, far = np.percentile(known, [1, 99])
-    col = lambda d: io.colorize_depth(d, float(near), float(far))  # noqa: E731
+    near, far = (float(v) for v in np.percentile(known, [1, 99]))
+    col = lambda d: viz.colorize_depth(d, near, far)  # noqa: E731
     top = [
         ("mono", frame.mono),
         ("RealSense depth", col(frame.rs_depth)),
@@ -66,8 +58,10 @@ def scene_figure(frame: RigFrame, results: dict, path: Path) -> None:
     ]
     top += [(k, col(results[k]["depth"])) for k in LABELS]
     bottom = [("", np.full_like(frame.mono, 255))] * 3
-    bottom += [(f"{k} error", error_map(results[k]["depth"], frame.gt)) for k in LABELS]
-    io.write_image(path, figure_grid([top, bottom], tile_height=110))
+    bottom += [(f"{k} error", viz.error_map(results[k]["depth"], frame.gt)) for k in LABELS]
+    grid = viz.figure_grid([top, bottom], tile_height=110)
+    keys = [lambda w: viz.depth_colorbar(near, far, w), viz.error_colorbar]
+    io.write_image(path, viz.with_key(grid, keys))
 
 
 def rotated(rig: Rig, degrees: float) -> Rig:

@@ -14,8 +14,8 @@ from pathlib import Path
 
 import numpy as np
 
-from . import io
-from .compare import METHODS, error_map, figure_grid, realsense_view, run_fitters, stereo_depth
+from . import io, viz
+from .compare import METHODS, realsense_view, run_fitters, stereo_depth
 from .datasets import bundled_scene
 from .evaluate import evaluate_files, format_rows
 from .rig import Rig
@@ -52,16 +52,20 @@ def run_demo(out: Path, degrade: bool = True, log=print) -> dict:
     known = frame.gt[np.isfinite(frame.gt)]
     near, far = float(np.percentile(known, 1)), float(np.percentile(known, 99))
 
+    def depth_key(w):  # every depth picture of the demo shares this one scale
+        return viz.depth_colorbar(near, far, w)
+
     metrics, depth_tiles, error_tiles = {}, [], []
     gt_written = io.read_depth(out / "gt_depth.png")  # the mm-rounded truth that eval scores
     for label, r in results.items():
         path = io.write_depth(out / f"depth_{label}.png", r["depth"], camera=mono_cam)
-        io.write_image(out / f"preview_{label}.png", io.colorize_depth(r["depth"], near, far))
+        pic = viz.with_key(viz.colorize_depth(r["depth"], near, far), [depth_key])
+        io.write_image(out / f"preview_{label}.png", pic)
         rep = evaluate_files([{"pred": path, "gt": out / "gt_depth.png", "mask": out / "mask.png"}])
         metrics[label] = dict(rep["overall"], seconds=r["seconds"])
         read_back = io.read_depth(path)  # the file as written (mm), which eval also reads
-        depth_tiles.append((label, io.colorize_depth(read_back, near, far)))
-        error_tiles.append((f"{label} error", error_map(read_back, gt_written)))
+        depth_tiles.append((label, viz.colorize_depth(read_back, near, far)))
+        error_tiles.append((f"{label} error", viz.error_map(read_back, gt_written)))
 
     from .io.cloud import write_ply
 
@@ -73,10 +77,11 @@ def run_demo(out: Path, degrade: bool = True, log=print) -> dict:
     inputs = [
         ("mono image (left view)", frame.mono),
         ("RealSense colour (right, 1/2)", frame.rs_color),
-        ("RealSense depth", io.colorize_depth(frame.rs_depth, near, far)),
-        ("ground truth", io.colorize_depth(frame.gt, near, far)),
+        ("RealSense depth", viz.colorize_depth(frame.rs_depth, near, far)),
+        ("ground truth", viz.colorize_depth(frame.gt, near, far)),
     ]
-    io.write_image(out / "comparison.png", figure_grid([inputs, depth_tiles, error_tiles]))
+    grid = viz.figure_grid([inputs, depth_tiles, error_tiles])
+    io.write_image(out / "comparison.png", viz.with_key(grid, [depth_key, viz.error_colorbar]))
     io.atomic_write_text(out / "metrics.json", json.dumps(metrics, indent=2) + "\n")
     return metrics
 

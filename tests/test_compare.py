@@ -2,8 +2,9 @@
 
 import numpy as np
 
-from rigkit.compare import error_map, figure_grid, realsense_view
+from rigkit.compare import realsense_view
 from rigkit.datasets import load_scene
+from rigkit.viz import error_map, figure_grid
 
 
 def test_realsense_view_depth_lands_on_the_mono_ground_truth(data_root):

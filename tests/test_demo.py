@@ -68,7 +68,15 @@ def test_calibration_sample_calibrates_to_its_true_rig(tmp_path):
     assert load_board(d / "board.yaml") == repo_board
     argv = ["calibrate", "--board", str(d / "board.yaml"), "--camera", f"mono={d / 'mono'}"]
     argv += ["--camera", f"realsense={d / 'color'}", "--out", str(tmp_path / "rig.yaml")]
-    assert main(argv) == 0
+    assert main([*argv, "--report", str(tmp_path / "report.json")]) == 0
+    # report.png explains its marks under the 360-px panels: dots, cells, the edge band
+    import cv2
+
+    from rigkit import viz
+
+    key = cv2.imread(str(tmp_path / "report.png"))[360:]
+    for colour in (viz.CORNER_USED, viz.CORNER_REJECTED, viz.EDGE_BAND, viz.cell_colour(28)):
+        assert (key == colour).all(axis=2).any(), colour
     truth, rig = Rig.load(d / "truth.yaml"), Rig.load(tmp_path / "rig.yaml")
     for n in ("mono", "realsense"):
         assert abs(rig[n].fx / truth[n].fx - 1) < 0.002

@@ -156,7 +156,8 @@ def test_preview_shows_matches_superpixels_and_depth(frame):
     f = FITTERS["feature"]()
     res = f.fit(mono, color, depth)
     img = f.preview(res, mono, color, depth)
-    assert img.dtype == np.uint8 and img.ndim == 3 and img.shape[0] == 360
+    # captioned 360-px tiles, then the depth colour bar (rigkit.viz: a 58-px key) under them
+    assert img.dtype == np.uint8 and img.ndim == 3 and img.shape[0] == 28 + 360 + 58
     assert img.shape[1] > 4 * 360  # matches (two images) + superpixels + result + RealSense
 
 
@@ -268,6 +269,10 @@ def test_cli_fit_feature_writes_depth_support_and_preview(frame, tmp_path):
     out = np.load(tmp_path / "out.npy")
     assert out.shape == mono.shape[:2]
     assert (tmp_path / "preview.png").is_file() and (tmp_path / "support.png").is_file()
+    raw = cv2.imread(str(tmp_path / "support.png"), cv2.IMREAD_UNCHANGED)
+    assert raw.ndim == 2 and raw.max() <= 4  # the codes, for programs
+    pic = cv2.imread(str(tmp_path / "support.color.png"))  # and a picture, for people
+    assert pic.shape[1] == raw.shape[1] and pic.shape[0] > raw.shape[0]  # legend below
 
 
 def test_cli_refuses_aspect_mismatch_for_paper_in_one_sentence(frame, tmp_path, capsys):

@@ -130,7 +130,8 @@ def calibrate_views(
             )
         cam = intr[n].camera
         log.info(
-            f"camera {n}: {'given' if intr[n].fixed else 'solved'} fx {cam.fx:.2f} fy {cam.fy:.2f}"
+            f"camera {n}: {'given' if intr[n].fixed else 'solved from its own views'} (before "
+            f"any joint refinement) fx {cam.fx:.2f} fy {cam.fy:.2f}"
             f" cx {cam.cx:.2f} cy {cam.cy:.2f}, RMS {intr[n].rms:.3f} px over "
             f"{len(intr[n].used)} views"
         )

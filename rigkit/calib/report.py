@@ -12,7 +12,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from .. import __version__
+from .. import __version__, viz
 from .extrinsics import rotation_angle_deg
 from .pipeline import Calibration, _clean
 
@@ -162,7 +162,8 @@ def summary_text(rep: dict) -> str:
             return f"{val:.2f}" + (f" ±{std[key]:.2f}" if key in std else "")
 
         lines.append(
-            f"{n} ({c['width']}x{c['height']}{', given' if c['fixed_intrinsics'] else ''}): "
+            f"{n} ({c['width']}x{c['height']}{', given' if c['fixed_intrinsics'] else ''}), "
+            f"{'after the joint refinement' if c.get('refined_jointly') else 'final'}: "
             f"fx {pm('fx', K[0, 0])}  fy {pm('fy', K[1, 1])}  cx {pm('cx', K[0, 2])}  "
             f"cy {pm('cy', K[1, 2])}  dist [{', '.join(f'{d:.4f}' for d in c['dist'])}]"
         )
@@ -240,22 +241,21 @@ def coverage_image(cal: Calibration, rep: dict, height: int = 360) -> np.ndarray
         w, h = v.size
         s = height / h
         W = max(int(round(w * s)), 320)
-        img = np.full((height, W, 3), 30, np.uint8)
+        img = np.full((height, W, 3), viz.COVER_BACKGROUND, np.uint8)
         c = rep["cameras"][n]
         counts = np.array(c["coverage"]["cells"])
         gy, gx = counts.shape
         for i in range(gy):
             for j in range(gx):
                 if counts[i, j]:
-                    tint = min(1.0, 0.3 + counts[i, j] / 40)
                     p0 = (int(j * w / gx * s), int(i * h / gy * s))
                     p1 = (int((j + 1) * w / gx * s) - 1, int((i + 1) * h / gy * s) - 1)
-                    cv2.rectangle(img, p0, p1, (40, int(40 + 60 * tint), 40), -1)
+                    cv2.rectangle(img, p0, p1, viz.cell_colour(int(counts[i, j])), -1)
         edge = (int(EDGE * w * s), int(EDGE * h * s))
-        cv2.rectangle(img, edge, (int(W - edge[0]), height - edge[1]), (90, 90, 90), 1)
+        cv2.rectangle(img, edge, (int(W - edge[0]), height - edge[1]), viz.EDGE_BAND, 1)
         rejected = set(c["rejected_views"])
         for k, d in v.detections.items():
-            colour = (60, 60, 230) if k in rejected else (80, 230, 80)
+            colour = viz.CORNER_REJECTED if k in rejected else viz.CORNER_USED
             for x, y in d.corners * s:
                 cv2.circle(img, (int(x), int(y)), 1, colour, -1, cv2.LINE_AA)
         cv = c["cross_validation"]
@@ -278,7 +278,8 @@ def coverage_image(cal: Calibration, rep: dict, height: int = 360) -> np.ndarray
     row = [panels[0]]
     for p in panels[1:]:
         row += [gap, p]
-    return np.hstack(row)
+    # the picture explains its own marks (colours from rigkit.viz, one place for every key)
+    return viz.with_key(np.hstack(row), [lambda w: viz.coverage_legend(w, EDGE)])
 
 
 def write_report(cal: Calibration, path) -> tuple[Path, Path, dict]:

@@ -79,7 +79,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help="override one option of the method (repeatable)",
     )
     p.add_argument("--preview", metavar="PNG", help="write a picture of the result (or a folder)")
-    p.add_argument("--out-support", metavar="PNG", help="write the support codes as an 8-bit PNG")
+    p.add_argument(
+        "--out-support",
+        metavar="PNG",
+        help="write the support codes (0 unknown, 1 observed, 2 filled, 3 occluded, 4 outside "
+        "the RealSense's view) as an 8-bit PNG, and a coloured picture with a legend beside it "
+        "(NAME.color.png)",
+    )
 
 
 def run(args) -> int:
@@ -156,7 +162,7 @@ def _fit_one(args, fitter, rig, stem, many, mono, color, depth, submit=None):
 
     import numpy as np
 
-    from .. import io
+    from .. import io, viz
     from ..rig import Rig
     from ._common import output_path
 
@@ -167,11 +173,10 @@ def _fit_one(args, fitter, rig, stem, many, mono, color, depth, submit=None):
     camera = None if rig is None else Rig({args.mono: rig["mono"]})
     submit(io.write_depth, out, result.depth, 0.001, camera)
     if args.out_support:
-        submit(
-            io.write_image,
-            output_path(args.out_support, stem, many, ".png"),
-            result.support.astype(np.uint8),
-        )
+        raw = output_path(args.out_support, stem, many, ".png")
+        submit(io.write_image, raw, result.support.astype(np.uint8))
+        # the raw codes (0-4) look black in a viewer: a coloured copy with its legend beside
+        submit(io.write_image, raw.with_suffix(".color.png"), viz.support_picture(result.support))
     if args.preview:
         submit(
             io.write_image,

@@ -63,7 +63,7 @@ def run(args) -> int:
 
     import numpy as np
 
-    from .. import io
+    from .. import io, viz
     from ..errors import RigkitError
     from ..io.cloud import write_ply
     from ..rig import Rig
@@ -113,7 +113,16 @@ def run(args) -> int:
             written.append(write_ply(output_path(args.out_cloud, stem, many, ".ply"), pts, cols))
         if args.preview:
             shown = res.left_rect if args.rectified_grid else left
-            pic = np.hstack([shown, io.colorize_depth(depth)])
+            near, far = viz.depth_range(depth)
+            grid = "rectified grid" if args.rectified_grid else "left camera's grid"
+            tiles = [
+                (f"{left_cam} image", shown),
+                (f"depth ({grid})", viz.colorize_depth(depth, near, far)),
+            ]
+            pic = viz.with_key(
+                viz.figure_grid([tiles], tile_height=shown.shape[0]),
+                [lambda w, a=near, b=far: viz.depth_colorbar(a, b, w)],
+            )
             written.append(io.write_image(output_path(args.preview, stem, many, ".png"), pic))
         log.debug(
             "%s: %.1f%% of pixels have depth, %.0f ms",

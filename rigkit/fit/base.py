@@ -10,6 +10,15 @@ import numpy as np
 
 from ..errors import InputError
 from ..rig import Rig
+from ..viz import (
+    colorize_depth,
+    depth_colorbar,
+    depth_range,
+    figure_grid,
+    support_image,
+    support_legend,
+    with_key,
+)
 
 
 class Support(IntEnum):
@@ -106,44 +115,16 @@ class FitterBase:
             self.conf["preset"] = preset
 
     def preview(self, result: DepthResult, mono, rs_color, rs_depth) -> np.ndarray:
-        """Side-by-side picture: mono image | fitted depth | support codes (H x W x 3 uint8)."""
-        return side_by_side([mono, colorize(result.depth), support_image(result.support)])
-
-
-SUPPORT_COLOURS = {  # BGR
-    Support.UNKNOWN: (0, 0, 0),
-    Support.OBSERVED: (80, 200, 80),
-    Support.FILLED: (220, 160, 40),
-    Support.OCCLUDED: (40, 40, 220),
-    Support.OUTSIDE: (110, 110, 110),
-}
-
-
-def support_image(support: np.ndarray) -> np.ndarray:
-    """Colour-code an H x W support map (legend: SUPPORT_COLOURS)."""
-    lut = np.zeros((256, 3), np.uint8)
-    for code, col in SUPPORT_COLOURS.items():
-        lut[int(code)] = col
-    return lut[support.astype(np.uint8)]
-
-
-def colorize(depth: np.ndarray) -> np.ndarray:
-    from ..io.depth import colorize_depth
-
-    return colorize_depth(depth)
-
-
-def side_by_side(images, height: int = 360) -> np.ndarray:
-    """Resize each H x W (x 3) uint8 image to ``height`` and concatenate them left to right."""
-    import cv2
-
-    tiles = []
-    for img in images:
-        if img.ndim == 2:
-            img = cv2.cvtColor(img, cv2.COLOR_GRAY2BGR)
-        w = max(1, round(img.shape[1] * height / img.shape[0]))
-        tiles.append(cv2.resize(img, (w, height), interpolation=cv2.INTER_AREA))
-    return np.concatenate(tiles, axis=1)
+        """Side-by-side picture: mono image | fitted depth | support codes, with the depth's
+        colour bar (metres) and the support legend under them (H x W x 3 uint8)."""
+        near, far = depth_range(result.depth)
+        tiles = [
+            ("mono image", mono),
+            (f"depth ({self.name})", colorize_depth(result.depth, near, far)),
+            ("support", support_image(result.support)),
+        ]
+        pic = figure_grid([tiles], tile_height=360)
+        return with_key(pic, [lambda w: depth_colorbar(near, far, w), support_legend])
 
 
 def rig_for_fit(rig: Rig, mono: str = "mono", realsense: str = "realsense") -> Rig:

@@ -28,10 +28,10 @@ import numpy as np
 
 from .. import _check
 from ..errors import RigkitError
-from ..io.depth import colorize_depth
+from ..viz import colorize_depth, depth_colorbar, depth_range, figure_grid, with_key
 from . import _superpixel as sp
 from . import register
-from .base import DepthResult, FitterBase, Support, side_by_side
+from .base import DepthResult, FitterBase, Support
 from .feature_fill import (
     background_fill,
     fill_cracks,
@@ -262,16 +262,21 @@ class FeatureFitter(FitterBase):
 
     def preview(self, result, mono, rs_color, rs_depth) -> np.ndarray:
         """Figure 5 of the paper in one picture: matches | superpixels | result | RealSense
-        depth (H x W x 3 uint8)."""
+        depth, captioned, with the depth colour bar (metres) under them (H x W x 3 uint8)."""
         d = result.info.get("diagnostics", {})
         small = d.get("mono_small", cv2.resize(mono, rs_color.shape[1::-1]))
-        tiles = [draw_matches(small, rs_color, d.get("mono_pts"), d.get("rs_pts"))]
+        n = 0 if d.get("mono_pts") is None else len(d["mono_pts"])
+        matches = draw_matches(small, rs_color, d.get("mono_pts"), d.get("rs_pts"))
+        tiles = [(f"{n} matches: mono | RealSense", matches)]
         if "labels" in d:
-            tiles.append(draw_superpixels(small, d["labels"]))
-        known = rs_depth[np.isfinite(rs_depth) & (rs_depth > 0)]
-        near, far = np.percentile(known, [2, 98]) if known.size else (None, None)
-        tiles += [colorize_depth(result.depth, near, far), colorize_depth(rs_depth, near, far)]
-        return side_by_side(tiles)
+            tiles.append(("superpixels", draw_superpixels(small, d["labels"])))
+        near, far = depth_range(rs_depth)
+        tiles += [
+            ("fitted depth (mono)", colorize_depth(result.depth, near, far)),
+            ("RealSense depth", colorize_depth(rs_depth, near, far)),
+        ]
+        pic = figure_grid([tiles], tile_height=360)
+        return with_key(pic, [lambda w: depth_colorbar(near, far, w)])
 
 
 def working_size(mono_size, rs_size, scale: float = 1.0, keep_aspect: bool = True):

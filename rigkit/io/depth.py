@@ -21,6 +21,7 @@ import numpy as np
 
 from .. import _check
 from ..errors import RigkitError
+from ..viz import colorize_depth  # noqa: F401  (pictures live in rigkit.viz; kept here for callers)
 from .atomic import atomic_write
 
 log = logging.getLogger(__name__)
@@ -221,30 +222,3 @@ def write_disparity(path, disp: np.ndarray) -> Path:
     if ext == ".pfm":
         return write_pfm(path, disp)
     raise RigkitError(f"unknown disparity format {ext!r} for {path}; use .npy or .pfm")
-
-
-def colorize_depth(
-    depth: np.ndarray,
-    near: float | None = None,
-    far: float | None = None,
-    colormap: int = cv2.COLORMAP_TURBO,
-) -> np.ndarray:
-    """Turn H x W float32 metres into an H x W x 3 uint8 BGR picture; unknown is black.
-
-    near/far fix the colour range in metres so that two pictures compare; by default they are the
-    2nd and 98th percentiles of the known values. Near is red, far is blue (inverse depth spreads
-    colour evenly over the scene).
-    """
-    depth = np.asarray(depth, dtype=np.float32)
-    known = np.isfinite(depth) & (depth > 0)
-    if near is None or far is None:
-        vals = depth[known]
-        lo, hi = np.percentile(vals, [2, 98]) if vals.size else (0.5, 5.0)
-        near = float(lo) if near is None else near
-        far = float(hi) if far is None else far
-    far = max(far, near * 1.0001 + 1e-6)
-    inv = np.zeros_like(depth)
-    inv[known] = (1.0 / np.clip(depth[known], near, far) - 1.0 / far) / (1.0 / near - 1.0 / far)
-    img = cv2.applyColorMap(np.round(inv * 255).astype(np.uint8), colormap)
-    img[~known] = 0
-    return img
