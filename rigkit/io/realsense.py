@@ -4,7 +4,9 @@ What pyrealsense2 2.59 plays (``load_device`` / ``config.enable_device_from_file
 by the file extension):
   ``.db3``  rosbag2 SQLite, what 2.59's ``rs.recorder`` and the RealSense Viewer write now.
   ``.bag``  ROS1 bags of older RealSense tools, read by the legacy reader still built in.
-Any other extension is refused here with one sentence.
+Any other extension is refused here with one sentence. :func:`open_recording` is the entry
+point: it tells librealsense's files from ROS bags of the realsense2_camera node (read by
+``rigkit.io.ros_bag`` through rosbags) by their topics.
 
 Frames come out as :class:`RealSenseFrame`: BGR colour and depth in metres, paired by nearest
 timestamp (rigkit pairs them itself: the pipeline syncer's first framesets can hold colour only,
