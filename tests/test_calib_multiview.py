@@ -154,7 +154,7 @@ def rig_views():
 def test_report_multiview_rms_matches_an_independent_computation(rig_views):
     rig, views, pairing = rig_views
     assert all(len(v.detections) >= 15 for v in views.values())
-    cal = calibrate_views(BOARD, views, pairing, cross_validation=False)
+    cal = calibrate_views(BOARD, views, pairing, cross_validation=False, joint_weights=(1.0,))
     mv = cal.multiview
     rms, per, _ = independent_multiview_rms(cal.rig.cameras, cal.rig.poses, views, pairing)
     assert mv["in_sample"]["rms_px"] == pytest.approx(rms, rel=1e-4)
@@ -178,10 +178,40 @@ def test_report_multiview_rms_matches_an_independent_computation(rig_views):
             for n, v in views.items()
         }  # fmt: skip
         sub_pair = {n: {k: k for k in v.detections} for n, v in sub.items()}
-        half = calibrate_views(BOARD, sub, sub_pair, cross_validation=False, multiview=False)
-        _, _, (s, c) = independent_multiview_rms(
-            half.rig.cameras, half.rig.poses, views, pairing, set(test)
+        half = calibrate_views(
+            BOARD, sub, sub_pair, cross_validation=False, multiview=False, joint_weights=(1.0,)
         )
+        # each half yields every candidate; the report's held-out figure is the chosen one's
+        cams, poses = half.candidates[cal.choice]
+        _, _, (s, c) = independent_multiview_rms(cams, poses, views, pairing, set(test))
         sq, n_all = sq + s, n_all + c
     assert mv["held_out"]["rms_px"] == pytest.approx(np.sqrt(sq / n_all), rel=1e-3)
     assert mv["held_out"]["rms_px"] > mv["in_sample"]["rms_px"]
+
+
+def test_joint_refinement_recovers_focal_lengths_a_central_board_cannot():
+    """The board stays in the central 25% of every image (half the width, half the height):
+    each camera's own views then pin its focal length down poorly, and the other cameras'
+    views of the same moments, through the bundle adjustment, pin it down."""
+    rig = four_camera_rig()
+    moments = board_moments(rig, 24, seed=11, spread=0.08, tilt=20.0)
+    views, pairing = synthetic_views(rig, moments, noise=0.4, seed=21, keep=(0.5, 0.5))
+    for n, v in views.items():
+        c = np.concatenate([d.corners for d in v.detections.values()])
+        w, h = v.size
+        assert c[:, 0].min() >= w / 4 and c[:, 0].max() <= 3 * w / 4, n
+        assert c[:, 1].min() >= h / 4 and c[:, 1].max() <= 3 * h / 4, n
+    cal = calibrate_views(BOARD, views, pairing, cross_validation=False)
+    cands = cal.multiview["candidates"]
+
+    def worst(fx):
+        return max(abs(fx[n] / rig[n].fx - 1) for n in rig.cameras)
+
+    assert worst(cands["per-camera"]["fx"]) > 0.03
+    assert cal.choice != "per-camera"
+    assert worst({n: cal.rig[n].fx for n in rig.cameras}) < 0.01
+    assert worst({n: cal.rig[n].fy for n in rig.cameras}) < 0.01
+    # the choice is the lowest held-out multi-view RMS, and it beats the per-camera one
+    held = {lb: c["held_out_rms_px"] for lb, c in cands.items()}
+    assert held[cal.choice] == min(held.values()) < held["per-camera"]
+    assert cal.rig.extra["calibration"]["intrinsics_from"] == cal.choice

@@ -13,6 +13,8 @@ import numpy as np
 from rigkit.calib import BoardDetector, calibrate_sources, load_board
 from rigkit.calib.caliscope import read_caliscope_array
 from rigkit.calib.extrinsics import rotation_angle_deg
+from rigkit.calib.multiview import multiview_score
+from rigkit.calib.pipeline import paired_detections
 from rigkit.io import read_image
 
 BOARDS = Path(__file__).resolve().parents[1] / "calib" / "boards"
@@ -54,12 +56,22 @@ def test_caliscope_four_cameras_from_video_agree_with_their_estimate(data_root):
         cross_validation=False,
     )
     assert set(cal.rig.cameras) == {"cam0", "cam1", "cam2", "cam3"}
+    own_cams, own_poses = cal.candidates["per-camera"]
     for n in cal.rig.cameras:
         # the videos show the board over a small part of each image, so K is loose: a few %
-        assert abs(cal.rig[n].fx / theirs[n].fx - 1) < 0.05, n
+        assert abs(own_cams[n].fx / theirs[n].fx - 1) < 0.05, n
         if n == "cam0":
             continue
-        Ra, ta = cal.rig.poses[n]
+        Ra, ta = own_poses[n]
         Rb, tb = theirs.poses[n]
         assert rotation_angle_deg(Ra @ Rb.T) < 6.0, n
         assert abs(np.linalg.norm(ta) / np.linalg.norm(tb) - 1) < 0.1, n
+    # judged by the multi-view RMS on the same detections, the chosen calibration, on moments
+    # it did not see, does at least as well as caliscope's own on the moments it fitted
+    dets = paired_detections(cal.views, cal.pairing)
+    their_rms = multiview_score(theirs.cameras, theirs.poses, dets).rms
+    mv = cal.multiview
+    assert mv["in_sample"]["moments"] >= 20
+    assert mv["held_out"]["rms_px"] <= their_rms
+    assert mv["in_sample"]["rms_px"] < their_rms
+    assert mv["held_out"]["rms_px"] <= mv["candidates"]["per-camera"]["held_out_rms_px"]

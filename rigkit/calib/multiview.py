@@ -87,6 +87,13 @@ def fold_keys(keys) -> tuple[set[str], set[str]]:
     return set(order[0::2]), set(order[1::2])
 
 
+def block_keys(keys) -> tuple[set[str], set[str]]:
+    """The first and the second half of the keys in natural order (contiguous folds)."""
+    order = sorted(keys, key=natural)
+    half = len(order) // 2
+    return set(order[:half]), set(order[half:])
+
+
 def _T(rvec, tvec) -> np.ndarray:
     T = np.eye(4)
     T[:3, :3] = cv2.Rodrigues(np.asarray(rvec, np.float64).reshape(3))[0]

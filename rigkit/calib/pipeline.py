@@ -14,10 +14,12 @@ from ..camera import Camera
 from ..errors import RigkitError
 from ..rig import Rig
 from .board import BoardSpec
-from .bundle import BundleResult, bundle_adjust
+from .bundle import BundleResult, bundle_adjust, intrinsics_information
 from .detect import BoardDetector, CameraViews, Detection, detect_views, pair_keys, timestamp_keys
 from .extrinsics import PairResult, calibrate_pair, chain, spanning_tree
-from .multiview import MultiviewScore, fold_keys, multiview_score, shared_moments
+from .holdout import choose_candidate, paired_detections
+
+__all__ = ["Calibration", "calibrate_sources", "calibrate_views", "paired_detections"]
 from .solve import Intrinsics, calibrate_intrinsics, cross_validate, fixed_intrinsics
 
 log = logging.getLogger("rigkit.calib")
@@ -37,6 +39,16 @@ class Calibration:
     pairing: dict[str, dict[str, str]]
     bundle: BundleResult | None = None
     multiview: dict | None = None
+    # label -> (cameras, poses): the per-camera intrinsics and those refined in the bundle
+    # adjustment (joint, regularised), among which the held-out multi-view RMS chooses
+    candidates: dict | None = None
+    choice: str = "per-camera"
+
+
+# weights of the prior toward each camera's own intrinsics in the bundle adjustment, in units
+# where 1 weighs the camera's own views and the multi-view residuals each by their own noise
+# level; 0 is the unregularised joint fit
+JOINT_WEIGHTS = (0.0, 0.1, 1.0)
 
 
 def calibrate_sources(
@@ -100,6 +112,7 @@ def calibrate_views(
     cross_validation: bool = True,
     bundle_adjustment: bool = True,
     multiview: bool = True,
+    joint_weights: tuple[float, ...] = JOINT_WEIGHTS,
 ) -> Calibration:
     """Intrinsics of every camera (or the given ``fixed`` ones), then the pose of every camera
     relative to ``reference`` (default: the first camera). With more than two cameras, the
@@ -108,7 +121,9 @@ def calibrate_views(
     pairing: camera -> (view key -> pairing key); views with equal pairing keys were taken at
     the same moment. min_corners: the fewest corners a view needs to count (default 6).
     multiview: score the rig on the moments several cameras saw, in sample and by 2-fold
-    cross-validation over the moments (``Calibration.multiview``, see :func:`score_multiview`).
+    cross-validation over the moments (``Calibration.multiview``), and choose by the held-out
+    score between the per-camera intrinsics and those refined in the bundle adjustment with
+    each of ``joint_weights`` (``Calibration.choice``; see :mod:`rigkit.calib.holdout`).
     """
     fixed = dict(fixed or {})
     names = list(views)
@@ -191,6 +206,28 @@ def calibrate_views(
                 f"{bundle.rms_before:.3f} -> {bundle.rms_after:.3f} px"
             )
             poses = bundle.poses
+    candidates = {"per-camera": (dict(cams), dict(poses))}
+    free = [n for n in names if n not in fixed]
+    if bundle is not None and free and joint_weights:
+        # the prior in the units of the multi-view residuals: each camera's information about
+        # its intrinsics at its own noise level, times the multi-view noise level
+        var_mv = bundle.rms_after**2 / 2
+        priors = {}
+        for n in free:
+            used = _clean(views[n].detections, intr[n])
+            info = intrinsics_information(
+                cams[n], [used[k] for k in intr[n].used], [intr[n].poses[k] for k in intr[n].used],
+                model,
+            )  # fmt: skip
+            priors[n] = info * var_mv / max(intr[n].rms ** 2 / 2, 1e-6)
+        for w in joint_weights:
+            b = bundle_adjust(cams, by_pair, poses, reference, min_corners, priors, w, model)
+            label = "joint" if w == 0 else f"regularised {w:g}"
+            candidates[label] = (b.cams, b.poses)
+            log.info(
+                f"bundle adjustment with the intrinsics ({label}): multi-view RMS "
+                f"{b.rms_after:.3f} px, fx " + ", ".join(f"{n} {b.cams[n].fx:.1f}" for n in free)
+            )
     extra = {
         "calibration": {
             "board": board.to_dict(),
@@ -202,81 +239,18 @@ def calibrate_views(
     if bundle is not None:
         extra["calibration"]["bundle_rms_px"] = round(bundle.rms_after, 4)
     rig = Rig({n: cams[n] for n in names}, {n: poses[n] for n in names}, reference, extra)
-    cal = Calibration(rig, board, views, intr, pairs, cross, model, pairing, bundle)
+    cal = Calibration(rig, board, views, intr, pairs, cross, model, pairing, bundle, None,
+                      candidates)  # fmt: skip
     if multiview and len(names) > 1:
         options = dict(
             reference=reference, fixed=fixed, model=model, min_corners=min_corners,
             min_views=min_views, reject=reject, refine=refine,
-            bundle_adjustment=bundle_adjustment,
+            bundle_adjustment=bundle_adjustment, joint_weights=joint_weights,
         )  # fmt: skip
-        cal.multiview = score_multiview(cal, options)
+        choose_candidate(cal, options, calibrate_views)
         mv = cal.multiview
+        extra["calibration"]["intrinsics_from"] = cal.choice
         extra["calibration"]["multiview_rms_px"] = round(mv["in_sample"]["rms_px"], 4)
         if "rms_px" in mv["held_out"]:
             extra["calibration"]["multiview_rms_held_out_px"] = round(mv["held_out"]["rms_px"], 4)
     return cal
-
-
-def paired_detections(
-    views: dict[str, CameraViews], pairing: dict[str, dict[str, str]]
-) -> dict[str, dict[str, Detection]]:
-    """camera -> pairing key -> Detection, for every detected view that has a pairing key."""
-    return {
-        n: {pairing[n][k]: d for k, d in v.detections.items() if k in pairing.get(n, {})}
-        for n, v in views.items()
-    }
-
-
-def _restrict(views: dict[str, CameraViews], pairing, keys: set[str]):
-    """The views (and pairing) of the moments in ``keys`` only."""
-    sub_views, sub_pair = {}, {}
-    for n, v in views.items():
-        ks = [k for k in v.detections if pairing[n].get(k) in keys]
-        sub_views[n] = CameraViews(n, v.size, {k: v.detections[k] for k in ks}, len(ks))
-        sub_pair[n] = {k: pairing[n][k] for k in ks}
-    return sub_views, sub_pair
-
-
-def holdout_score(
-    board: BoardSpec,
-    views: dict[str, CameraViews],
-    pairing: dict[str, dict[str, str]],
-    options: dict,
-    calibrate=None,
-) -> MultiviewScore:
-    """2-fold cross-validation over the moments: calibrate on the even moments and score the
-    odd ones with :func:`rigkit.calib.multiview.multiview_score`, then the reverse; the two
-    scores pooled. ``calibrate(board, views, pairing, **options)`` defaults to
-    :func:`calibrate_views` (without its own scoring). Raises RigkitError when a half cannot be
-    calibrated."""
-    calibrate = calibrate or calibrate_views
-    mc = options.get("min_corners") or 6
-    dets = paired_detections(views, pairing)
-    folds = fold_keys(shared_moments(dets, mc))
-    score = MultiviewScore()
-    for test in folds[::-1]:
-        # a half calibrates from every view of its moments, including single-camera ones
-        train_all = {k for d in dets.values() for k in d if k not in test}
-        sub_views, sub_pair = _restrict(views, pairing, train_all)
-        half = calibrate(
-            board, sub_views, sub_pair, cross_validation=False, multiview=False, **options
-        )
-        score = score + multiview_score(half.rig.cameras, half.rig.poses, dets, test, mc)
-    return score
-
-
-def score_multiview(cal: Calibration, options: dict) -> dict:
-    """The multi-view RMS of a calibration in sample and held out (2-fold over moments), for
-    the report: {"in_sample": {...}, "held_out": {...} or {"skipped": why}}."""
-    mc = options.get("min_corners") or 6
-    dets = paired_detections(cal.views, cal.pairing)
-    inside = multiview_score(cal.rig.cameras, cal.rig.poses, dets, None, mc)
-    out = {"in_sample": inside.to_dict()}
-    if len(inside.moments) < 4:
-        out["held_out"] = {"skipped": f"only {len(inside.moments)} moments seen by two cameras"}
-        return out
-    try:
-        out["held_out"] = holdout_score(cal.board, cal.views, cal.pairing, options).to_dict()
-    except RigkitError as exc:
-        out["held_out"] = {"skipped": f"a half of the moments could not be calibrated ({exc})"}
-    return out

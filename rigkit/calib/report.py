@@ -229,7 +229,24 @@ def multiview_lines(mv: dict | None) -> list[str]:
         f"{n} {r:.3f}" + (f" ({out['per_camera_rms_px'].get(n, float('nan')):.3f})" if held else "")
         for n, r in ins["per_camera_rms_px"].items()
     )
-    return [head, f"  per camera{' (held out)' if held else ''}: {per}"]
+    lines = [head, f"  per camera{' (held out)' if held else ''}: {per}"]
+    cands = mv.get("candidates", {})
+    if len(cands) > 1:
+        scored = ", ".join(
+            f"{lb} {c['held_out_rms_px']:.3f} / {c.get('held_out_contiguous_rms_px', 0):.3f}"
+            for lb, c in cands.items()
+            if "held_out_rms_px" in c
+        )
+        lines.append(
+            f"  intrinsics: {mv['choice']}"
+            + (
+                ", chosen by the held-out multi-view RMS over alternating / contiguous halves "
+                f"of the moments ({scored} px)"
+                if scored
+                else ""
+            )
+        )
+    return lines
 
 
 def coverage_image(cal: Calibration, rep: dict, height: int = 360) -> np.ndarray:
