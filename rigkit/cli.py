@@ -29,6 +29,21 @@ COMMANDS = [
 EXTRA_COMMANDS: list[tuple[str, str]] = []  # later features append (name, help) here
 
 
+class HelpFormatter(argparse.RawDescriptionHelpFormatter):
+    """Keeps each description's layout and states every option's default: help text that
+    names its default itself is left alone, others get "(default: X)" appended. Options without
+    a value (flags, None) have no default to state."""
+
+    def _get_help_string(self, action):
+        text = action.help or ""
+        if "default" in text.lower() or not action.option_strings:
+            return text
+        d = action.default  # identity: 0 and 0.0 are defaults worth stating, False is not
+        if d is None or d is False or d is argparse.SUPPRESS or d == [] or action.nargs == 0:
+            return text
+        return text + " (default: %(default)s)"
+
+
 def build_parser() -> argparse.ArgumentParser:
     common = argparse.ArgumentParser(add_help=False)
     common.add_argument("--debug", action="store_true", help="show tracebacks on errors")
@@ -48,7 +63,7 @@ def build_parser() -> argparse.ArgumentParser:
             help=help_text,
             description=getattr(mod, "DESCRIPTION", help_text),
             parents=[common],
-            formatter_class=argparse.RawDescriptionHelpFormatter,
+            formatter_class=HelpFormatter,
         )
         mod.add_arguments(p)
         p.set_defaults(func=mod.run)

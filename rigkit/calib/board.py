@@ -220,10 +220,14 @@ def write_board(spec: BoardSpec, path, dpi: float = 300.0, margin_mm: float = 10
     path = Path(path)
     img = board_image(spec, dpi, margin_mm)
     ext = path.suffix.lower()
-    if ext in (".pdf", ".png", ".tif", ".tiff"):
+    if ext == ".pdf":  # lossless (zlib): Pillow would embed the board as a JPEG
+        from ..io.pdf import write_pdf_image
+
+        return write_pdf_image(path, img, dpi)
+    if ext in (".png", ".tif", ".tiff"):
         Image = _pillow()  # Pillow records the resolution, so viewers print at true scale
         pil = Image.fromarray(img)
-        fmt = {".pdf": "PDF", ".png": "PNG"}.get(ext, "TIFF")
+        fmt = "PNG" if ext == ".png" else "TIFF"
         return atomic_write(path, lambda p: pil.save(p, fmt, dpi=(dpi, dpi), resolution=dpi))
     if ext in (".jpg", ".jpeg", ".bmp"):
         return atomic_write(path, lambda p: cv2.imwrite(str(p), img))

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 from pathlib import Path
 
 from ..errors import RigkitError
@@ -21,9 +22,11 @@ def add_depth_scale(parser, what: str = "") -> None:
 
 def progress(iterable, desc: str, total: int | None = None):
     """A tqdm progress bar on stderr; silent when stderr is not a terminal or for one item."""
+    n = total if total is not None else (len(iterable) if hasattr(iterable, "__len__") else None)
+    if n is not None and n <= 1:
+        return iterable  # no bar for one item, so a single frame does not import tqdm
     from tqdm import tqdm
 
-    n = total if total is not None else (len(iterable) if hasattr(iterable, "__len__") else None)
     return tqdm(iterable, desc=desc, total=n, unit="frame", disable=None if (n or 0) > 1 else True)
 
 
@@ -50,3 +53,49 @@ def output_path(out: str, stem: str, many: bool, default_ext: str) -> Path:
     if many or p.is_dir() or not p.suffix:
         return p / f"{stem}{default_ext}"
     return p
+
+
+class ListOptions(argparse.Action):
+    """``--list-options [METHOD]``: print the ``--set`` keys (with their defaults and every
+    preset's values) and exit, like ``--help``. ``lister(name or None) -> str`` builds the text
+    (it may import the library: it runs only when asked)."""
+
+    def __init__(self, option_strings, dest, lister=None, **kwargs):
+        kwargs.setdefault("help", "list the --set keys with their defaults per preset, and exit")
+        kwargs.setdefault("nargs", "?")
+        super().__init__(option_strings, dest, default=argparse.SUPPRESS, **kwargs)
+        self.lister = lister
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        try:
+            text = self.lister(values)
+        except RigkitError as exc:
+            parser.exit(2, f"{parser.prog}: error: {exc}\n")
+        print(text)  # on stdout, like --help
+        parser.exit(0)
+
+
+def options_table(title: str, default: dict, presets: dict[str, dict], default_preset=None) -> str:
+    """The ``--set`` keys of one method as text: each key, the value it takes without
+    ``--preset`` and the value under each preset (the presets' differences marked with *)."""
+
+    def show(v):
+        return "-" if v is None else str(v)
+
+    names = list(presets)
+    keys = [k for k in default if k != "preset"]
+    head = f"{title}  (--set KEY=VALUE"
+    head += f"; --preset {' | '.join(names)}, default {default_preset}" if names else ""
+    head += ")"
+    cols = ["key", "default", *names]
+    rows = []
+    for k in keys:
+        vals = [show(default[k])] + [show({**default, **presets[n]}[k]) for n in names]
+        mark = "*" if len(set(vals[1:])) > 1 else ""
+        rows.append([k + mark, *vals])
+    widths = [max(len(r[i]) for r in [cols, *rows]) for i in range(len(cols))]
+    lines = [head, "  " + "  ".join(c.ljust(w) for c, w in zip(cols, widths, strict=True))]
+    lines += ["  " + "  ".join(c.ljust(w) for c, w in zip(r, widths, strict=True)) for r in rows]
+    if names:
+        lines.append("  (* the presets differ here)")
+    return "\n".join(lines)

@@ -31,7 +31,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         metavar="0|URL",
         help="mono camera: a VideoCapture index or a stream URL / file (default 0)",
     )
-    p.add_argument("--frames", type=int, default=30, metavar="N", help="pairs to record")
+    p.add_argument(
+        "--frames", type=int, default=30, metavar="N", help="pairs to record (default 30)"
+    )
     p.add_argument(
         "--size", default="640x480", metavar="WxH", help="RealSense resolution (default 640x480)"
     )

@@ -32,7 +32,7 @@ def add_arguments(p) -> None:
         "--gt-depth-scale",
         type=float,
         metavar="M",
-        help="a different scale for the ground truth's PNGs",
+        help="a different scale for the ground truth's PNGs (default: --depth-scale)",
     )
     p.add_argument(
         "--good-threshold",

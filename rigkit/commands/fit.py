@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from ._common import add_depth_scale  # stdlib only: keeps --help fast
+from ._common import ListOptions, add_depth_scale  # stdlib only: keeps --help fast
 from .fit_bag import add_bag_arguments
 
 MAX_DEPTH_M = 20.0  # = rigkit.io.realsense_frames.MAX_DEPTH_M, copied to keep --help fast
@@ -41,9 +41,12 @@ METHODS = ("feature", "reproject")  # listed statically so --help needs no heavy
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--method", required=True, choices=METHODS, help="depth-fitting method")
-    p.add_argument("--rig", help="rig file (YAML); required by 'reproject'")
+    p.add_argument("--rig", help="rig file (YAML): required by reproject; feature ignores it")
     p.add_argument("--image", required=True, help="mono image, or folder of them")
-    p.add_argument("--color", help="RealSense colour image or folder (needed by 'feature')")
+    p.add_argument(
+        "--color",
+        help="RealSense colour image or folder: required by feature; reproject ignores it",
+    )
     p.add_argument(
         "--depth",
         help="RealSense depth aligned to its colour (.png/.npy/.pfm) or folder (or use --bag)",
@@ -61,27 +64,43 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         f"beyond any RealSense's range (default {MAX_DEPTH_M:g} m; stated in the .conf.yaml)",
     )
     add_bag_arguments(p)
-    p.add_argument("--mono", default="mono", metavar="NAME", help="mono camera's name in the rig")
+    p.add_argument(
+        "--mono",
+        default="mono",
+        metavar="NAME",
+        help="mono camera's name in the rig (default: mono)",
+    )
     p.add_argument(
         "--realsense",
         default="realsense",
         metavar="NAME",
-        help="RealSense colour camera's name in the rig",
+        help="RealSense colour camera's name in the rig (default: realsense)",
     )
-    p.add_argument("--preset", help="named configuration of the method (feature: paper, robust)")
+    p.add_argument(
+        "--preset",
+        help="named configuration of the method: feature paper | robust (default: robust); "
+        "reproject has none",
+    )
     p.add_argument(
         "--fill",
         action="store_true",
         default=None,
-        help="fill holes guided by the mono image (marked as filled in support)",
+        help="reproject: fill holes guided by the mono image, marked filled in support "
+        "(default: off). feature ignores it: it always fills (--set fill=false keeps only "
+        "the matched pixels)",
     )
     p.add_argument(
         "--set",
         action="append",
         metavar="KEY=VALUE",
-        help="override one option of the method (repeatable)",
+        help="override one option of the method (repeatable); --list-options shows the keys",
     )
-    p.add_argument("--preview", metavar="PNG", help="write a picture of the result (or a folder)")
+    p.add_argument("--list-options", action=ListOptions, metavar="METHOD", lister=list_options)
+    p.add_argument(
+        "--preview",
+        metavar="PNG",
+        help="write a picture of the result with its colour bar (m) and legend (or a folder)",
+    )
     p.add_argument(
         "--out-support",
         metavar="PNG",
@@ -89,6 +108,22 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "the RealSense's view) as an 8-bit PNG, and a coloured picture with a legend beside it "
         "(NAME.color.png)",
     )
+
+
+def list_options(method: str | None) -> str:
+    """The ``--set`` keys of one method (or of every method), for ``--list-options``."""
+    from ..errors import RigkitError
+    from ..fit import FITTERS
+    from ._common import options_table
+
+    if method is not None and method not in FITTERS:
+        raise RigkitError(f"unknown method {method!r}; choose one of {', '.join(sorted(FITTERS))}")
+    tables = []
+    for name in [method] if method else sorted(FITTERS):
+        cls = FITTERS[name]
+        preset = cls.default_conf.get("preset")
+        tables.append(options_table(f"fit --method {name}", cls.default_conf, cls.presets, preset))
+    return "\n\n".join(tables)
 
 
 def run(args) -> int:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from ._common import add_depth_scale  # stdlib only: keeps --help fast
+from ._common import ListOptions, add_depth_scale  # stdlib only: keeps --help fast
 
 DESCRIPTION = """\
 Depth for the left camera from a stereo pair of any two rig cameras (two mono cameras, the mono
@@ -36,8 +36,17 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--rig", required=True, help="rig file (YAML) holding both cameras")
     p.add_argument("--left", required=True, help="left image, or a folder of them")
     p.add_argument("--right", required=True, help="right image, or a folder of them")
-    p.add_argument("--left-camera", metavar="NAME", help="left camera in the rig (default: ref.)")
-    p.add_argument("--right-camera", metavar="NAME", help="right camera in the rig")
+    p.add_argument(
+        "--left-camera",
+        metavar="NAME",
+        help="left camera in the rig, the one that gets depth (default: 'left' if the rig has "
+        "it, else its reference)",
+    )
+    p.add_argument(
+        "--right-camera",
+        metavar="NAME",
+        help="right camera in the rig (default: 'right', else the rig's only other camera)",
+    )
     p.add_argument("--rectified", action="store_true", help="the input is already rectified")
     p.add_argument(
         "--rectified-grid",
@@ -50,11 +59,21 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--preset", default="balanced", choices=PRESETS, help="(default: balanced)")
     p.add_argument("--near", type=float, metavar="M", help="nearest depth searched (default 0.3)")
     p.add_argument("--far", type=float, metavar="M", help="farthest depth searched (default 10)")
-    p.add_argument("--set", action="append", metavar="KEY=VALUE", help="override one option")
+    p.add_argument(
+        "--set",
+        action="append",
+        metavar="KEY=VALUE",
+        help="override one option (repeatable); --list-options shows the keys",
+    )
+    p.add_argument("--list-options", action=ListOptions, nargs=0, lister=_list_options)
     p.add_argument("--out-disparity", metavar="D", help="disparity .npy or .pfm (or a folder)")
     p.add_argument("--out-depth", metavar="Z", help="depth .png (16-bit) or .npy (or a folder)")
     p.add_argument("--out-cloud", metavar="C", help="coloured point cloud .ply (or a folder)")
-    p.add_argument("--preview", metavar="P", help="picture of image + depth .png (or a folder)")
+    p.add_argument(
+        "--preview",
+        metavar="P",
+        help="picture of image + depth with its colour bar (m), .png (or a folder)",
+    )
     add_depth_scale(p)
 
 
@@ -136,6 +155,13 @@ def run(args) -> int:
     where = written[0].parent if many else ", ".join(str(p) for p in written)
     print(f"wrote {len(written)} file(s) for {len(frames)} pair(s) ({where}); conf in {conf_path}")
     return 0
+
+
+def _list_options(_name) -> str:
+    from ..stereo import DEFAULT_CONF, PRESETS
+    from ._common import options_table
+
+    return options_table("stereo", DEFAULT_CONF, PRESETS, "balanced")
 
 
 def _camera_names(rig, left: str | None, right: str | None) -> tuple[str, str]:

@@ -19,6 +19,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from ._jit import load_registries
+
 # the projection half lives in _raster_project; re-exported so callers use one module
 from ._raster_project import (  # noqa: F401
     _project_row,
@@ -28,6 +30,8 @@ from ._raster_project import (  # noqa: F401
     row_fill,
     tilt_matrix,
 )
+
+load_registries()  # numba's one-off start-up, without the BLAS check (0.2-0.5 s; see _jit)
 
 # Reason codes for pixels without depth (kept in a uint8 buffer; the larger code wins).
 REASON_NONE, REASON_HOLE, REASON_OCCLUDED = 0, 1, 2
@@ -543,18 +547,55 @@ def _no_cells(U, V, IZ, full, i, W, ylo, yhi, max_side, val):
     """The ``cell_rowK`` of K = 0: every cell goes through ``_cell``."""
 
 
-def _rasterise_for(cell_row, scatter_row, K):
-    @njit(cache=True, nogil=True)
-    def kernel(
-        depth, fill, U, V, IZ, full, fcount, fbox, fiz, lo, hi, ratio, max_side, reach, buf,
-        reason, ylo, yhi,
-    ):  # fmt: skip
-        _rasterise(
-            depth, fill, U, V, IZ, full, fcount, fbox, fiz, lo, hi, ratio, max_side, reach, buf,
-            reason, ylo, yhi, cell_row, scatter_row, K,
-        )  # fmt: skip
+# One kernel per K, each a module-level function: numba's cache keys a closure over other
+# jitted functions afresh in every process, so a closure (the earlier ``_rasterise_for``) was
+# recompiled on every run (about 10 s of a single-frame ``rigkit fit``); these load from the cache.
+_SCATTER = {k: _scatter_for(k) for k in (0, 2, 3, 4)}
+_scatter0, _scatter2, _scatter3, _scatter4 = (_SCATTER[k] for k in (0, 2, 3, 4))
 
-    return kernel
+
+@njit(cache=True, nogil=True)
+def _rasterise0(
+    depth, fill, U, V, IZ, full, fcount, fbox, fiz, lo, hi, ratio, max_side, reach, buf, reason,
+    ylo, yhi,
+):  # fmt: skip
+    _rasterise(
+        depth, fill, U, V, IZ, full, fcount, fbox, fiz, lo, hi, ratio, max_side, reach, buf,
+        reason, ylo, yhi, _no_cells, _scatter0, 0,
+    )  # fmt: skip
+
+
+@njit(cache=True, nogil=True)
+def _rasterise2(
+    depth, fill, U, V, IZ, full, fcount, fbox, fiz, lo, hi, ratio, max_side, reach, buf, reason,
+    ylo, yhi,
+):  # fmt: skip
+    _rasterise(
+        depth, fill, U, V, IZ, full, fcount, fbox, fiz, lo, hi, ratio, max_side, reach, buf,
+        reason, ylo, yhi, cell_row2, _scatter2, 2,
+    )  # fmt: skip
+
+
+@njit(cache=True, nogil=True)
+def _rasterise3(
+    depth, fill, U, V, IZ, full, fcount, fbox, fiz, lo, hi, ratio, max_side, reach, buf, reason,
+    ylo, yhi,
+):  # fmt: skip
+    _rasterise(
+        depth, fill, U, V, IZ, full, fcount, fbox, fiz, lo, hi, ratio, max_side, reach, buf,
+        reason, ylo, yhi, cell_row3, _scatter3, 3,
+    )  # fmt: skip
+
+
+@njit(cache=True, nogil=True)
+def _rasterise4(
+    depth, fill, U, V, IZ, full, fcount, fbox, fiz, lo, hi, ratio, max_side, reach, buf, reason,
+    ylo, yhi,
+):  # fmt: skip
+    _rasterise(
+        depth, fill, U, V, IZ, full, fcount, fbox, fiz, lo, hi, ratio, max_side, reach, buf,
+        reason, ylo, yhi, cell_row4, _scatter4, 4,
+    )  # fmt: skip
 
 
 @njit(cache=True, nogil=True)
@@ -595,9 +636,4 @@ def fov_polygon(U, V) -> np.ndarray:
     return np.clip(np.stack([u[ok], v[ok]], axis=1).astype(np.float64), -1e6, 1e6)
 
 
-_RASTERISE = {
-    0: _rasterise_for(_no_cells, _scatter_for(0), 0),
-    2: _rasterise_for(cell_row2, _scatter_for(2), 2),
-    3: _rasterise_for(cell_row3, _scatter_for(3), 3),
-    4: _rasterise_for(cell_row4, _scatter_for(4), 4),
-}
+_RASTERISE = {0: _rasterise0, 2: _rasterise2, 3: _rasterise3, 4: _rasterise4}

@@ -1,0 +1,61 @@
+"""--help states every default, says what a method ignores, and --list-options lists the keys."""
+
+import argparse
+
+import pytest
+
+from rigkit.cli import build_parser, main
+from rigkit.fit import FITTERS
+from rigkit.stereo import DEFAULT_CONF
+
+
+def _subparsers():
+    parser = build_parser()
+    sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    return sub.choices
+
+
+def test_every_option_with_a_default_states_it_in_help():
+    for name, p in _subparsers().items():
+        fmt = p._get_formatter()
+        for a in p._actions:
+            d = a.default
+            if not a.option_strings or d is None or d is False or d == [] or a.nargs == 0:
+                continue
+            if d is argparse.SUPPRESS:
+                continue
+            text = fmt._expand_help(a) if a.help else ""
+            assert "default" in text.lower(), f"rigkit {name} {a.option_strings[0]}: {text!r}"
+    capture = _subparsers()["capture"].format_help()
+    assert "pairs to record (default 30)" in " ".join(capture.split())
+
+
+def test_fit_help_says_which_options_a_method_ignores():
+    text = " ".join(_subparsers()["fit"].format_help().split())
+    assert "feature ignores it" in text  # --fill and --rig
+    assert "reproject ignores it" in text  # --color
+    assert "(default: robust)" in text and "(default: mono)" in text
+
+
+def test_list_options_prints_every_key_of_each_method(capsys):
+    with pytest.raises(SystemExit) as e:
+        main(["fit", "--list-options"])
+    assert e.value.code == 0
+    out = capsys.readouterr().out
+    for name, cls in FITTERS.items():
+        assert f"fit --method {name}" in out
+        for key in cls.default_conf:
+            if key != "preset":
+                assert key in out, key
+    assert "paper" in out and "robust" in out
+    with pytest.raises(SystemExit) as e:
+        main(["fit", "--list-options", "reproject"])
+    out = capsys.readouterr().out
+    assert "max_jump" in out and "superpixels" not in out
+    with pytest.raises(SystemExit) as e:
+        main(["fit", "--list-options", "nope"])
+    assert e.value.code == 2 and "unknown method 'nope'" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        main(["stereo", "--list-options"])
+    out = capsys.readouterr().out
+    assert all(k in out for k in DEFAULT_CONF) and "quality" in out
