@@ -1,30 +1,36 @@
-"""Edge-aware, reach-capped hole filling guided by the mono image (shared by the fit methods).
+"""Hole filling guided by the mono image, with a background prior (shared by the fit methods).
 
-``fill_holes`` fills unknown depth from the known depth around it by edge-aware membrane
-(harmonic) interpolation of 1/z, solved as one sparse linear system (SciPy): 1/z is affine in the
-image for a plane, so holes in planes are filled exactly, slopes included (a smoothing filter
-such as ``cv2.ximgproc``'s fast global smoother averages instead, and pulls a hole on a slanted
-floor towards its nearer side: 9 % median error in our scene, against under 1 % here). The
-neighbour weights fall across colour edges of the mono image, so a hole takes its depth from the
-side that looks like it. Filling stops ``reach`` pixels from the
-nearest known pixel, and only the support codes asked for are filled (by default RealSense holes
-and occlusions, never pixels outside the RealSense's view). Large images are filled at a reduced
-working resolution (``work_pixels``); known pixels always keep their value.
+``fill_holes`` fills unknown depth by a normalized convolution with OpenCV's guided filter (the
+grey mono image as the guide): ``GF(depth * w) / GF(w)`` on the hole pixels, known pixels kept
+as measured. What it adds to that plain five-line filter is a **background prior**: a hole
+beside a depth edge belongs to the far side (an occlusion shadow, or the RealSense's own hole on
+the far side of an edge). A hole pixel's background is the farther of the nearest known depths
+left and right of it in its row (the baseline runs along the rows, so a shadow lies between its
+occluder and the surface behind it), and the source weight ``w`` drops every known pixel more
+than ``jump`` nearer than the background of a hole pixel within the filter's reach. The
+occluder then never feeds its shadow, however the colours look; the surface behind does, with
+the guide's edges. Elsewhere every known pixel counts, as in the plain filter.
+
+Hole pixels with no source within the filter's reach (2 radii) are filled from coarser levels
+(box filters on half, quarter, ... size), as many as ``reach`` needs; pixels with no far-side
+source at all (a hole on the near surface, away from its edge) from all known pixels. Only the
+support codes asked for are filled (by default RealSense holes and occlusions, never pixels
+outside the RealSense's view), filled pixels are marked FILLED, and nothing farther than
+``reach`` from known depth is filled. Measured in benchmarks/fill.py (docs/reproject.md, "Fill").
 """
 
 from __future__ import annotations
 
 import cv2
 import numpy as np
+from numba import njit
 
 from . import _check
 from .errors import InputError
 from .fit.base import Support
 
 DEFAULT_FILL_CODES = (Support.UNKNOWN, Support.OCCLUDED)
-_FAR_WINDOW = 15  # pixels: how far around an occluded pixel to look for the occluded surface
-_MIN_WEIGHT = 1e-3  # a colour edge cuts a neighbour's weight by at most this factor
-_PULL = 1e-6  # weight of the prior that keeps pieces cut off from known pixels well posed
+_MIN_WEIGHT = 0.01  # a pixel whose filtered source weight is below this has no source in reach
 
 
 def fill_holes(
@@ -34,22 +40,26 @@ def fill_holes(
     reach: float = 24.0,
     sigma_color: float = 16.0,
     fill_codes=DEFAULT_FILL_CODES,
-    work_pixels: int = 1_500_000,
+    radius: int = 8,
+    jump: float = 0.1,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Fill unknown pixels of ``depth`` edge-aware, at most ``reach`` pixels from known ones.
+    """Fill unknown pixels of ``depth``, at most ``reach`` pixels from known ones.
 
     depth: H x W float32 metres, NaN unknown. guide: H x W x 3 uint8 BGR (or H x W grey) image
     of the same camera. support: H x W uint8 ``Support`` codes, or None (then known pixels count
     as OBSERVED and unknown ones as UNKNOWN). reach: largest distance (pixels) from a known pixel
-    that may be filled. sigma_color: colour difference (grey levels) at which a neighbour's
-    weight drops to 0.6; smaller keeps depth from crossing weaker colour edges.
-    fill_codes: the support codes that may be filled. work_pixels: images larger than this are
-    filled at a reduced resolution (the estimate is upsampled; known pixels are never changed).
-    Returns (depth H x W float32 metres, support H x W uint8 with filled pixels set to FILLED);
-    both are new arrays.
+    that may be filled. sigma_color: grey-level contrast the guided filter treats as an edge
+    (its regularisation is ``sigma_color**2``; the plain baseline's 1e-3 * 255**2 is about
+    8**2, and 8 and 16 score alike). fill_codes: the support codes that may be filled.
+    radius: guided-filter radius (pixels). jump: relative depth step below a hole's background
+    that makes a known pixel the occluder's side (10 %). Returns (depth H x W float32 metres,
+    support H x W uint8 with filled pixels set to FILLED); both are new arrays.
     """
+    if not isinstance(guide, np.ndarray) or guide.ndim != 2:
+        guide = _check.bgr(guide, "guide")
+    elif guide.dtype != np.uint8:
+        raise InputError(f"guide must be uint8, got {guide.dtype}")
     depth = _check.depth(depth, "depth")
-    guide = _check.bgr(guide, "guide")
     h, w = depth.shape
     if guide.shape[:2] != (h, w):
         raise InputError(
@@ -63,129 +73,111 @@ def fill_holes(
         raise InputError(f"support has shape {support.shape} but depth has shape {(h, w)}")
     if not reach > 0:
         raise InputError(f"reach must be a positive number of pixels, got {reach!r}")
+    if not (isinstance(radius, int | np.integer) and radius >= 1):
+        raise InputError(f"radius must be a whole number of pixels >= 1, got {radius!r}")
+    if not sigma_color > 0:
+        raise InputError(f"sigma_color must be a positive grey level, got {sigma_color!r}")
+    if not 0 < jump < 1:
+        raise InputError(f"jump must be a share between 0 and 1, got {jump!r}")
     out_depth, out_support = depth.copy(), support.astype(np.uint8, copy=True)
-    wanted = ~known & np.isin(support, [int(c) for c in fill_codes])
-    if not known.any() or not wanted.any():
+    lut = np.zeros(256, np.uint8)
+    lut[[int(c) for c in fill_codes]] = 1
+    idx = np.flatnonzero(cv2.LUT(out_support, lut).view(bool) & ~known)
+    if idx.size == 0 or not known.any():
         return out_depth, out_support
     # only pixels within reach of a known pixel
-    dist = cv2.distanceTransform((~known).astype(np.uint8), cv2.DIST_L2, 3)
-    wanted &= dist <= reach
-    if not wanted.any():
+    dist = cv2.distanceTransform(np.uint8(1) - known.view(np.uint8), cv2.DIST_L2, 3)
+    idx = idx[dist.ravel()[idx] <= reach]
+    if idx.size == 0:
         return out_depth, out_support
-    behind = wanted & (support == Support.OCCLUDED)
-    est = _membrane_fill(depth, known, wanted, guide, sigma_color, work_pixels, behind)
-    take = wanted & np.isfinite(est)
-    out_depth[take] = est[take]
-    out_support[take] = Support.FILLED
+    grey = guide if guide.ndim == 2 else cv2.cvtColor(guide, cv2.COLOR_BGR2GRAY)
+    z = np.where(known, depth, np.float32(0))
+    # level l reaches 2 r 2**l pixels from its sources, which may lie beyond the nearest known
+    # pixel (a near-side one): one level more than ``reach`` alone would need
+    levels = 1 + max(0, int(np.ceil(np.log2(max(1.0, reach / (2 * radius))))))
+    est = _fill_level(z, grey, idx, radius, float(sigma_color) ** 2, jump, levels)
+    rest = ~(est > 0)
+    if rest.any():
+        # no far-side source in reach (a hole on the near surface, away from its edge): every
+        # known pixel counts
+        known32 = known.view(np.uint8).astype(np.float32)
+        est[rest] = _below(z, known32, idx[rest], radius, None, levels)
+    got = est > 0
+    out_depth.ravel()[idx[got]] = est[got]
+    out_support.ravel()[idx[got]] = Support.FILLED
     return out_depth, out_support
 
 
-def _membrane_fill(depth, known, wanted, guide, sigma_color, work_pixels, behind) -> np.ndarray:
-    """Edge-aware membrane interpolation of 1/z over ``wanted``; H x W float32 metres (NaN
-    elsewhere). Large images are solved at a reduced resolution and upsampled."""
-    h, w = depth.shape
-    inv = np.where(known, 1.0 / np.where(known, depth, 1.0), 0.0).astype(np.float32)
-    scale = min(1.0, float(np.sqrt(work_pixels / (h * w))))
-    if scale >= 1.0:
-        est = _membrane(inv, known, wanted, guide, sigma_color, behind)
-    else:
-        size = (max(2, round(w * scale)), max(2, round(h * scale)))
-        share = cv2.resize(known.astype(np.float32), size, interpolation=cv2.INTER_AREA)
-        small_inv = cv2.resize(inv, size, interpolation=cv2.INTER_AREA)
-        small_known = share > 0.999
-        small_inv = np.where(small_known, small_inv / np.maximum(share, 1e-6), 0).astype(np.float32)
-        small_wanted = _any(wanted, size)
-        small_wanted &= ~small_known
-        small_guide = cv2.resize(guide, size, interpolation=cv2.INTER_AREA)
-        small_behind = None
-        if behind is not None:
-            small_behind = _any(behind, size)
-        small = _membrane(
-            small_inv, small_known, small_wanted, small_guide, sigma_color, small_behind
-        )
-        small = np.where(small_known, small_inv, small)
-        est = cv2.resize(small, (w, h), interpolation=cv2.INTER_LINEAR)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        z = (1.0 / est).astype(np.float32)
-    z[~wanted | ~(est > 0) | ~np.isfinite(z)] = np.nan
-    return z
+def _fill_level(z, grey, idx, r, eps, jump, levels: int) -> np.ndarray:
+    """Normalized convolution of ``z`` (H x W float32 metres, 0 unknown) at the flat pixel
+    indices ``idx``, its sources the far-side pixels (``jump``; all known pixels when None):
+    the guided filter on the full-size level (``grey`` given), a box filter on the levels
+    below. Returns float32 metres per index, 0 where no source was in reach even ``levels``
+    levels below (each half the size of the one above)."""
+    src = _far_side(z, r, jump) if jump is not None else (z > 0).view(np.uint8).astype(np.float32)
+    zsrc = z * src
+    if grey is not None:
+        gf = cv2.ximgproc.createGuidedFilter(grey, r, eps)
+        den, num = gf.filter(src), gf.filter(zsrc)
+    else:  # the levels below: few pixels, far from their sources, where the guide adds little
+        den = cv2.boxFilter(src, -1, (2 * r + 1, 2 * r + 1))
+        num = cv2.boxFilter(zsrc, -1, (2 * r + 1, 2 * r + 1))
+    d, n = den.ravel()[idx], num.ravel()[idx]
+    est = np.zeros(idx.size, np.float32)
+    np.divide(n, d, out=est, where=d > _MIN_WEIGHT)
+    rest = ~(est > 0)
+    if levels > 0 and min(z.shape) >= 4 * r and rest.any():
+        est[rest] = _below(zsrc, src, idx[rest], r, jump, levels)
+    return est
 
 
-def _membrane(inv, known, wanted, guide, sigma_color, behind=None, ratio=1.05) -> np.ndarray:
-    """Solve, for the wanted pixels, sum_q w_pq (u_p - u_q) = 0 over their 4-neighbours q,
-    with known pixels fixed: a harmonic fill, exact for 1/z of a plane, whose weights
-    ``exp(-|I_p - I_q|^2 / (2 sigma^2))`` fall across colour edges. A tiny pull towards the
-    neighbourhood mean keeps pieces cut off from every known pixel well posed.
+def _below(zsrc, src, idx, r, jump, levels: int) -> np.ndarray:
+    """``_fill_level`` one level down (half the size) for the flat indices ``idx``: the level
+    gets the area mean of the sources ``zsrc / src``, so left-out pixels stay out."""
+    h, w = zsrc.shape
+    size = ((w + 1) // 2, (h + 1) // 2)
+    zs = cv2.resize(zsrc, size, interpolation=cv2.INTER_AREA)
+    ws = cv2.resize(src, size, interpolation=cv2.INTER_AREA)
+    zs = np.divide(zs, ws, out=np.zeros_like(zs), where=ws > 0.5)
+    y, x = np.divmod(idx, w)
+    cells, back = np.unique((y // 2) * size[0] + x // 2, return_inverse=True)
+    return _fill_level(zs, None, cells, r, 0.0, jump, levels - 1)[back]
 
-    behind: H x W bool, pixels known to lie behind an occluding edge (OCCLUDED): they take
-    boundary values only from the far side (``_far_side``), never from the occluder."""
-    from scipy.sparse import coo_matrix
-    from scipy.sparse.linalg import spsolve
 
-    h, w = inv.shape
-    n = int(wanted.sum())
-    out = np.full((h, w), np.nan, np.float32)
-    if n == 0:
-        return out
-    idx = np.full((h, w), -1, np.int64)
-    idx[wanted] = np.arange(n)
-    g = guide.astype(np.float32)
-    rows, cols, vals = [], [], []
-    diag = np.full(n, _PULL, np.float64)
-    rhs = np.zeros(n, np.float64)
-    mean = _local_mean(inv, known)
-    rhs += _PULL * mean[wanted]
-    edges = []
-    flat_idx = np.arange(h * w).reshape(h, w)
-    for dy, dx in ((0, 1), (1, 0)):
-        a = (slice(0, h - dy), slice(0, w - dx))
-        b = (slice(dy, h), slice(dx, w))
-        wgt = np.exp(-np.sum((g[a] - g[b]) ** 2, axis=2) / (2 * sigma_color**2))
-        wgt = np.maximum(wgt, _MIN_WEIGHT)  # keeps the system well conditioned for the solver
-        for p, q in ((a, b), (b, a)):
-            pw = wanted[p]
-            flat = flat_idx[p][pw]
-            edges.append(
-                (idx[p][pw], wgt[pw], wanted[q][pw], idx[q][pw], known[q][pw], inv[q][pw], flat)
-            )
-    far_only = _far_side(inv, known, behind)
-    for ip, wq, q_wanted, iq, q_known, q_inv, flat in edges:
-        fixed = q_known & far_only(flat, q_inv)
-        np.add.at(diag, ip, np.where(q_wanted | fixed, wq, 0.0))
-        rows.append(ip[q_wanted])
-        cols.append(iq[q_wanted])
-        vals.append(-wq[q_wanted])
-        np.add.at(rhs, ip[fixed], wq[fixed] * q_inv[fixed])
-    rows.append(np.arange(n))
-    cols.append(np.arange(n))
-    vals.append(diag)
-    A = coo_matrix(
-        (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(n, n)
-    ).tocsr()
-    out[wanted] = spsolve(A, rhs).astype(np.float32)
+def _far_side(z, r, jump) -> np.ndarray:
+    """H x W float32 source weight: 1 for known pixels (z > 0) that are not the near side of a
+    hole, else 0. A hole pixel's background is the farther of the nearest known depths left
+    and right of it in its row (``_row_background``: the baseline runs along the rows, so an
+    occlusion shadow lies between its occluder and the surface behind); a known pixel more
+    than ``jump`` nearer than the background of a hole pixel within the filter's reach (2 r)
+    is the occluder's side, and feeds no hole."""
+    bg = _row_background(z)
+    k = cv2.getStructuringElement(cv2.MORPH_RECT, (4 * r + 1, 4 * r + 1))
+    far = cv2.dilate(bg, k)
+    far *= np.float32(1 - jump)
+    keep = (z >= far) & (z > 0)
+    return keep.view(np.uint8).astype(np.float32)
+
+
+@njit(cache=True, nogil=True)
+def _row_background(z):
+    """H x W float32: for each hole pixel (z == 0) the farther of the nearest known depths to
+    its left and right in its row (the one side where the other is open), 0 elsewhere."""
+    h, w = z.shape
+    out = np.zeros((h, w), np.float32)
+    for y in range(h):
+        last = np.float32(0)
+        for x in range(w):
+            v = z[y, x]
+            if v > 0:
+                last = v
+            else:
+                out[y, x] = last
+        last = np.float32(0)
+        for x in range(w - 1, -1, -1):
+            v = z[y, x]
+            if v > 0:
+                last = v
+            elif last > out[y, x]:
+                out[y, x] = last
     return out
-
-
-def _far_side(inv, known, behind, k: int = _FAR_WINDOW, ratio: float = 1.05):
-    """A test ``far_only(p_flat, q_inv)`` for boundary edges: True unless the wanted pixel lies
-    behind an occluder and its known neighbour is nearer (by more than ``ratio``) than the
-    farthest known pixel in the k x k window around it, the occluded surface's side."""
-    if behind is None or not behind.any():
-        return lambda p_flat, q_inv: np.ones(p_flat.shape, bool)
-    far = cv2.erode(np.where(known, inv, np.inf).astype(np.float32), np.ones((k, k), np.uint8))
-    far, beh = far.ravel(), behind.ravel()
-    return lambda p_flat, q_inv: ~beh[p_flat] | (q_inv <= far[p_flat] * ratio)
-
-
-def _local_mean(inv, known, k: int = 15) -> np.ndarray:
-    """Mean of the known 1/z in a k x k box (0 where none): the weak prior of ``_membrane``."""
-    num = cv2.boxFilter(inv, -1, (k, k), normalize=False)
-    den = cv2.boxFilter(known.astype(np.float32), -1, (k, k), normalize=False)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        fallback = float(inv[known].mean()) if known.any() else 0.0
-        return np.where(den > 0, num / den, fallback).astype(np.float32)
-
-
-def _any(mask: np.ndarray, size) -> np.ndarray:
-    """Downsample a bool mask to ``size`` (w, h): True where any covered pixel is True."""
-    return cv2.resize(mask.astype(np.float32), size, interpolation=cv2.INTER_AREA) > 0
