@@ -29,7 +29,7 @@ the same frame at 4K (3840 wide), fillers interleaved call by call, medians of `
 OpenCV on all threads and on one.
 
 usage: .venv/bin/python benchmarks/fill.py [--scenes cones,teddy] [--variants degraded,holes50]
-           [--methods rigkit,gf-nc r=8] [--timing] [--runs 15] [--per-scene]
+           [--methods rigkit,gf-nc r=8] [--timing] [--runs 15] [--per-scene] [--set jump=0.05]
 """
 
 from __future__ import annotations
@@ -176,8 +176,11 @@ def nearest_bg(depth, mono, support, along_x):
     return out
 
 
+FILL_OPTIONS: dict = {}  # --set: options for rigkit's fill_holes
+
+
 def rigkit_fill(depth, mono, support, along_x):
-    return fill_holes(depth, mono, support)[0]
+    return fill_holes(depth, mono, support, **FILL_OPTIONS)[0]
 
 
 def membrane_fill(depth, mono, support, along_x):
@@ -264,28 +267,36 @@ def print_summary(rows, per_scene: bool) -> None:
 
 
 def timing(methods, runs: int) -> None:
-    """Median ms of each filler on the demo frame and at 4K, interleaved call by call."""
+    """Median ms of each filler on the demo frame and at 4K, interleaved call by call: wall
+    clock and process CPU time (the steadier figure on a shared machine)."""
     demo = frame(bundled_scene(), "degraded")
     frames = {"demo 741x497": demo, "4K 3840x2575": scaled_frame(demo, 3840)}
     threads = cv2.getNumThreads()
-    print("\n| frame | cv2 threads | method | ms | x gf-nc r=8 |")
-    print("| --- | ---: | --- | ---: | ---: |")
+    print("\n| frame | cv2 threads | method | ms | x gf-nc r=8 | CPU ms | CPU x gf-nc r=8 |")
+    print("| --- | ---: | --- | ---: | ---: | ---: | ---: |")
     for fname, f in frames.items():
         for nt in (threads, 1):
             cv2.setNumThreads(nt)
-            times = {m: [] for m in methods}
+            wall = {m: [] for m in methods}
+            cpu = {m: [] for m in methods}
             rng = np.random.default_rng(0)
             for i in range(runs + 1):
                 for m in rng.permutation(list(methods)):
-                    t0 = time.perf_counter()
+                    t0, c0 = time.perf_counter(), time.process_time()
                     METHODS[m](f["depth"], f["mono"], f["support"], f["along_x"])
                     if i:  # the first round warms up
-                        times[m].append(time.perf_counter() - t0)
-            med = {m: 1000 * statistics.median(v) for m, v in times.items()}
-            ref = med.get("gf-nc r=8")
+                        wall[m].append(time.perf_counter() - t0)
+                        cpu[m].append(time.process_time() - c0)
+            med = {m: 1000 * statistics.median(v) for m, v in wall.items()}
+            cmed = {m: 1000 * statistics.median(v) for m, v in cpu.items()}
+            ref, cref = med.get("gf-nc r=8"), cmed.get("gf-nc r=8")
             for m in methods:
                 ratio = f"{med[m] / ref:.2f}" if ref else ""
-                print(f"| {fname} | {nt} | {m} | {med[m]:.1f} | {ratio} |", flush=True)
+                cratio = f"{cmed[m] / cref:.2f}" if cref else ""
+                print(
+                    f"| {fname} | {nt} | {m} | {med[m]:.1f} | {ratio} | {cmed[m]:.1f} | {cratio} |",
+                    flush=True,
+                )
     cv2.setNumThreads(threads)
 
 
@@ -307,7 +318,13 @@ def main(argv=None) -> int:
     p.add_argument("--timing", action="store_true", help="time the demo frame and 4K instead")
     p.add_argument("--runs", type=int, default=15, help="timing rounds (default 15)")
     p.add_argument("--per-scene", action="store_true", help="also print good per scene")
+    p.add_argument(
+        "--set", action="append", default=[], metavar="KEY=VALUE", help="rigkit fill_holes option"
+    )
     a = p.parse_args(argv)
+    FILL_OPTIONS.update({k: float(v) for k, v in (x.split("=", 1) for x in a.set)})
+    if "radius" in FILL_OPTIONS:
+        FILL_OPTIONS["radius"] = int(FILL_OPTIONS["radius"])
     methods = a.methods.split(",")
     unknown = [m for m in methods if m not in METHODS]
     if unknown:

@@ -13,9 +13,9 @@ the guide's edges. Elsewhere every known pixel counts, as in the plain filter.
 
 Hole pixels with no source within the filter's reach (2 radii) are filled from coarser levels
 (box filters on half, quarter, ... size), as many as ``reach`` needs; pixels with no far-side
-source at all (a hole on the near surface, away from its edge) from all known pixels. Only the
-support codes asked for are filled (by default RealSense holes and occlusions, never pixels
-outside the RealSense's view), filled pixels are marked FILLED, and nothing farther than
+source at all (a hole on the near surface, away from its edge) take the nearest known depth.
+Only the support codes asked for are filled (by default RealSense holes and occlusions, never
+pixels outside the RealSense's view), filled pixels are marked FILLED, and nothing farther than
 ``reach`` from known depth is filled. Measured in benchmarks/fill.py (docs/reproject.md, "Fill").
 """
 
@@ -86,8 +86,11 @@ def fill_holes(
     if idx.size == 0 or not known.any():
         return out_depth, out_support
     # only pixels within reach of a known pixel
-    dist = cv2.distanceTransform(np.uint8(1) - known.view(np.uint8), cv2.DIST_L2, 3)
-    idx = idx[dist.ravel()[idx] <= reach]
+    dist, near = cv2.distanceTransformWithLabels(
+        np.uint8(1) - known.view(np.uint8), cv2.DIST_L2, 3, labelType=cv2.DIST_LABEL_PIXEL
+    )
+    keep = dist.ravel()[idx] <= reach
+    idx = idx[keep]
     if idx.size == 0:
         return out_depth, out_support
     grey = guide if guide.ndim == 2 else cv2.cvtColor(guide, cv2.COLOR_BGR2GRAY)
@@ -98,10 +101,10 @@ def fill_holes(
     est = _fill_level(z, grey, idx, radius, float(sigma_color) ** 2, jump, levels)
     rest = ~(est > 0)
     if rest.any():
-        # no far-side source in reach (a hole on the near surface, away from its edge): every
-        # known pixel counts
-        known32 = known.view(np.uint8).astype(np.float32)
-        est[rest] = _below(z, known32, idx[rest], radius, None, levels)
+        # no far-side source in reach (a hole on the near surface, away from its edge): the
+        # nearest known pixel's depth (DIST_LABEL_PIXEL numbers them 1, 2, ... in raster order)
+        label = near.ravel()[idx[rest]]
+        est[rest] = depth.ravel()[np.flatnonzero(known.ravel())[label - 1]]
     got = est > 0
     out_depth.ravel()[idx[got]] = est[got]
     out_support.ravel()[idx[got]] = Support.FILLED
@@ -136,8 +139,8 @@ def _below(zsrc, src, idx, r, jump, levels: int) -> np.ndarray:
     gets the area mean of the sources ``zsrc / src``, so left-out pixels stay out."""
     h, w = zsrc.shape
     size = ((w + 1) // 2, (h + 1) // 2)
-    zs = cv2.resize(zsrc, size, interpolation=cv2.INTER_AREA)
-    ws = cv2.resize(src, size, interpolation=cv2.INTER_AREA)
+    zs = cv2.resize(zsrc, size, interpolation=cv2.INTER_LINEAR)
+    ws = cv2.resize(src, size, interpolation=cv2.INTER_LINEAR)
     zs = np.divide(zs, ws, out=np.zeros_like(zs), where=ws > 0.5)
     y, x = np.divmod(idx, w)
     cells, back = np.unique((y // 2) * size[0] + x // 2, return_inverse=True)
