@@ -30,6 +30,7 @@ OpenCV on all threads and on one.
 
 usage: .venv/bin/python benchmarks/fill.py [--scenes cones,teddy] [--variants degraded,holes50]
            [--methods rigkit,gf-nc r=8] [--timing] [--runs 15] [--per-scene] [--set jump=0.05]
+       .venv/bin/python benchmarks/fill.py --feature   (the feature method's hole fill)
 """
 
 from __future__ import annotations
@@ -300,6 +301,42 @@ def timing(methods, runs: int) -> None:
     cv2.setNumThreads(threads)
 
 
+def feature_hole_fill(scenes, radius: int = 4) -> None:
+    """The feature method (``robust``) with its hole fill as it is (the farther of the nearest
+    depths along the baseline, ``feature_fill.background_fill``) and with this module's
+    far-side normalized convolution in its place (a box filter: the function gets no guide),
+    on benchmarks/transfer_middlebury.py's frames."""
+    import transfer_middlebury as tm
+
+    from rigkit import densify
+    from rigkit.fit import feature
+
+    def far_side_fill(dense, fallback, along_x, max_gap):
+        d = dense if along_x else dense.T
+        z = np.ascontiguousarray(np.where(np.isfinite(d), d, 0), np.float32)
+        idx = np.flatnonzero(z.ravel() == 0)
+        est = densify._fill_level(z, None, idx, radius, 0.0, 0.1, 3)
+        out = np.where(np.isfinite(d), d, fallback if along_x else fallback.T)
+        out.ravel()[idx[est > 0]] = est[est > 0]
+        out = out.astype(np.float32)
+        return out if along_x else np.ascontiguousarray(out.T)
+
+    kept = feature.background_fill
+    print("\n| feature robust hole fill | condition | mean good | " + " | ".join(scenes) + " |")
+    print("| --- | --- | ---: |" + " ---: |" * len(scenes))
+    variants = (("background_fill (as is)", kept), (f"far-side NC, r={radius}", far_side_fill))
+    for label, fn in variants:
+        feature.background_fill = fn
+        try:
+            rows = tm.evaluate([("feature", "robust")], scenes)
+        finally:
+            feature.background_fill = kept
+        for cond in tm.CONDITIONS:
+            g = [r["good_rate"] for r in rows if r["condition"] == cond]
+            cells = " | ".join(f"{x:.3f}" for x in g)
+            print(f"| {label} | {cond} | {np.mean(g):.3f} | {cells} |", flush=True)
+
+
 def check_fbs() -> str:
     g = np.zeros((8, 8), np.uint8)
     z = np.zeros((8, 8), np.float32)
@@ -319,6 +356,11 @@ def main(argv=None) -> int:
     p.add_argument("--runs", type=int, default=15, help="timing rounds (default 15)")
     p.add_argument("--per-scene", action="store_true", help="also print good per scene")
     p.add_argument(
+        "--feature",
+        action="store_true",
+        help="the feature method's hole fill as it is and with the far-side fill instead",
+    )
+    p.add_argument(
         "--set", action="append", default=[], metavar="KEY=VALUE", help="rigkit fill_holes option"
     )
     a = p.parse_args(argv)
@@ -332,6 +374,9 @@ def main(argv=None) -> int:
     print(f"# cv2 {cv2.__version__}; fastBilateralSolverFilter: {check_fbs()}")
     if a.timing:
         timing(methods, a.runs)
+        return 0
+    if a.feature:
+        feature_hole_fill(a.scenes.split(","))
         return 0
     rows = evaluate(a.scenes.split(","), a.variants.split(","), methods)
     print_summary(rows, a.per_scene)
