@@ -25,6 +25,7 @@ COMMANDS = [
     ("demo", "run every method on bundled sample data and write a comparison to ./rigkit-demo"),
     ("capture", "record synchronised mono + RealSense colour + aligned depth frames to files"),
     ("realsense-info", "write a RealSense's factory calibration (recording or device) as a rig"),
+    ("view", "write a Rerun recording of a rig and a frame's depth, to turn around in 3-D"),
 ]
 EXTRA_COMMANDS: list[tuple[str, str]] = []  # later features append (name, help) here
 
