@@ -16,9 +16,9 @@ host clock on arrival), and write them as files that 'rigkit fit' and 'rigkit ca
 It prints the pairing skew (median and largest). Pairs farther apart than --max-skew are skipped.
 
 example:
-  rigkit capture --out session1 --mono-device 0 --frames 50
-  rigkit fit --method reproject --rig rig.yaml --image session1/mono --depth session1/depth \\
-             --out session1/fit
+  rigkit capture --out captures --mono-device 0 --frames 50
+  rigkit fit --method reproject --rig rig.yaml --image captures/mono --depth captures/depth \\
+             --out captures/fit
 """
 
 
@@ -31,7 +31,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         metavar="0|URL",
         help="mono camera: a VideoCapture index or a stream URL / file (default 0)",
     )
-    p.add_argument("--frames", type=int, default=30, metavar="N", help="pairs to record")
+    p.add_argument(
+        "--frames", type=int, default=30, metavar="N", help="pairs to record (default 30)"
+    )
     p.add_argument(
         "--size", default="640x480", metavar="WxH", help="RealSense resolution (default 640x480)"
     )
