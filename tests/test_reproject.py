@@ -256,7 +256,7 @@ def test_row_stand_in_and_row_span_follow_their_definitions():
     )
     out = np.empty_like(depth)
     _raster.row_fill(depth, np.float32(7.0), out, 0, 3)
-    expect = [[2, 2, 2, 2, 3, 3], [7] * 6, [1, 1, 1, 1, 1, 4]]  # last known to the left
+    expect = [[2, 2, 2, 3, 3, 3], [7] * 6, [1, 4, 4, 4, 4, 4]]  # the farther of left and right
     np.testing.assert_array_equal(out, np.array(expect, np.float32))
     V = np.array([[nan, 5.0, -1.5, 2.0, nan, 9.25], [nan] * 6, [3.0] * 6], np.float32)
     lo, hi = np.empty(3), np.empty(3)
@@ -288,3 +288,76 @@ def test_vectorised_cell_rows_match_the_scalar_float64_path(mono_size, K):
     assert both.sum() > 0.5 * fast.size
     np.testing.assert_allclose(fast[both], ref[both], rtol=2e-6)
     assert np.count_nonzero(s_fast != s_ref) <= 2
+
+
+def _longest_run(mask: np.ndarray) -> int:
+    """Longest horizontal run of True in a 2-D bool mask."""
+    edges = np.diff(np.pad(mask.astype(np.int8), ((0, 0), (1, 1))), axis=1)
+    starts, stops = np.nonzero(edges == 1), np.nonzero(edges == -1)
+    return int((stops[1] - starts[1]).max()) if starts[1].size else 0
+
+
+def test_real_sparse_depth_into_the_colour_camera_marks_no_occlusion_streaks(data_root):
+    # The shared D435 recording: depth camera (fx 390) into its own colour camera (fx 613),
+    # 14.3 mm away, as the real frame and with random holes added to 75 % (sparse, like
+    # textureless scenes). A real occlusion strip is at most f B / z_min wide (about 26 px
+    # here); rows of stand-in depths once drew OCCLUDED streaks of 58 px on the real frame and
+    # 158 px on the sparse one (issue 12). The colour camera sees less than the depth camera:
+    # nothing is OUTSIDE, and every empty pixel is UNKNOWN or in a bounded occlusion strip.
+    from rigkit.io.realsense import Recording
+
+    rec = Recording(data_root / "realsense" / "single_depth_color_640x480.bag")
+    rig = rec.rig()
+    src, dst = rig["realsense_depth"], rig["realsense"]
+    T = rig.transform("realsense_depth", "realsense")
+    depth = next(iter(rec.frames(color=False))).depth
+    holes = syn.degrade_depth(
+        np.nan_to_num(depth, nan=1.0), seed=2, sigma_at_1m=0, quantum=0, edge_px=0,
+        blob_fraction=0.75,
+    )  # fmt: skip
+    sparse = np.where(np.isnan(holes), np.float32(np.nan), depth)
+    assert np.isnan(sparse).mean() > 0.7
+    bound = dst.fx * np.linalg.norm(T[:3, 3]) / np.nanmin(depth) + dst.fx / src.fx + 1
+    for d in (depth, sparse):
+        z, support, counts = reproject_depth(d, src, dst, T, threads=2)
+        assert _longest_run(support == Support.OCCLUDED) <= bound
+        assert counts["outside"] == 0
+        assert counts["occluded"] < 0.02 * z.size
+        assert counts["unknown"] + counts["occluded"] == np.count_nonzero(np.isnan(z))
+
+
+@pytest.mark.parametrize(("baseline", "angle"), [(0.06, 2.0), (-0.06, 0.0), (0.15, 2.0)])
+def test_occlusion_behind_a_realsense_edge_hole_is_flagged_and_only_there(baseline, angle):
+    # Exact ground truth: a mono pixel is truly hidden when its surface point, seen from the
+    # RealSense, lies behind what the RealSense sees there. The RealSense depth has the
+    # D415's hole band on the far side of every edge (3 px): that far surface was visible
+    # but not measured, so it must come out UNKNOWN, while what the near box truly hides
+    # must come out OCCLUDED, on whichever side the mono camera sits.
+    rig = syn.example_rig(
+        mono_size=(240, 180), rs_size=(160, 120), baseline=baseline, angle_deg=angle
+    )
+    rs, mono = rig["realsense"], rig["mono"]
+    scene = _box_scene()
+    _, clean = syn.render(scene, rs, *rig.poses["realsense"])
+    src = syn.degrade_depth(clean, seed=0, sigma_at_1m=0, quantum=0, blob_fraction=0, edge_px=3)
+    assert np.isnan(src).sum() > np.isnan(clean).sum() + 200  # the hole band is there
+    _, gt = syn.render(scene, mono)
+    T = rig.transform("realsense", "mono")
+    z, support, _ = reproject_depth(src, rs, mono, T)
+    P = np.column_stack([mono.pixel_rays().reshape(-1, 2) * gt.reshape(-1, 1), gt.reshape(-1)])
+    Ti = np.linalg.inv(T)
+    Q = P @ Ti[:3, :3].T + Ti[:3, 3]
+    uv = np.round(rs.project(Q)).astype(int)
+    inb = (uv[:, 0] >= 0) & (uv[:, 0] < rs.width) & (uv[:, 1] >= 0) & (uv[:, 1] < rs.height)
+    seen = np.full(len(Q), np.nan)
+    seen[inb] = clean[uv[inb, 1], uv[inb, 0]]
+    hidden = (seen < Q[:, 2] * 0.99).reshape(gt.shape)
+    occluded, empty = support == Support.OCCLUDED, np.isnan(z)
+    assert np.count_nonzero(hidden & empty) > 100
+    assert np.all(occluded[hidden & empty])  # every truly hidden empty pixel
+    assert not np.any((support == Support.UNKNOWN) & hidden)
+    # and OCCLUDED only there: within one RealSense pixel (rounded up, plus one) of it
+    r = int(np.ceil(mono.fx / rs.fx)) + 1
+    near = cv2.dilate(hidden.astype(np.uint8), np.ones((2 * r + 1, 2 * r + 1), np.uint8)) > 0
+    assert np.all(near[occluded])
+    assert np.count_nonzero(occluded & hidden) > 0.8 * np.count_nonzero(occluded)

@@ -117,6 +117,20 @@ def _quad(buf, ylo, yhi, ua, va, wa, ub, vb, wb, uc, vc, wc, ud, vd, wd, max_sid
                 buf[y, x] = iz
 
 
+@njit(cache=True, inline="always")
+def _occlude(reason, ylo, yhi, x0, y0, x1, y1, x2, y2, max_side, min_open):
+    """Mark a triangle that spans a depth jump OCCLUDED, if it opens in the target: its
+    doubled signed area (the source grid's orientation, counter-clockwise in image axes, is
+    positive) exceeds ``min_open`` (1.5 times a source triangle's at the nominal scale). A
+    triangle that opens is stretched by the parallax between its near and far corners: the
+    target pixels it covers see past the nearer surface's edge, where the RealSense could not.
+    One that is only sheared (along the baseline, an edge parallel to it) or folded (the near
+    surface moving over the far one) hides nothing the target can see: marking those drew a
+    band one source pixel wide along every such edge."""
+    if (x1 - x0) * (y2 - y0) - (y1 - y0) * (x2 - x0) > min_open:
+        _mark(reason, ylo, yhi, REASON_OCCLUDED, x0, y0, x1, y1, x2, y2, max_side)
+
+
 @njit(cache=True, nogil=True)
 def _mark(reason, ylo, yhi, code, x0, y0, x1, y1, x2, y2, max_side):
     """Raise ``reason`` to ``code`` over one triangle (no depth test)."""
@@ -141,6 +155,19 @@ def _smooth(za, zb, zc, ratio):
     float32, as ``_full_row`` and ``idle_cells`` test it, so all three decide alike)."""
     lo = min(za, zb, zc)
     return lo > 0.0 and max(za, zb, zc) <= lo * np.float32(ratio)
+
+
+@njit(cache=True, inline="always")
+def _hides(fa, fb, fc, wa, wb, wc, ratio):
+    """True when the triangle of stand-in depths fa, fb, fc (``row_fill``; a measured pixel's
+    own depth) spans a jump and its nearest corner was measured (1/z wa, wb or wc > 0): a
+    nearer surface of the depth map then hides, from the RealSense, what the triangle covers
+    in the target. A jump between stand-ins alone is no evidence of anything nearer: inside
+    sparse depth it drew OCCLUDED streaks across whole holes (issue 12)."""
+    if _smooth(fa, fb, fc, ratio):
+        return False
+    lo = min(fa, fb, fc)
+    return (wa > 0 and fa == lo) or (wb > 0 and fb == lo) or (wc > 0 and fc == lo)
 
 
 @njit(cache=True, nogil=True)
@@ -304,8 +331,9 @@ def _cell_row(U, V, IZ, full, i, W, ylo, yhi, max_side, val, K, dy0, dy1):
 @njit(cache=True, nogil=True)
 def idle_cells(U, IZ, fill, i, ratio, flags):
     """Cell row i: set ``flags[j]`` (float32, 0 where ``_cell_row`` left the cell) to 2 where
-    ``_cell`` would do nothing: at most two known corners, and no stand-in depth jump to mark.
-    The same float32 test as ``_smooth``, so both decide alike. (Its own loop: with these
+    ``_cell`` would do nothing: at most two known corners, and no stand-in depth jump with a
+    known nearest corner to mark (``_hides``). The same float32 tests as ``_smooth`` and
+    ``_hides``, so both decide alike. (Its own loop: with these
     rows added, ``_cell_row`` reads too many arrays for LLVM to vectorise it.)"""
     zero, r32 = np.float32(0.0), np.float32(ratio)
     for j in range(U.shape[1] - 1):
@@ -314,10 +342,14 @@ def idle_cells(U, IZ, fill, i, ratio, flags):
         nk = (wa > zero) + (wb > zero) + (wc > zero) + (wd > zero)
         placed = (ua == ua) & (ub == ub) & (uc == uc) & (ud == ud)
         fa, fb, fc, fd = fill[i, j], fill[i, j + 1], fill[i + 1, j], fill[i + 1, j + 1]
+        ka, kb, kc, kd = wa > zero, wb > zero, wc > zero, wd > zero
         lo1, lo2 = min(min(fa, fb), fc), min(min(fb, fd), fc)
         sm1 = (lo1 > zero) & (max(max(fa, fb), fc) <= lo1 * r32)
         sm2 = (lo2 > zero) & (max(max(fb, fd), fc) <= lo2 * r32)
-        idle = (flags[j] == zero) & (nk <= 2) & ((placed ^ True) | (sm1 & sm2))
+        near1 = (ka & (fa == lo1)) | (kb & (fb == lo1)) | (kc & (fc == lo1))
+        near2 = (kb & (fb == lo2)) | (kd & (fd == lo2)) | (kc & (fc == lo2))
+        marks = placed & (((sm1 ^ True) & near1) | ((sm2 ^ True) & near2))
+        idle = (flags[j] == zero) & (nk <= 2) & (marks ^ True)
         flags[j] = np.float32(2.0) if idle else flags[j]
 
 
@@ -377,7 +409,7 @@ def row_span(V, lo, hi, i0, i1):
 
 
 @njit(cache=True, inline="always")
-def _cell(buf, reason, ylo, yhi, depth, fill, U, V, IZ, full, i, j, ratio, max_side):
+def _cell(buf, reason, ylo, yhi, depth, fill, U, V, IZ, full, i, j, ratio, max_side, min_open):
     """Draw cell (i, j): its smooth triangles, or mark what it covers as OCCLUDED / HOLE."""
     ua, ub, uc, ud = U[i, j], U[i, j + 1], U[i + 1, j], U[i + 1, j + 1]
     va, vb, vc, vd = V[i, j], V[i, j + 1], V[i + 1, j], V[i + 1, j + 1]
@@ -393,11 +425,11 @@ def _cell(buf, reason, ylo, yhi, depth, fill, U, V, IZ, full, i, j, ratio, max_s
         if _smooth(za, zb, zc, ratio):
             _tri(buf, ylo, yhi, ua, va, wa, ub, vb, wb, uc, vc, wc, max_side)
         else:
-            _mark(reason, ylo, yhi, REASON_OCCLUDED, ua, va, ub, vb, uc, vc, max_side)
+            _occlude(reason, ylo, yhi, ua, va, ub, vb, uc, vc, max_side, min_open)
         if _smooth(zb, zd, zc, ratio):
             _tri(buf, ylo, yhi, ub, vb, wb, ud, vd, wd, uc, vc, wc, max_side)
         else:
-            _mark(reason, ylo, yhi, REASON_OCCLUDED, ub, vb, ud, vd, uc, vc, max_side)
+            _occlude(reason, ylo, yhi, ub, vb, ud, vd, uc, vc, max_side, min_open)
         if _smooth(za, zb, zd, ratio):
             _tri(buf, ylo, yhi, ua, va, wa, ub, vb, wb, ud, vd, wd, max_side)
         if _smooth(za, zd, zc, ratio):
@@ -417,13 +449,14 @@ def _cell(buf, reason, ylo, yhi, depth, fill, U, V, IZ, full, i, j, ratio, max_s
             _tri(buf, ylo, yhi, ua, va, wa, ub, vb, wb, uc, vc, wc, max_side)
     if ua == ua and ub == ub and uc == uc and ud == ud:  # all placed (not NaN)
         # A RealSense hole beside an occluding edge (where one imager could not see): with
-        # the stand-in depths, a triangle that still spans a jump covers what lies behind it.
-        # (The rest of a hole is already HOLE: the field-of-view polygon, see ``fov_polygon``.)
+        # the stand-in depths (the far side, ``row_fill``), a triangle that still spans a jump
+        # from a measured nearer corner covers what that surface hides (``_hides``). The rest
+        # of a hole is already HOLE: the field-of-view polygon, see ``fov_polygon``.
         fa, fb, fc, fd = fill[i, j], fill[i, j + 1], fill[i + 1, j], fill[i + 1, j + 1]
-        if not _smooth(fa, fb, fc, ratio):
-            _mark(reason, ylo, yhi, REASON_OCCLUDED, ua, va, ub, vb, uc, vc, max_side)
-        if not _smooth(fb, fd, fc, ratio):
-            _mark(reason, ylo, yhi, REASON_OCCLUDED, ub, vb, ud, vd, uc, vc, max_side)
+        if _hides(fa, fb, fc, wa, wb, wc, ratio):
+            _occlude(reason, ylo, yhi, ua, va, ub, vb, uc, vc, max_side, min_open)
+        if _hides(fb, fd, fc, wb, wd, wc, ratio):
+            _occlude(reason, ylo, yhi, ub, vb, ud, vd, uc, vc, max_side, min_open)
 
 
 @njit(cache=True, inline="always")
@@ -447,7 +480,9 @@ def _footprint_box(uc, vc, u1, v1, w1, u2, v2, w2, H, W):
 
 
 @njit(cache=True, inline="always")
-def _scatter_row(buf, reason, ylo, yhi, depth, fill, U, V, IZ, full, i, ratio, max_side, val, K):
+def _scatter_row(
+    buf, reason, ylo, yhi, depth, fill, U, V, IZ, full, i, ratio, max_side, min_open, val, K
+):
     """Cell row i: paint what ``cell_rowK`` computed (K x K pixels per cell, nearest wins) and
     draw the cells it left one by one (``_cell``). ``K`` = 0: every cell one by one. A constant
     in each compiled copy (``_scatter_for``), so the K x K loop unrolls."""
@@ -464,22 +499,29 @@ def _scatter_row(buf, reason, ylo, yhi, depth, fill, U, V, IZ, full, i, ratio, m
                     # mispredict
                     buf[y0 + dy, x0 + dx] = max(buf[y0 + dy, x0 + dx], val[dy * K + dx, j])
         else:
-            _cell(buf, reason, ylo, yhi, depth, fill, U, V, IZ, full, i, j, ratio, max_side)
+            _cell(
+                buf, reason, ylo, yhi, depth, fill, U, V, IZ, full, i, j, ratio, max_side, min_open
+            )
 
 
 def _scatter_for(K):
     """``_scatter_row`` compiled for one K (a constant of the closure, so its loops unroll)."""
 
     @njit(cache=True, nogil=True)
-    def scatter_row(buf, reason, ylo, yhi, depth, fill, U, V, IZ, full, i, ratio, max_side, val):
-        _scatter_row(buf, reason, ylo, yhi, depth, fill, U, V, IZ, full, i, ratio, max_side, val, K)
+    def scatter_row(
+        buf, reason, ylo, yhi, depth, fill, U, V, IZ, full, i, ratio, max_side, min_open, val
+    ):  # fmt: skip
+        _scatter_row(
+            buf, reason, ylo, yhi, depth, fill, U, V, IZ, full, i, ratio, max_side, min_open, val,
+            K,
+        )  # fmt: skip
 
     return scatter_row
 
 
 def rasterise(
-    depth, fill, U, V, IZ, full, fcount, fbox, fiz, lo, hi, ratio, max_side, reach, K, buf, reason,
-    ylo, yhi,
+    depth, fill, U, V, IZ, full, fcount, fbox, fiz, lo, hi, ratio, max_side, min_open, reach, K,
+    buf, reason, ylo, yhi,
 ):  # fmt: skip
     """Z-buffer the source grid into rows [ylo, yhi] of ``buf`` (H x W float32 1/z, 0 empty)
     and ``reason``.
@@ -496,7 +538,9 @@ def rasterise(
     a time in vector lanes (``cell_rowK``); the rest go one by one through ``_cell`` (K = 0:
     all of them, the reference the tests compare with). fill: the stand-in depths of
     ``row_fill``; full: ``full_cells``; fcount, fbox, fiz: ``border_footprints``; lo, hi:
-    ``row_span(V)``; reach: how far (target rows) a footprint may lie from its pixel row's span.
+    ``row_span(V)``; reach: how far (target rows) a footprint may lie from its pixel row's span;
+    min_open: the doubled target area (px²) a jump triangle must exceed to mark OCCLUDED
+    (``_occlude``).
 
     Bands of target rows never share a pixel, so threads may run bands at once (nogil).
     One compiled kernel per K (``_RASTERISE``), so a process compiles only the K its cameras
@@ -505,15 +549,15 @@ def rasterise(
     if yhi - ylo + 1 < K or buf.shape[1] < K:  # a band or image too small for K x K pixels
         K = 0
     _RASTERISE[K](
-        depth, fill, U, V, IZ, full, fcount, fbox, fiz, lo, hi, ratio, max_side, reach, buf,
-        reason, ylo, yhi,
+        depth, fill, U, V, IZ, full, fcount, fbox, fiz, lo, hi, ratio, max_side, min_open, reach,
+        buf, reason, ylo, yhi,
     )  # fmt: skip
 
 
 @njit(cache=True, inline="always")
 def _rasterise(
-    depth, fill, U, V, IZ, full, fcount, fbox, fiz, lo, hi, ratio, max_side, reach, buf, reason,
-    ylo, yhi, cell_row, scatter_row, K,
+    depth, fill, U, V, IZ, full, fcount, fbox, fiz, lo, hi, ratio, max_side, min_open, reach,
+    buf, reason, ylo, yhi, cell_row, scatter_row, K,
 ):  # fmt: skip
     """The body of ``rasterise`` for one K (a literal), with its ``cell_rowK`` and
     ``scatter_rowK``."""
@@ -526,7 +570,9 @@ def _rasterise(
         if K > 0:
             cell_row(U, V, IZ, full, i, W, ylo, yhi, max_side, val)
             idle_cells(U, IZ, fill, i, ratio, val[K * K + 2])
-        scatter_row(buf, reason, ylo, yhi, depth, fill, U, V, IZ, full, i, ratio, max_side, val)
+        scatter_row(
+            buf, reason, ylo, yhi, depth, fill, U, V, IZ, full, i, ratio, max_side, min_open, val
+        )  # fmt: skip
     for i in range(h):  # footprints (``border_footprints``)
         if lo[i] - reach > yhi or hi[i] + reach < ylo:
             continue
@@ -546,12 +592,12 @@ def _no_cells(U, V, IZ, full, i, W, ylo, yhi, max_side, val):
 def _rasterise_for(cell_row, scatter_row, K):
     @njit(cache=True, nogil=True)
     def kernel(
-        depth, fill, U, V, IZ, full, fcount, fbox, fiz, lo, hi, ratio, max_side, reach, buf,
-        reason, ylo, yhi,
+        depth, fill, U, V, IZ, full, fcount, fbox, fiz, lo, hi, ratio, max_side, min_open, reach,
+        buf, reason, ylo, yhi,
     ):  # fmt: skip
         _rasterise(
-            depth, fill, U, V, IZ, full, fcount, fbox, fiz, lo, hi, ratio, max_side, reach, buf,
-            reason, ylo, yhi, cell_row, scatter_row, K,
+            depth, fill, U, V, IZ, full, fcount, fbox, fiz, lo, hi, ratio, max_side, min_open,
+            reach, buf, reason, ylo, yhi, cell_row, scatter_row, K,
         )  # fmt: skip
 
     return kernel

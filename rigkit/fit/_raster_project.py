@@ -149,23 +149,27 @@ def known_mean(depth):
 
 @njit(cache=True, nogil=True)
 def row_fill(depth, fallback, out, i0, i1):
-    """A stand-in for unknown pixels: the last known value to the left in the same row (the
-    first one to the right at a row's start), or ``fallback`` for an empty row. It only places
-    holes for the support mask and never becomes output depth. Writes rows [i0, i1) of out."""
+    """A stand-in for unknown pixels: the farther of the nearest known values to the left and
+    to the right in the same row (the one there is at a row's ends), or ``fallback`` for an
+    empty row. It only places holes (for the field-of-view polygon and the occlusion test of
+    ``_raster._cell``) and never becomes output depth. The farther one because a RealSense
+    hole beside a depth edge is the far surface that one imager could not see: the nearer
+    surface then hides, from the RealSense, only what lies between its own last pixel and the
+    hole. Writes rows [i0, i1) of out."""
     zero = np.float32(0.0)
     for i in range(i0, i1):
         d, o = depth[i], out[i]
+        n = d.shape[0]
         last = zero
-        for j in range(d.shape[0]):  # a select, not a branch, per pixel
+        for j in range(n):  # last known to the left: a select, not a branch, per pixel
             z = d[j]
             last = z if z > zero else last
             o[j] = last
-        first = zero
-        for j in range(d.shape[0]):
-            if d[j] > zero:
-                first = d[j]
-                break
-        for j in range(d.shape[0]):
-            if o[j] > zero:
-                break
-            o[j] = first if first > zero else fallback
+        nxt = zero
+        for j in range(n - 1, -1, -1):  # next known to the right; keep the farther
+            z = d[j]
+            nxt = z if z > zero else nxt
+            o[j] = max(o[j], nxt)
+        if last == zero:  # no known pixel in this row
+            for j in range(n):
+                o[j] = fallback

@@ -241,6 +241,8 @@ def reproject_depth(
     scale = max(dst.fx / src.fx, dst.fy / src.fy, 1e-3)
     max_side = float(np.ceil(_MAX_SIDE_FOOTPRINTS * max(scale, 1.0)))
     reach = float(np.ceil(scale)) + 2.0
+    # a jump triangle marks OCCLUDED when it opens to 1.5x a source triangle's target area
+    min_open = 1.5 * (dst.fx / src.fx) * (dst.fy / src.fy)
     K = 0 if scalar_only else _raster.cells_per_side(scale)
     ratio = 1.0 + max_jump
     codes = np.array(
@@ -271,7 +273,10 @@ def reproject_depth(
         # what the RealSense frame covers is HOLE unless depth or OCCLUDED lands on it
         poly = _raster.fov_polygon(U, V)
         pts = np.round(poly * 16).astype(np.int32) if len(poly) >= 3 else None  # 4 fraction bits
-        args = (depth, fill, U, V, IZ, full, fcount, fbox, fiz, lo, hi, ratio, max_side, reach, K)
+        args = (
+            depth, fill, U, V, IZ, full, fcount, fbox, fiz, lo, hi, ratio, max_side, min_open,
+            reach, K,
+        )  # fmt: skip
 
         def band(a, b):
             # One task per band of target rows, from zeroing to the support codes, so the
