@@ -27,8 +27,12 @@ Metrics (each over the mono pixels with ground truth):
 rs.align gets the mono distortion as ``modified_brown_conrady`` (it ignores ``brown_conrady`` on
 the target), the closest it can model.
 
+Hole-heavy and real inputs (``--cases``, issue 12): the scene degraded to 50 % and 75 % holes
+without noise (exact ground truth), ``degrade_depth`` with D415 noise and 75 % holes, and the
+shared real D435 depth frame (640x480, and doubled to 1280x960); rigkit and rs.align only.
+
 usage: .venv/bin/python benchmarks/reproject_peers.py [--runs 9] [--sizes 1080p 4k] [--cache DIR]
-                                                     [--angles 0 2] [--noise]
+                                                     [--angles 0 2] [--noise] [--cases clean ...]
 """
 
 from __future__ import annotations
@@ -61,9 +65,9 @@ def rot_y(deg: float) -> np.ndarray:
     return np.array([[np.cos(a), 0, np.sin(a)], [0, 1, 0], [-np.sin(a), 0, np.cos(a)]])
 
 
-def make_rig(mono: Camera, angle: float) -> Rig:
+def make_rig(mono: Camera, angle: float, src: Camera = RS) -> Rig:
     R = rot_y(angle)
-    return Rig({"mono": mono, "realsense": RS}, {"realsense": (R, -R @ [BASELINE, 0, 0])}, "mono")
+    return Rig({"mono": mono, "realsense": src}, {"realsense": (R, -R @ [BASELINE, 0, 0])}, "mono")
 
 
 def cached(cache: Path | None, name: str, fn):
@@ -82,12 +86,12 @@ def cached(cache: Path | None, name: str, fn):
 class RsAlign:
     """rs.align(color) on a software device whose 'colour' stream is the mono camera."""
 
-    def __init__(self, mono: Camera, T: np.ndarray, depth_units: float = 1e-4):
+    def __init__(self, mono: Camera, T: np.ndarray, depth_units: float = 1e-4, src: Camera = RS):
         rs = realsense("the benchmark")
-        self.rs, self.units, self.n = rs, depth_units, 0
+        self.rs, self.units, self.n, self.src = rs, depth_units, 0, src
         dev = rs.software_device()
         ds, cs = dev.add_sensor("Depth"), dev.add_sensor("Color")
-        self.dprof = ds.add_video_stream(self._stream(rs.stream.depth, rs.format.z16, 2, RS, 0))
+        self.dprof = ds.add_video_stream(self._stream(rs.stream.depth, rs.format.z16, 2, src, 0))
         self.cprof = cs.add_video_stream(self._stream(rs.stream.color, rs.format.rgb8, 3, mono, 1))
         ds.add_read_only_option(rs.option.depth_units, depth_units)
         ext = rs.extrinsics()
@@ -139,7 +143,7 @@ class RsAlign:
         for _ in range(10):
             self.n += 1
             self.keep = self.keep[-8:]
-            self._frame(self.ds, self.dprof, z16, 2, RS.width)
+            self._frame(self.ds, self.dprof, z16, 2, self.src.width)
             self._frame(self.cs, self.cprof, self.colour, 3, self.colour.shape[1])
             fs = self.sync.wait_for_frames(5000)
             if fs.get_depth_frame() and fs.get_color_frame():  # the first may hold colour only
@@ -157,7 +161,7 @@ def open3d_project(o3d, depth, mono: Camera, T, threads: int | None):
     if threads is not None:
         o3d.utility.set_max_threads(threads)
     z16 = np.nan_to_num(np.round(depth * 1e4), nan=0).astype(np.uint16)
-    K_rs = o3d.core.Tensor(RS.K, o3d.core.float32)
+    K_rs = o3d.core.Tensor(RS.K, o3d.core.float32)  # the clean scenes only (``others``)
     pcd = o3d.t.geometry.PointCloud.create_from_depth_image(
         o3d.t.geometry.Image(z16), K_rs, depth_scale=1e4, depth_max=100.0
     )
@@ -184,15 +188,15 @@ def register_depth(depth, mono: Camera, T):
 
 
 # -- metrics --------------------------------------------------------------------------------
-def fillable_and_interior(gt, src, mono: Camera, T_mono_to_rs, r: int):
+def fillable_and_interior(gt, src, mono: Camera, T_mono_to_rs, r: int, cam: Camera = RS):
     """Masks of mono pixels whose true surface the RealSense measured, and their interior."""
     rays = mono.pixel_rays().reshape(-1, 2)
     z = gt.ravel().astype(np.float64)
     ok = np.isfinite(z)
     P = np.column_stack([rays[ok] * z[ok, None], z[ok]])
     Q = P @ T_mono_to_rs[:3, :3].T + T_mono_to_rs[:3, 3]
-    uv = np.round(RS.project(Q)).astype(np.int64, copy=False) if len(Q) else np.zeros((0, 2))
-    inb = (uv[:, 0] >= 0) & (uv[:, 0] < RS.width) & (uv[:, 1] >= 0) & (uv[:, 1] < RS.height)
+    uv = np.round(cam.project(Q)).astype(np.int64, copy=False) if len(Q) else np.zeros((0, 2))
+    inb = (uv[:, 0] >= 0) & (uv[:, 0] < cam.width) & (uv[:, 1] >= 0) & (uv[:, 1] < cam.height)
     zs = np.full(len(Q), np.nan)
     zs[inb] = src[uv[inb, 1], uv[inb, 0]]
     good = np.abs(zs - Q[:, 2]) <= 0.01 * Q[:, 2]
@@ -242,19 +246,24 @@ def timed_round_robin(fns: dict, runs: int) -> dict:
     return {name: (statistics.median(times[name]), outs[name]) for name in fns}
 
 
-def run_case(o3d, default_threads, src, gt, mono: Camera, angle: float, runs: int) -> dict:
-    """Time and score every peer on one scene; returns name -> (seconds, metrics)."""
-    rig = make_rig(mono, angle)
+def run_case(
+    o3d, default_threads, src, gt, mono: Camera, angle: float, runs: int, cam=RS, others=True
+) -> dict:
+    """Time and score every peer on one scene (``src`` depth in camera ``cam``; ``gt`` None:
+    no ground truth, times only; ``others`` False: rigkit and rs.align only); returns
+    name -> (seconds, x rs.align, metrics or None)."""
+    rig = make_rig(mono, angle, cam)
     T = rig.transform("realsense", "mono")
-    r = int(np.ceil(mono.fx / RS.fx)) + 1
-    fill, interior = fillable_and_interior(gt, src, mono, np.linalg.inv(T), r)
+    r = int(np.ceil(mono.fx / cam.fx)) + 1
+    if gt is not None:
+        fill, interior = fillable_and_interior(gt, src, mono, np.linalg.inv(T), r, cam)
     image = np.zeros((mono.height, mono.width, 3), np.uint8)
     fitter = FITTERS["reproject"]()
     t0 = time.perf_counter()
     fitter.fit(image, None, src, rig)
     first = time.perf_counter() - t0
     single = FITTERS["reproject"](threads=1)
-    align = RsAlign(mono, T)
+    align = RsAlign(mono, T, src=cam)
     frames = align.frameset(src)
     # Three rounds, each shuffled call by call: rigkit against rs.align alone; rigkit on one
     # thread against rs.align; the other peers against rs.align. Everything in a round shares
@@ -279,17 +288,72 @@ def run_case(o3d, default_threads, src, gt, mono: Camera, angle: float, runs: in
             "cv2.registerDepth": lambda: register_depth(src, mono, T),
             "open3d (default)": lambda: open3d_project(o3d, src, mono, T, default_threads),
         },
-    ]
+    ][: 3 if others else 2]
     res = {}
     for peers in rounds:
         timed = timed_round_robin(peers, runs)
         base = timed["rs.align"][0]
         for name, (sec, pred) in timed.items():
             if name not in res:
-                res[name] = (sec, sec / base, metrics(pred, gt, fill, interior))
+                score = metrics(pred, gt, fill, interior) if gt is not None else None
+                res[name] = (sec, sec / base, score)
     o3d.utility.set_max_threads(default_threads)
     res["_first"] = first
     return res
+
+
+# -- inputs ---------------------------------------------------------------------------------
+# The hole-heavy and real cases (issue 12). Rendered: default_scene degraded without noise
+# (0.1 mm steps, 3 px bands beside edges) to 50 % and 75 % holes, so the accuracy still has exact
+# ground truth; "strongest": degrade_depth with D415 noise (2.4 mm at 1 m, 1 mm steps) and 75 %
+# holes, the most of everything the issue asks for. Real: the shared D435 recording's first depth
+# frame (640x480, its factory intrinsics), and that frame doubled to 1280x960 (each pixel 2x2,
+# so its holes and ragged edges keep their shapes at a 1280-wide RealSense's density).
+BAG = (
+    Path(__file__).resolve().parents[1] / "../shared/data/realsense/single_depth_color_640x480.bag"
+)
+CASES = ("clean", "holes50", "holes75", "strongest", "real", "real2x")
+
+
+def rendered_case(gt_rs: np.ndarray, case: str) -> np.ndarray:
+    if case == "strongest":
+        return syn.degrade_depth(gt_rs, seed=1, blob_fraction=0.75)
+    fraction = {"holes50": 0.5, "holes75": 0.75}[case]
+    src = syn.degrade_depth(gt_rs, seed=1, sigma_at_1m=0.0, quantum=1e-4, blob_fraction=fraction)
+    return src
+
+
+def real_case(case: str) -> tuple[Camera, np.ndarray]:
+    """The real frame and its depth camera (``real``), or both doubled (``real2x``)."""
+    from rigkit.io.realsense import Recording
+
+    rec = Recording(BAG)
+    cam = rec.rig()["realsense_depth"]
+    depth = next(iter(rec.frames(color=False))).depth
+    if case == "real2x":
+        K = cam.K.copy()
+        K[:2] *= 2
+        K[:2, 2] += 0.5  # pixel centres at integers: (u + 0.5) * 2 - 0.5
+        cam = Camera(cam.width * 2, cam.height * 2, K, cam.dist)
+        depth = np.repeat(np.repeat(depth, 2, axis=0), 2, axis=1)
+    return cam, depth
+
+
+def print_case(title: str, res: dict) -> None:
+    first = res.pop("_first")
+    print(f"\n{title}  (rigkit first call {first * 1000:.0f} ms)")
+    print(
+        f"{'method':20s} {'ms':>8s} {'x align':>8s} {'cover':>7s} "
+        f"{'med|dz|mm':>10s} {'bg':>7s} {'salt':>7s} {'off1%':>7s}"
+    )
+    for name, (sec, ratio, m) in res.items():
+        row = f"{name:20s} {sec * 1000:8.1f} {ratio:8.2f}"
+        if m is not None:
+            row += (
+                f" {m['coverage']:7.2%} {m['med_mm']:10.3f} {m['bg']:7.3%} {m['salt']:7.3%}"
+                f" {m['off1']:7.2%}"
+            )
+        print(row, flush=True)
 
 
 def main(argv=None) -> int:
@@ -303,6 +367,15 @@ def main(argv=None) -> int:
         action="store_true",
         help="D415-like depth noise (2.4 mm at 1 m, growing with z²; 1 mm steps) instead of none",
     )
+    ap.add_argument(
+        "--cases",
+        nargs="+",
+        default=["clean"],
+        choices=CASES,
+        help="inputs: clean (the rendered scene, 5 %% holes, every peer, with and without mono "
+        "distortion); holes50, holes75, strongest (rendered, degraded; rigkit and rs.align); "
+        "real, real2x (the shared D435 recording's depth frame; times only, no ground truth)",
+    )
     args = ap.parse_args(argv)
     o3d = open3d("the benchmark")
     default_threads = o3d.utility.get_max_threads()
@@ -310,31 +383,37 @@ def main(argv=None) -> int:
     for angle in args.angles:
         R, t = make_rig(MONO["1080p"], angle).poses["realsense"]
         gt_rs = cached(args.cache, f"rs_{angle:g}", lambda R=R, t=t: syn.render(scene, RS, R, t)[1])
-        sigma, quantum = (0.0024, 1e-3) if args.noise else (0.0, 1e-4)
-        src = syn.degrade_depth(
-            gt_rs, seed=1, sigma_at_1m=sigma, quantum=quantum, blob_fraction=0.05
-        )
-        print(f"angle {angle:g}°: source holes {np.isnan(src).mean():.1%}", flush=True)
-        for size in args.sizes:
-            for distorted in (False, True):
-                mono = MONO[size]
-                if distorted:
-                    mono = Camera(mono.width, mono.height, mono.K, DIST)
-                tag = f"{size}{'_dist' if distorted else ''}"
-                gt = cached(args.cache, f"mono_{tag}", lambda m=mono: syn.render(scene, m)[1])
-                res = run_case(o3d, default_threads, src, gt, mono, angle, args.runs)
-                first = res.pop("_first")
-                print(f"\n{tag}, {angle:g}°  (rigkit first call {first * 1000:.0f} ms)")
-                print(
-                    f"{'method':20s} {'ms':>8s} {'x align':>8s} {'cover':>7s} "
-                    f"{'med|dz|mm':>10s} {'bg':>7s} {'salt':>7s} {'off1%':>7s}"
+        for case in args.cases:
+            cam, gt_of = RS, None
+            if case == "clean":
+                sigma, quantum = (0.0024, 1e-3) if args.noise else (0.0, 1e-4)
+                src = syn.degrade_depth(
+                    gt_rs, seed=1, sigma_at_1m=sigma, quantum=quantum, blob_fraction=0.05
                 )
-                for name, (sec, ratio, m) in res.items():
-                    print(
-                        f"{name:20s} {sec * 1000:8.1f} {ratio:8.2f} {m['coverage']:7.2%} "
-                        f"{m['med_mm']:10.3f} {m['bg']:7.3%} {m['salt']:7.3%} {m['off1']:7.2%}",
-                        flush=True,
-                    )
+            elif case.startswith("real"):
+                cam, src = real_case(case)
+            else:
+                src = rendered_case(gt_rs, case)
+            print(
+                f"\n== {case}, angle {angle:g}°: source {cam.width}x{cam.height}, holes "
+                f"{np.isnan(src).mean():.1%}",
+                flush=True,
+            )
+            for size in args.sizes:
+                for distorted in (False, True) if case == "clean" else (False,):
+                    mono = MONO[size]
+                    if distorted:
+                        mono = Camera(mono.width, mono.height, mono.K, DIST)
+                    tag = f"{size}{'_dist' if distorted else ''}"
+                    if cam is RS:
+                        gt_of = cached(
+                            args.cache, f"mono_{tag}", lambda m=mono: syn.render(scene, m)[1]
+                        )
+                    res = run_case(
+                        o3d, default_threads, src, gt_of, mono, angle, args.runs, cam,
+                        others=case == "clean",
+                    )  # fmt: skip
+                    print_case(f"{case}, {tag}, {angle:g}°", res)
     return 0
 
 

@@ -264,7 +264,7 @@ _MIN_AREA = 1e-3  # px²: thinner cells take the scalar float64 path, where roun
 
 
 @njit(cache=True, inline="always")
-def _cell_row(U, V, IZ, full, i, W, ylo, yhi, max_side, val, K, dy0, dy1):
+def _cell_row(U, V, IZ, full, i, j0, j1, W, ylo, yhi, max_side, val, K, dy0, dy1):
     """Cell row i (the cells between source rows i and i + 1), all cells at once, for the
     full cells no larger than ``K`` x ``K`` target pixels: the 1/z each of the ``K`` x ``K``
     pixels from (x0, y0) gets from the cell's triangles (a b c) and (b d c), 0 where it is
@@ -282,13 +282,12 @@ def _cell_row(U, V, IZ, full, i, W, ylo, yhi, max_side, val, K, dy0, dy1):
     barycentric tests as ``_quad`` (shared edges belong to both triangles), in float32 on
     coordinates relative to the cell's own corners: the rounding stays near 1e-7 of the
     tolerance's 1e-6 for cells of at least ``_MIN_AREA``."""
-    n = U.shape[1] - 1
     eps = np.float32(_BARY_EPS)
     zero, one = np.float32(0.0), np.float32(1.0)
     side, fk = np.float32(max_side), np.float32(K)
     xhi, ylo_, yhi_ = np.float32(W - K), np.float32(ylo), np.float32(yhi - K + 1)
     min_area = np.float32(_MIN_AREA)
-    for j in range(n):
+    for j in range(j0, j1):
         ua, ub, uc, ud = U[i, j], U[i, j + 1], U[i + 1, j], U[i + 1, j + 1]
         va, vb, vc, vd = V[i, j], V[i, j + 1], V[i + 1, j], V[i + 1, j + 1]
         wa, wb, wc, wd = IZ[i, j], IZ[i, j + 1], IZ[i + 1, j], IZ[i + 1, j + 1]
@@ -329,14 +328,14 @@ def _cell_row(U, V, IZ, full, i, W, ylo, yhi, max_side, val, K, dy0, dy1):
 
 
 @njit(cache=True, nogil=True)
-def idle_cells(U, IZ, fill, i, ratio, flags):
+def idle_cells(U, IZ, fill, i, j0, j1, ratio, flags):
     """Cell row i: set ``flags[j]`` (float32, 0 where ``_cell_row`` left the cell) to 2 where
     ``_cell`` would do nothing: at most two known corners, and no stand-in depth jump with a
     known nearest corner to mark (``_hides``). The same float32 tests as ``_smooth`` and
     ``_hides``, so both decide alike. (Its own loop: with these
     rows added, ``_cell_row`` reads too many arrays for LLVM to vectorise it.)"""
     zero, r32 = np.float32(0.0), np.float32(ratio)
-    for j in range(U.shape[1] - 1):
+    for j in range(j0, j1):
         wa, wb, wc, wd = IZ[i, j], IZ[i, j + 1], IZ[i + 1, j], IZ[i + 1, j + 1]
         ua, ub, uc, ud = U[i, j], U[i, j + 1], U[i + 1, j], U[i + 1, j + 1]
         nk = (wa > zero) + (wb > zero) + (wc > zero) + (wd > zero)
@@ -354,26 +353,26 @@ def idle_cells(U, IZ, fill, i, ratio, flags):
 
 
 @njit(cache=True, nogil=True)
-def cell_row2(U, V, IZ, full, i, W, ylo, yhi, max_side, val):
+def cell_row2(U, V, IZ, full, i, j0, j1, W, ylo, yhi, max_side, val):
     """``_cell_row`` for K = 2 (targets up to about 1.6x the source's pixel density)."""
-    _cell_row(U, V, IZ, full, i, W, ylo, yhi, max_side, val, 2, 0, 2)
+    _cell_row(U, V, IZ, full, i, j0, j1, W, ylo, yhi, max_side, val, 2, 0, 2)
 
 
 @njit(cache=True, nogil=True)
-def cell_row3(U, V, IZ, full, i, W, ylo, yhi, max_side, val):
+def cell_row3(U, V, IZ, full, i, j0, j1, W, ylo, yhi, max_side, val):
     """``_cell_row`` for K = 3 (up to about 2.5x)."""
-    _cell_row(U, V, IZ, full, i, W, ylo, yhi, max_side, val, 3, 0, 1)
-    _cell_row(U, V, IZ, full, i, W, ylo, yhi, max_side, val, 3, 1, 2)
-    _cell_row(U, V, IZ, full, i, W, ylo, yhi, max_side, val, 3, 2, 3)
+    _cell_row(U, V, IZ, full, i, j0, j1, W, ylo, yhi, max_side, val, 3, 0, 1)
+    _cell_row(U, V, IZ, full, i, j0, j1, W, ylo, yhi, max_side, val, 3, 1, 2)
+    _cell_row(U, V, IZ, full, i, j0, j1, W, ylo, yhi, max_side, val, 3, 2, 3)
 
 
 @njit(cache=True, nogil=True)
-def cell_row4(U, V, IZ, full, i, W, ylo, yhi, max_side, val):
+def cell_row4(U, V, IZ, full, i, j0, j1, W, ylo, yhi, max_side, val):
     """``_cell_row`` for K = 4 (up to about 3.3x; denser targets take the scalar path more)."""
-    _cell_row(U, V, IZ, full, i, W, ylo, yhi, max_side, val, 4, 0, 1)
-    _cell_row(U, V, IZ, full, i, W, ylo, yhi, max_side, val, 4, 1, 2)
-    _cell_row(U, V, IZ, full, i, W, ylo, yhi, max_side, val, 4, 2, 3)
-    _cell_row(U, V, IZ, full, i, W, ylo, yhi, max_side, val, 4, 3, 4)
+    _cell_row(U, V, IZ, full, i, j0, j1, W, ylo, yhi, max_side, val, 4, 0, 1)
+    _cell_row(U, V, IZ, full, i, j0, j1, W, ylo, yhi, max_side, val, 4, 1, 2)
+    _cell_row(U, V, IZ, full, i, j0, j1, W, ylo, yhi, max_side, val, 4, 2, 3)
+    _cell_row(U, V, IZ, full, i, j0, j1, W, ylo, yhi, max_side, val, 4, 3, 4)
 
 
 def cells_per_side(scale: float) -> int:
@@ -481,13 +480,14 @@ def _footprint_box(uc, vc, u1, v1, w1, u2, v2, w2, H, W):
 
 @njit(cache=True, inline="always")
 def _scatter_row(
-    buf, reason, ylo, yhi, depth, fill, U, V, IZ, full, i, ratio, max_side, min_open, val, K
-):
+    buf, reason, ylo, yhi, depth, fill, U, V, IZ, full, i, j0, j1, ratio, max_side, min_open, val,
+    K,
+):  # fmt: skip
     """Cell row i: paint what ``cell_rowK`` computed (K x K pixels per cell, nearest wins) and
     draw the cells it left one by one (``_cell``). ``K`` = 0: every cell one by one. A constant
     in each compiled copy (``_scatter_for``), so the K x K loop unrolls."""
     kk = K * K
-    for j in range(U.shape[1] - 1):
+    for j in range(j0, j1):
         flag = val[kk + 2, j] if K > 0 else 0.0
         if flag == 2.0:
             continue
@@ -509,11 +509,12 @@ def _scatter_for(K):
 
     @njit(cache=True, nogil=True)
     def scatter_row(
-        buf, reason, ylo, yhi, depth, fill, U, V, IZ, full, i, ratio, max_side, min_open, val
+        buf, reason, ylo, yhi, depth, fill, U, V, IZ, full, i, j0, j1, ratio, max_side, min_open,
+        val,
     ):  # fmt: skip
         _scatter_row(
-            buf, reason, ylo, yhi, depth, fill, U, V, IZ, full, i, ratio, max_side, min_open, val,
-            K,
+            buf, reason, ylo, yhi, depth, fill, U, V, IZ, full, i, j0, j1, ratio, max_side,
+            min_open, val, K,
         )  # fmt: skip
 
     return scatter_row
@@ -564,15 +565,25 @@ def _rasterise(
     h, w = depth.shape
     W = buf.shape[1]
     val = np.zeros((K * K + 3, w - 1), np.float32)
+    known = np.empty(w, np.uint8)
+    w8 = (w - 1 + 7) // 8 * 8
+    act = np.zeros(w8, np.uint8)  # padded to whole 8-byte words, which stay 0
+    starts, stops = np.empty(w, np.int64), np.empty(w, np.int64)
     for i in range(h - 1):
         if min(lo[i], lo[i + 1]) > yhi or max(hi[i], hi[i + 1]) < ylo:
             continue
-        if K > 0:
-            cell_row(U, V, IZ, full, i, W, ylo, yhi, max_side, val)
-            idle_cells(U, IZ, fill, i, ratio, val[K * K + 2])
-        scatter_row(
-            buf, reason, ylo, yhi, depth, fill, U, V, IZ, full, i, ratio, max_side, min_open, val
-        )  # fmt: skip
+        # only the cells with a measured corner can draw or mark anything (``_cell``): their
+        # runs, so the cost of holes follows the measured pixels, not the cells
+        nr = _active_runs(IZ[i], IZ[i + 1], known, act, starts, stops)
+        for r in range(nr):
+            j0, j1 = starts[r], stops[r]
+            if K > 0:
+                cell_row(U, V, IZ, full, i, j0, j1, W, ylo, yhi, max_side, val)
+                idle_cells(U, IZ, fill, i, j0, j1, ratio, val[K * K + 2])
+            scatter_row(
+                buf, reason, ylo, yhi, depth, fill, U, V, IZ, full, i, j0, j1, ratio, max_side,
+                min_open, val,
+            )  # fmt: skip
     for i in range(h):  # footprints (``border_footprints``)
         if lo[i] - reach > yhi or hi[i] + reach < ylo:
             continue
@@ -584,8 +595,49 @@ def _rasterise(
                         buf[y, x] = -iz
 
 
+_GAP = 16  # runs of active cells closer than this are merged: one vector width of idle cells
+
+
+@njit(cache=True, inline="always")
+def _active_runs(iz0, iz1, known, act, starts, stops):
+    """The runs [starts[r], stops[r]) of the cells between pixel rows iz0 and iz1 (1/z, 0
+    unknown) with at least one measured corner; returns their number. Runs less than ``_GAP``
+    cells apart are merged (the cells between are idle: cheaper to pass through than to start
+    a run). A branch-free mask first (vectorised), then a scan that skips 8 cells at a time
+    where all are inactive or all active; ``act`` is padded to whole 8-byte words of 0."""
+    w = iz0.shape[0]
+    zero = np.float32(0.0)
+    for j in range(w):
+        known[j] = np.uint8(iz0[j] > zero) | np.uint8(iz1[j] > zero)
+    for j in range(w - 1):
+        act[j] = known[j] | known[j + 1]
+    words = act.view(np.uint64)
+    all_on = np.uint64(0x0101010101010101)
+    nr, on = 0, False
+    for k in range(words.shape[0]):
+        wv = words[k]
+        if (wv == 0 and not on) or (wv == all_on and on):
+            continue
+        for j in range(8 * k, 8 * k + 8):
+            a = act[j] != 0
+            if a and not on:
+                if nr > 0 and j - stops[nr - 1] < _GAP:
+                    nr -= 1  # reopen the previous run
+                else:
+                    starts[nr] = j
+                on = True
+            elif on and not a:
+                stops[nr] = j
+                nr += 1
+                on = False
+    if on:
+        stops[nr] = w - 1
+        nr += 1
+    return nr
+
+
 @njit(cache=True, nogil=True)
-def _no_cells(U, V, IZ, full, i, W, ylo, yhi, max_side, val):
+def _no_cells(U, V, IZ, full, i, j0, j1, W, ylo, yhi, max_side, val):
     """The ``cell_rowK`` of K = 0: every cell goes through ``_cell``."""
 
 
