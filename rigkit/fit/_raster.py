@@ -287,16 +287,24 @@ def _cell_row(U, V, IZ, full, i, j0, j1, W, ylo, yhi, max_side, val, K, dy0, dy1
     side, fk = np.float32(max_side), np.float32(K)
     xhi, ylo_, yhi_ = np.float32(W - K), np.float32(ylo), np.float32(yhi - K + 1)
     min_area = np.float32(_MIN_AREA)
-    for j in range(j0, j1):
-        ua, ub, uc, ud = U[i, j], U[i, j + 1], U[i + 1, j], U[i + 1, j + 1]
-        va, vb, vc, vd = V[i, j], V[i, j + 1], V[i + 1, j], V[i + 1, j + 1]
-        wa, wb, wc, wd = IZ[i, j], IZ[i, j + 1], IZ[i + 1, j], IZ[i + 1, j + 1]
+    # views from column j0, indexed from 0: an index that numba cannot prove non-negative
+    # gets a wraparound select, which stops LLVM vectorising the loop (16x fewer vector ops)
+    u0, u1, v0, v1 = U[i, j0:], U[i + 1, j0:], V[i, j0:], V[i + 1, j0:]
+    iz0, iz1, fl = IZ[i, j0:], IZ[i + 1, j0:], full[i + 1, j0 + 1 :]
+    # val is 2-D: a view would have a runtime stride (no vector stores); an unsigned index
+    # has no wraparound either
+    ju0 = np.uint64(j0)
+    for j in range(j1 - j0):
+        jv = ju0 + np.uint64(j)
+        ua, ub, uc, ud = u0[j], u0[j + 1], u1[j], u1[j + 1]
+        va, vb, vc, vd = v0[j], v0[j + 1], v1[j], v1[j + 1]
+        wa, wb, wc, wd = iz0[j], iz0[j + 1], iz1[j], iz1[j + 1]
         fx0, fx1 = min(min(ua, ub), min(uc, ud)), max(max(ua, ub), max(uc, ud))
         fy0, fy1 = min(min(va, vb), min(vc, vd)), max(max(va, vb), max(vc, vd))
         xmin, xmax, ymin, ymax = np.ceil(fx0), np.floor(fx1), np.ceil(fy0), np.floor(fy1)
         e1x, e1y, e2x, e2y, area1 = _edges(ua, va, ub, vb, uc, vc)
         f1x, f1y, f2x, f2y, area2 = _edges(ub, vb, ud, vd, uc, vc)
-        ok = full[i + 1, j + 1] & (abs(area1) >= min_area) & (abs(area2) >= min_area)
+        ok = fl[j] & (abs(area1) >= min_area) & (abs(area2) >= min_area)
         ok = ok & (fx1 - fx0 <= side) & (fy1 - fy0 <= side)
         ok = ok & (xmax - xmin < fk) & (ymax - ymin < fk)
         i1 = one / (area1 if ok else one)
@@ -320,11 +328,11 @@ def _cell_row(U, V, IZ, full, i, j0, j1, W, ylo, yhi, max_side, val, K, dy0, dy1
                 iz = (wa + l1 * d1b + l2 * d1c) if in1 else (wb + m1 * d2d + m2 * d2c)
                 x, y = x0 + fdx, y0 + fdy
                 inbox = (x >= xmin) & (x <= xmax) & (y >= ymin) & (y <= ymax)
-                val[dy * K + dx, j] = iz if ok & (in1 | in2) & inbox else zero
+                val[dy * K + dx, jv] = iz if ok & (in1 | in2) & inbox else zero
         if dy0 == 0:
-            val[K * K, j] = x0
-            val[K * K + 1, j] = y0
-            val[K * K + 2, j] = one if ok else zero
+            val[K * K, jv] = x0
+            val[K * K + 1, jv] = y0
+            val[K * K + 2, jv] = one if ok else zero
 
 
 @njit(cache=True, nogil=True)
@@ -335,12 +343,14 @@ def idle_cells(U, IZ, fill, i, j0, j1, ratio, flags):
     ``_hides``, so both decide alike. (Its own loop: with these
     rows added, ``_cell_row`` reads too many arrays for LLVM to vectorise it.)"""
     zero, r32 = np.float32(0.0), np.float32(ratio)
-    for j in range(j0, j1):
-        wa, wb, wc, wd = IZ[i, j], IZ[i, j + 1], IZ[i + 1, j], IZ[i + 1, j + 1]
-        ua, ub, uc, ud = U[i, j], U[i, j + 1], U[i + 1, j], U[i + 1, j + 1]
+    iz0, iz1, u0, u1 = IZ[i, j0:], IZ[i + 1, j0:], U[i, j0:], U[i + 1, j0:]  # see ``_cell_row``
+    f0, f1, fg = fill[i, j0:], fill[i + 1, j0:], flags[j0:]
+    for j in range(j1 - j0):
+        wa, wb, wc, wd = iz0[j], iz0[j + 1], iz1[j], iz1[j + 1]
+        ua, ub, uc, ud = u0[j], u0[j + 1], u1[j], u1[j + 1]
         nk = (wa > zero) + (wb > zero) + (wc > zero) + (wd > zero)
         placed = (ua == ua) & (ub == ub) & (uc == uc) & (ud == ud)
-        fa, fb, fc, fd = fill[i, j], fill[i, j + 1], fill[i + 1, j], fill[i + 1, j + 1]
+        fa, fb, fc, fd = f0[j], f0[j + 1], f1[j], f1[j + 1]
         ka, kb, kc, kd = wa > zero, wb > zero, wc > zero, wd > zero
         lo1, lo2 = min(min(fa, fb), fc), min(min(fb, fd), fc)
         sm1 = (lo1 > zero) & (max(max(fa, fb), fc) <= lo1 * r32)
@@ -348,8 +358,8 @@ def idle_cells(U, IZ, fill, i, j0, j1, ratio, flags):
         near1 = (ka & (fa == lo1)) | (kb & (fb == lo1)) | (kc & (fc == lo1))
         near2 = (kb & (fb == lo2)) | (kd & (fd == lo2)) | (kc & (fc == lo2))
         marks = placed & (((sm1 ^ True) & near1) | ((sm2 ^ True) & near2))
-        idle = (flags[j] == zero) & (nk <= 2) & (marks ^ True)
-        flags[j] = np.float32(2.0) if idle else flags[j]
+        idle = (fg[j] == zero) & (nk <= 2) & (marks ^ True)
+        fg[j] = np.float32(2.0) if idle else fg[j]
 
 
 @njit(cache=True, nogil=True)
