@@ -12,7 +12,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from .. import __version__
+from .. import __version__, viz
 from .extrinsics import rotation_angle_deg
 from .pipeline import Calibration, _clean
 
@@ -21,6 +21,8 @@ EDGE = 0.1  # the outer 10% of each side counts as "the edge"
 # Two half-data models differ by about twice the uncertainty of the full model; warn when they
 # disagree by more than 2 px over 5% of the image (the full model is then off by ~1 px there).
 CROSS_WARN_PX = 2.0
+# warn when the held-out multi-view RMS is this many times the in-sample one
+OVERFIT_RATIO = 1.5
 
 
 def coverage(corners: np.ndarray, size: tuple[int, int], grid=GRID) -> dict:
@@ -125,8 +127,19 @@ def report_dict(cal: Calibration) -> dict:
         if b is not None
         else None
     )  # fmt: skip
+    mv = cal.multiview
+    if mv and "rms_px" in mv.get("held_out", {}):
+        ins, out = mv["in_sample"]["rms_px"], mv["held_out"]["rms_px"]
+        if out > OVERFIT_RATIO * ins and out > 0.5:
+            warnings.append(
+                f"the multi-view RMS on moments the calibration did not see is {out:.2f} px "
+                f"against {ins:.2f} px on those it saw: the poses or intrinsics fit these "
+                "moments only; capture more moments that several cameras see, over more of "
+                "each image"
+            )
     return {
         "rigkit_version": __version__,
+        "multiview": mv,
         "board": cal.board.to_dict(),
         "distortion_model": cal.model,
         "reference": rig.reference,
@@ -139,8 +152,8 @@ def report_dict(cal: Calibration) -> dict:
 
 
 def summary_text(rep: dict) -> str:
-    """The report as a few lines for the terminal."""
-    lines = []
+    """The report as a few lines for the terminal, the multi-view RMS first."""
+    lines = multiview_lines(rep.get("multiview"))
     for n, c in rep["cameras"].items():
         K = np.array(c["K"])
         std = c["std"]
@@ -149,7 +162,8 @@ def summary_text(rep: dict) -> str:
             return f"{val:.2f}" + (f" ±{std[key]:.2f}" if key in std else "")
 
         lines.append(
-            f"{n} ({c['width']}x{c['height']}{', given' if c['fixed_intrinsics'] else ''}): "
+            f"{n} ({c['width']}x{c['height']}{', given' if c['fixed_intrinsics'] else ''}), "
+            f"{'after the joint refinement' if c.get('refined_jointly') else 'final'}: "
             f"fx {pm('fx', K[0, 0])}  fy {pm('fy', K[1, 1])}  cx {pm('cx', K[0, 2])}  "
             f"cy {pm('cy', K[1, 2])}  dist [{', '.join(f'{d:.4f}' for d in c['dist'])}]"
         )
@@ -197,6 +211,28 @@ def summary_text(rep: dict) -> str:
     return "\n".join(lines)
 
 
+def multiview_lines(mv: dict | None) -> list[str]:
+    """The headline: the multi-view RMS overall and per camera, in sample and held out."""
+    if not mv:
+        return []
+    ins, out = mv["in_sample"], mv["held_out"]
+    held = "rms_px" in out
+    head = (
+        f"multi-view RMS {ins['rms_px']:.3f} px over {ins['moments']} moments seen by two or "
+        "more cameras (one rigid board pose per moment, calibration fixed); "
+        + (
+            f"held out (2-fold over moments): {out['rms_px']:.3f} px"
+            if held
+            else f"held-out score skipped: {out['skipped']}"
+        )
+    )
+    per = ", ".join(
+        f"{n} {r:.3f}" + (f" ({out['per_camera_rms_px'].get(n, float('nan')):.3f})" if held else "")
+        for n, r in ins["per_camera_rms_px"].items()
+    )
+    return [head, f"  per camera{' (held out)' if held else ''}: {per}"]
+
+
 def coverage_image(cal: Calibration, rep: dict, height: int = 360) -> np.ndarray:
     """One panel per camera: covered grid cells tinted, every used corner as a dot, rejected
     views' corners in red, and the key figures written on top. H x W x 3 uint8 BGR."""
@@ -205,22 +241,21 @@ def coverage_image(cal: Calibration, rep: dict, height: int = 360) -> np.ndarray
         w, h = v.size
         s = height / h
         W = max(int(round(w * s)), 320)
-        img = np.full((height, W, 3), 30, np.uint8)
+        img = np.full((height, W, 3), viz.COVER_BACKGROUND, np.uint8)
         c = rep["cameras"][n]
         counts = np.array(c["coverage"]["cells"])
         gy, gx = counts.shape
         for i in range(gy):
             for j in range(gx):
                 if counts[i, j]:
-                    tint = min(1.0, 0.3 + counts[i, j] / 40)
                     p0 = (int(j * w / gx * s), int(i * h / gy * s))
                     p1 = (int((j + 1) * w / gx * s) - 1, int((i + 1) * h / gy * s) - 1)
-                    cv2.rectangle(img, p0, p1, (40, int(40 + 60 * tint), 40), -1)
+                    cv2.rectangle(img, p0, p1, viz.cell_colour(int(counts[i, j])), -1)
         edge = (int(EDGE * w * s), int(EDGE * h * s))
-        cv2.rectangle(img, edge, (int(W - edge[0]), height - edge[1]), (90, 90, 90), 1)
+        cv2.rectangle(img, edge, (int(W - edge[0]), height - edge[1]), viz.EDGE_BAND, 1)
         rejected = set(c["rejected_views"])
         for k, d in v.detections.items():
-            colour = (60, 60, 230) if k in rejected else (80, 230, 80)
+            colour = viz.CORNER_REJECTED if k in rejected else viz.CORNER_USED
             for x, y in d.corners * s:
                 cv2.circle(img, (int(x), int(y)), 1, colour, -1, cv2.LINE_AA)
         cv = c["cross_validation"]
@@ -243,7 +278,8 @@ def coverage_image(cal: Calibration, rep: dict, height: int = 360) -> np.ndarray
     row = [panels[0]]
     for p in panels[1:]:
         row += [gap, p]
-    return np.hstack(row)
+    # the picture explains its own marks (colours from rigkit.viz, one place for every key)
+    return viz.with_key(np.hstack(row), [lambda w: viz.coverage_legend(w, EDGE)])
 
 
 def write_report(cal: Calibration, path) -> tuple[Path, Path, dict]:
