@@ -707,50 +707,6 @@ def _rasterise4(
 
 
 @njit(cache=True, nogil=True)
-def _rasterise0(
-    depth, fill, U, V, IZ, full, fcount, fbox, fiz, lo, hi, ratio, max_side, reach, buf, reason,
-    ylo, yhi,
-):  # fmt: skip
-    _rasterise(
-        depth, fill, U, V, IZ, full, fcount, fbox, fiz, lo, hi, ratio, max_side, reach, buf,
-        reason, ylo, yhi, _no_cells, _scatter0, 0,
-    )  # fmt: skip
-
-
-@njit(cache=True, nogil=True)
-def _rasterise2(
-    depth, fill, U, V, IZ, full, fcount, fbox, fiz, lo, hi, ratio, max_side, reach, buf, reason,
-    ylo, yhi,
-):  # fmt: skip
-    _rasterise(
-        depth, fill, U, V, IZ, full, fcount, fbox, fiz, lo, hi, ratio, max_side, reach, buf,
-        reason, ylo, yhi, cell_row2, _scatter2, 2,
-    )  # fmt: skip
-
-
-@njit(cache=True, nogil=True)
-def _rasterise3(
-    depth, fill, U, V, IZ, full, fcount, fbox, fiz, lo, hi, ratio, max_side, reach, buf, reason,
-    ylo, yhi,
-):  # fmt: skip
-    _rasterise(
-        depth, fill, U, V, IZ, full, fcount, fbox, fiz, lo, hi, ratio, max_side, reach, buf,
-        reason, ylo, yhi, cell_row3, _scatter3, 3,
-    )  # fmt: skip
-
-
-@njit(cache=True, nogil=True)
-def _rasterise4(
-    depth, fill, U, V, IZ, full, fcount, fbox, fiz, lo, hi, ratio, max_side, reach, buf, reason,
-    ylo, yhi,
-):  # fmt: skip
-    _rasterise(
-        depth, fill, U, V, IZ, full, fcount, fbox, fiz, lo, hi, ratio, max_side, reach, buf,
-        reason, ylo, yhi, cell_row4, _scatter4, 4,
-    )  # fmt: skip
-
-
-@njit(cache=True, nogil=True)
 def finish(buf, reason, codes, ratio, y0, y1):
     """In place on rows [y0, y1): the 1/z buffer becomes depth (float32 metres, NaN unknown;
     footprints, stored negative and pushed back by ``ratio``, get their own depth back) and
