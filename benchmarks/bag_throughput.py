@@ -310,9 +310,15 @@ def main_long(args) -> None:
                 f"{name:42s} {med[name]:6.1f} {frames:>12s}   " + " ".join(f"{f:.1f}" for f in fps)
             )
         peer = med["peer pipeline + rs.align"]
+        peer_runs = [n / dt for dt, n in runs["peer pipeline + rs.align"]]
         for tag in ("all threads", "1 thread"):
-            mine = med[f"rigkit playback + reproject, {tag}"]
-            print(f"ratio rigkit ({tag}) / peer fps: {mine / peer:.2f} (target >= 1.0)")
+            name = f"rigkit playback + reproject, {tag}"
+            mine = med[name]
+            paired = [n / dt / p for (dt, n), p in zip(runs[name], peer_runs, strict=True)]
+            print(
+                f"ratio rigkit ({tag}) / peer fps: {mine / peer:.2f} (target >= 1.0); round by "
+                f"round {min(paired):.2f}-{max(paired):.2f}"
+            )
         o_mine = med["open: rigkit open_recording + 1st frame"]
         o_peer = med["open: peer pipeline start + 1st frameset"]
         print(f"ratio open time rigkit / peer: {o_mine / o_peer:.2f} (target <= 1.0)")
