@@ -270,3 +270,100 @@ def test_coverage_flags_the_edges_no_corner_reached():
     assert 0 < cov["covered_fraction"] < 0.1
     rim = np.array([[5.0, 240.0], [635.0, 240.0], [320.0, 3.0], [320.0, 477.0]])
     assert all(coverage(rim, (640, 480))["edges_covered"].values())
+
+
+# -- caliscope's workflow ---------------------------------------------------------------------
+def _tiny_video(path: Path, frames: int) -> Path:
+    w = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"mp4v"), 10, (64, 48))
+    for i in range(frames):
+        w.write(np.full((48, 64, 3), 10 * i, np.uint8))
+    w.release()
+    return path
+
+
+def test_older_timestamps_csv_maps_frame_times_to_video_frames(tmp_path):
+    a = _tiny_video(tmp_path / "cam_0.mp4", 3)
+    b = _tiny_video(tmp_path / "cam_1.mp4", 3)
+    assert cv2.VideoCapture(str(a)).get(cv2.CAP_PROP_FRAME_COUNT) == 3
+    csv = tmp_path / "timestamps.csv"
+    # caliscope's older file: no frame_index; rows out of order; sync 7 has no cam_1 frame
+    csv.write_text(
+        "sync_index,cam_id,frame_time\n"
+        "6,0,100.20\n5,0,100.10\n5,1,100.11\n7,0,100.30\n6,1,100.21\n8,1,100.41\n"
+    )
+    views = {
+        "a": CameraViews("a", (64, 48), dict.fromkeys(["0", "1", "2"]), 3),
+        "b": CameraViews("b", (64, 48), dict.fromkeys(["0", "2"]), 3),
+    }
+    keys = timestamp_keys(csv, views, {"a": str(a), "b": str(b)})
+    assert keys == {"a": {"0": "5", "1": "6", "2": "7"}, "b": {"0": "5", "2": "8"}}
+    # one frame time too few for cam_1: they cannot be matched, and it says so in one sentence
+    csv.write_text("sync_index,cam_id,frame_time\n5,0,1.0\n6,0,1.1\n7,0,1.2\n5,1,1.0\n6,1,1.1\n")
+    with pytest.raises(RigkitError, match="frame times cannot be matched to video frames"):
+        timestamp_keys(csv, views, {"a": str(a), "b": str(b)})
+
+
+def test_caliscope_camera_array_round_trips(tmp_path):
+    from rigkit.calib.caliscope import read_caliscope_array, write_caliscope_array
+
+    base = example_rig(mono_size=(640, 480), mono_dist=[-0.1, 0.01, 0.001, -0.002, 0.003])
+    rig = Rig({"cam0": base["mono"], "cam2": base["realsense"]},
+              {"cam2": base.poses["realsense"]}, "cam0")  # fmt: skip
+    path = write_caliscope_array(rig, tmp_path / "camera_array.toml", {"cam0": 0.2})
+    text = path.read_text()
+    assert "[cameras.0]" in text and "[cameras.2]" in text and "error = 0.2" in text
+    back = read_caliscope_array(path)
+    assert set(back.cameras) == {"cam0", "cam2"}
+    for n in rig.cameras:
+        assert np.allclose(back[n].K, rig[n].K) and back[n].size == rig[n].size, n
+        assert np.allclose(back[n].dist[:5], np.r_[rig[n].dist, np.zeros(5)][:5]), n
+        assert np.allclose(back.poses[n][0], rig.poses[n][0], atol=1e-12), n
+        assert np.allclose(back.poses[n][1], rig.poses[n][1], atol=1e-12), n
+    # and caliscope's own file survives a read, a write and a read unchanged
+    theirs = REPO.parent / "shared" / "data" / "calib" / "caliscope_4cam" / "camera_array.toml"
+    if theirs.is_file():
+        one = read_caliscope_array(theirs)
+        two = read_caliscope_array(write_caliscope_array(one, tmp_path / "again.toml"))
+        for n in one.cameras:
+            assert np.allclose(one[n].K, two[n].K) and np.allclose(one[n].dist, two[n].dist)
+            assert np.allclose(one.poses[n][1], two.poses[n][1], atol=1e-12)
+
+
+def test_calibrate_cli_caliscope_workflow(small_rig_images, tmp_path, capsys):
+    """--intrinsics-from a separate capture, --fix-intrinsics from a caliscope file by camera
+    number, and --caliscope-out."""
+    from rigkit.calib.caliscope import read_caliscope_array, write_caliscope_array
+
+    root, truth = small_rig_images
+    board = str(_board_file(tmp_path))
+    out, toml = tmp_path / "rig.yaml", tmp_path / "camera_array.toml"
+    rc, text = _run(
+        capsys, "calibrate", "--board", board, "--camera", f"mono={root / 'a'}",
+        "--camera", f"realsense={root / 'b'}", "--intrinsics-from", f"realsense={root / 'b'}",
+        "--out", str(out), "--caliscope-out", str(toml),
+    )  # fmt: skip
+    assert rc == 0, text
+    rig = Rig.load(out)
+    caps = rig.extra["calibration"]["intrinsics_from_captures"]
+    assert caps["realsense"]["views"] >= 10
+    assert abs(rig["realsense"].fx / truth["realsense"].fx - 1) < 0.03  # 14 views of 480x360
+    assert str(toml) in text
+    back = read_caliscope_array(toml)
+    assert np.allclose(back["cam1"].K, rig["realsense"].K)
+    assert np.allclose(back.poses["cam1"][1], rig.poses["realsense"][1])
+    # a caliscope file fixes the cameras whose names end with its cam_ids
+    given = Rig({"x0": truth["mono"], "x1": truth["realsense"]}, {}, "x0")
+    array = write_caliscope_array(given, tmp_path / "given.toml")
+    rc, text = _run(
+        capsys, "calibrate", "--board", board, "--camera", f"m0={root / 'a'}",
+        "--camera", f"rs1={root / 'b'}", "--fix-intrinsics", str(array), "--out", str(out),
+    )  # fmt: skip
+    assert rc == 0, text
+    rig = Rig.load(out)
+    assert np.allclose(rig["rs1"].K, truth["realsense"].K)
+    assert np.allclose(rig["m0"].K, truth["mono"].K)
+    rc, text = _run(
+        capsys, "calibrate", "--board", board, "--camera", f"m={root / 'a'}",
+        "--fix-intrinsics", str(array), "--out", str(out),
+    )  # fmt: skip
+    assert rc == 2 and "none of which is one of m" in text

@@ -241,11 +241,25 @@ def pair_keys(views: dict[str, CameraViews]) -> dict[str, dict[str, str]]:
     return out
 
 
+def _video_frame_count(source) -> int | None:
+    """Frames in a video file (OpenCV's count), or None when ``source`` is not a video."""
+    if not is_video(source):
+        return None
+    cap = cv2.VideoCapture(str(source))
+    try:
+        n = int(cap.get(cv2.CAP_PROP_FRAME_COUNT))
+    finally:
+        cap.release()
+    return n if n > 0 else None
+
+
 def timestamp_keys(csv_path, views: dict[str, CameraViews], sources: dict[str, str]):
-    """Pairing keys from a caliscope-style timestamps CSV (``sync_index, cam_id, frame_index``).
+    """Pairing keys from a caliscope-style timestamps CSV (``sync_index, cam_id, frame_index``,
+    or caliscope's older ``sync_index, cam_id, frame_time`` without ``frame_index``).
 
     Each camera's cam_id is the number its video file or its name ends with (``cam_2.mp4``).
-    The k-th frame of a video is the k-th row of its cam_id in frame_index order; it gets that
+    The k-th frame of a video is the k-th row of its cam_id in frame_index order (older files:
+    in frame_time order, which needs exactly one row per frame of the video); it gets that
     row's sync_index as its pairing key.
     """
     path = Path(csv_path)
@@ -253,14 +267,22 @@ def timestamp_keys(csv_path, views: dict[str, CameraViews], sources: dict[str, s
         raise RigkitError(f"timestamps file {path} does not exist")
     with path.open(newline="") as f:
         rows = list(csv.DictReader(f))
-    need = {"sync_index", "cam_id", "frame_index"}
-    if not rows or not need <= set(rows[0]):
-        raise RigkitError(f"timestamps file {path} needs the columns {', '.join(sorted(need))}")
-    by_cam: dict[int, list[tuple[int, int]]] = {}
-    for r in rows:
-        by_cam.setdefault(int(r["cam_id"]), []).append(
-            (int(r["frame_index"]), int(r["sync_index"]))
+    cols = set(rows[0]) if rows else set()
+    order_by = "frame_index" if "frame_index" in cols else "frame_time"
+    need = {"sync_index", "cam_id", order_by}
+    if not rows or not need <= cols:
+        raise RigkitError(
+            f"timestamps file {path} needs the columns sync_index, cam_id and frame_index (or "
+            "caliscope's older frame_time)"
         )
+    by_cam: dict[int, list[tuple[float, int]]] = {}
+    try:
+        for r in rows:
+            by_cam.setdefault(int(r["cam_id"]), []).append(
+                (float(r[order_by]), int(r["sync_index"]))
+            )
+    except (TypeError, ValueError):
+        raise RigkitError(f"timestamps file {path} has a row that is not numbers") from None
     out = {}
     for name, cv in views.items():
         m = re.search(r"(\d+)$", Path(str(sources[name])).stem) or re.search(r"(\d+)$", name)
@@ -269,6 +291,19 @@ def timestamp_keys(csv_path, views: dict[str, CameraViews], sources: dict[str, s
                 f"camera {name}: cannot tell its cam_id in {path.name}; name the camera or its "
                 "video after the id (cam_0.mp4)"
             )
-        order = [s for _, s in sorted(by_cam[int(m.group(1))])]
+        cam_rows = by_cam[int(m.group(1))]
+        if order_by == "frame_time":
+            # no frame_index: the k-th frame time is the k-th frame only if every frame is
+            # listed once and the times increase
+            n_video = _video_frame_count(sources[name])
+            times = sorted(t for t, _ in cam_rows)
+            if n_video is None or len(cam_rows) != n_video or len(set(times)) != len(times):
+                what = f"{n_video} frames" if n_video is not None else "no video frame count"
+                raise RigkitError(
+                    f"camera {name}: {path.name} lists {len(cam_rows)} frame times for cam_id "
+                    f"{m.group(1)} but {Path(str(sources[name])).name} has {what}, so its "
+                    "frame times cannot be matched to video frames"
+                )
+        order = [s for _, s in sorted(cam_rows)]
         out[name] = {k: str(order[int(k)]) for k in cv.detections if int(k) < len(order)}
     return out

@@ -60,10 +60,15 @@ def calibrate_sources(
     every: int = 1,
     timestamps: str | None = None,
     progress=None,
+    intrinsics_from: dict[str, str] | None = None,
     **options,
 ) -> Calibration:
     """Detect the board in each camera's images or video (name -> folder, glob or video) and
-    calibrate. See :func:`calibrate_views` for the rest."""
+    calibrate. See :func:`calibrate_views` for the rest.
+
+    intrinsics_from: camera -> a separate capture (folder, glob or video) for its intrinsics,
+    as caliscope records one per camera; those intrinsics are solved from it and then held
+    fixed for the rig."""
     if not sources:
         raise RigkitError("give at least one --camera NAME=IMAGES_OR_VIDEO")
     detector = BoardDetector(board)
@@ -74,7 +79,63 @@ def calibrate_sources(
             f"{v.n_frames} frames"
         )
     pairing = timestamp_keys(timestamps, views, sources) if timestamps else pair_keys(views)
-    return calibrate_views(board, views, pairing, reference, fixed, model, **options)
+    fixed = dict(fixed or {})
+    captures = {}
+    for n, src in (intrinsics_from or {}).items():
+        if n not in sources:
+            raise RigkitError(f"--intrinsics-from names {n!r}, which is not one of the cameras")
+        if n in fixed:
+            raise RigkitError(f"camera {n} has both --fix-intrinsics and --intrinsics-from")
+        v = detect_views(f"{n} (intrinsics)", src, detector, every, progress)
+        if v.size != views[n].size:
+            raise RigkitError(
+                f"camera {n}: its intrinsic capture {src} is {v.size[0]}x{v.size[1]} but its "
+                f"rig views are {views[n].size[0]}x{views[n].size[1]}"
+            )
+        it = calibrate_intrinsics(
+            n, v.detections, v.size, model, options.get("min_corners") or 6,
+            options.get("min_views", 4), options.get("reject", True),
+        )  # fmt: skip
+        log.info(
+            f"camera {n}: intrinsics from {src}: fx {it.camera.fx:.2f} fy {it.camera.fy:.2f} "
+            f"cx {it.camera.cx:.2f} cy {it.camera.cy:.2f}, RMS {it.rms:.3f} px over "
+            f"{len(it.used)} views"
+        )
+        fixed[n] = it.camera
+        captures[n] = {"source": str(src), "rms_px": it.rms, "views": len(it.used), "std": it.std}
+    cal = calibrate_views(board, views, pairing, reference, fixed, model, **options)
+    if captures:
+        cal.rig.extra["calibration"]["intrinsics_from_captures"] = captures
+    return cal
+
+
+def intrinsic_sources(spec: str, names: list[str]) -> dict[str, str]:
+    """The per-camera intrinsic captures in a folder laid out as caliscope's
+    ``calibration/intrinsic/``: for each camera, a video or a folder named after its name or
+    its cam_id (``cam_2.mp4``, ``cam2/``). Returns name -> source; raises when none is found."""
+    from pathlib import Path
+
+    from .caliscope import caliscope_ids
+    from .detect import VIDEO_EXTS
+
+    folder = Path(spec)
+    if not folder.is_dir():
+        raise RigkitError(f"--intrinsics-from {spec}: no such folder")
+    out = {}
+    for n, cid in caliscope_ids(names).items():
+        for stem in (n, f"cam_{cid}", f"cam{cid}"):
+            hits = [folder / (stem + e) for e in VIDEO_EXTS if (folder / (stem + e)).is_file()]
+            if (folder / stem).is_dir():
+                hits.append(folder / stem)
+            if hits:
+                out[n] = str(hits[0])
+                break
+    if not out:
+        raise RigkitError(
+            f"--intrinsics-from {spec}: the folder holds no video or folder named after a camera "
+            f"({', '.join(names)}) or its cam_id (cam_0.mp4)"
+        )
+    return out
 
 
 def _clean(d: dict[str, Detection], intr: Intrinsics) -> dict[str, Detection]:

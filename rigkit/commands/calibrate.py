@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import re
 
 DESCRIPTION = """\
 Calibrate every camera of a rig from views of a ChArUco board or a chessboard, and the pose of
@@ -28,6 +29,10 @@ examples:
   rigkit calibrate --board calib/boards/charuco_a4.yaml --camera mono=captures/mono \\
       --camera realsense=captures/color --fix-intrinsics realsense=captures/realsense.yaml \\
       --out rig.yaml --report report.json
+  rigkit calibrate --board calib/boards/caliscope_4x5_inverted.yaml \
+      --camera cam0=extrinsic/cam_0.mp4 ... --camera cam3=extrinsic/cam_3.mp4 \
+      --timestamps extrinsic/timestamps.csv --intrinsics-from intrinsic \
+      --out rig.yaml --report report.json --caliscope-out camera_array.toml
 """
 
 MODELS = ("k1", "k2", "k2p", "k3", "rational")  # static copy: --help must not import cv2
@@ -47,8 +52,24 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "--fix-intrinsics",
         action="append",
         default=[],
-        metavar="NAME=FILE",
-        help="keep this camera's intrinsics from a rig file or an OpenCV FileStorage yml",
+        metavar="[NAME=]FILE",
+        help="keep a camera's intrinsics from a rig file, an OpenCV FileStorage yml or "
+        "caliscope's camera_array.toml; FILE alone fixes every camera it names (by name, or "
+        "by the number the name ends with: cam2 is caliscope's cam_id 2)",
+    )
+    p.add_argument(
+        "--intrinsics-from",
+        action="append",
+        default=[],
+        metavar="NAME=SOURCE | FOLDER",
+        help="solve a camera's intrinsics from a separate capture (video, folder, glob), then "
+        "hold them fixed for the rig, as caliscope does; a FOLDER alone holds one capture per "
+        "camera, named after it or its cam_id (caliscope's calibration/intrinsic/cam_2.mp4)",
+    )
+    p.add_argument(
+        "--caliscope-out",
+        metavar="TOML",
+        help="also write the rig as caliscope's camera_array.toml (world frame = reference)",
     )
     p.add_argument("--out", required=True, help="output rig file (YAML)")
     p.add_argument("--report", metavar="JSON", help="write the report here (and a .png beside)")
@@ -60,7 +81,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "k3 (k1,k2,p1,p2,k3) | rational (8)",
     )
     p.add_argument("--every", type=int, default=1, metavar="N", help="use every Nth video frame")
-    p.add_argument("--timestamps", metavar="CSV", help="pair video frames by this CSV's sync_index")
+    p.add_argument(
+        "--timestamps",
+        metavar="CSV",
+        help="pair video frames by this caliscope CSV's sync_index (sync_index, cam_id, "
+        "frame_index; or the older frame_time instead of frame_index)",
+    )
     p.add_argument(
         "--min-corners", type=int, default=6, help="fewest corners a view needs (default 6)"
     )
@@ -89,32 +115,58 @@ def _pairs(items, what: str) -> dict[str, str]:
     return out
 
 
-def _fixed_camera(name: str, path: str):
-    from ..errors import RigkitError
-    from ..rig import Rig
-
-    rig = Rig.load(path)
+def _match(name: str, rig):
+    """The camera of ``rig`` named ``name``, or the one whose name ends with the same number
+    (cam2 and caliscope's cam_id 2), or None."""
     if name in rig.cameras:
         return rig[name]
-    if len(rig.cameras) == 1:
-        return next(iter(rig.cameras.values()))
-    raise RigkitError(
-        f"--fix-intrinsics {name}: {path} has cameras {', '.join(rig.cameras)}, "
-        f"but none named {name}"
-    )
+    num = re.search(r"(\d+)$", name)
+    same = [n for n in rig.cameras if num and re.search(rf"(^|\D){num.group(1)}$", n)]
+    return rig[same[0]] if len(same) == 1 else None
+
+
+def _fixed_cameras(items, cameras: list[str]) -> dict:
+    """--fix-intrinsics NAME=FILE (a one-camera file fits any name), or FILE alone: every
+    camera the file names."""
+    from ..calib.caliscope import load_any_rig
+    from ..errors import RigkitError
+
+    out = {}
+    for name, path in _pairs([i for i in items if "=" in i], "--fix-intrinsics").items():
+        rig = load_any_rig(path)
+        cam = next(iter(rig.cameras.values())) if len(rig.cameras) == 1 else _match(name, rig)
+        if cam is None:
+            raise RigkitError(
+                f"--fix-intrinsics {name}: {path} has cameras {', '.join(rig.cameras)}, "
+                f"but none named {name}"
+            )
+        out[name] = cam
+    for path in (i for i in items if "=" not in i):
+        rig = load_any_rig(path)
+        found = {n: c for n in cameras if n not in out and (c := _match(n, rig)) is not None}
+        if not found:
+            raise RigkitError(
+                f"--fix-intrinsics {path}: it has cameras {', '.join(rig.cameras)}, none of "
+                f"which is one of {', '.join(cameras)}; write NAME={path}"
+            )
+        out.update(found)
+    return out
 
 
 def run(args) -> int:
     from ..calib.board import load_board
-    from ..calib.pipeline import calibrate_sources
+    from ..calib.caliscope import write_caliscope_array
+    from ..calib.pipeline import calibrate_sources, intrinsic_sources
     from ..calib.report import report_dict, summary_text, write_report
     from ._common import progress
 
     board = load_board(args.board)
     sources = _pairs(args.camera, "--camera")
-    fixed = {
-        n: _fixed_camera(n, f) for n, f in _pairs(args.fix_intrinsics, "--fix-intrinsics").items()
-    }
+    fixed = _fixed_cameras(args.fix_intrinsics, list(sources))
+    intrinsics_from = _pairs([i for i in args.intrinsics_from if "=" in i], "--intrinsics-from")
+    for folder in (i for i in args.intrinsics_from if "=" not in i):
+        found = intrinsic_sources(folder, [n for n in sources if n not in fixed])
+        intrinsics_from.update({n: s for n, s in found.items() if n not in intrinsics_from})
     cal = calibrate_sources(
         board,
         sources,
@@ -124,16 +176,24 @@ def run(args) -> int:
         every=args.every,
         timestamps=args.timestamps,
         progress=progress,
+        intrinsics_from=intrinsics_from,
         min_corners=args.min_corners,
         min_views=args.min_views,
         reject=not args.no_reject,
         refine=not args.no_joint,
     )
     cal.rig.save(args.out)
+    if args.caliscope_out:
+        write_caliscope_array(
+            cal.rig, args.caliscope_out, {n: it.rms for n, it in cal.intrinsics.items()}
+        )
     if args.report:
         jpath, png, rep = write_report(cal, args.report)
     else:
         rep = report_dict(cal)
     print(summary_text(rep))
-    print(f"wrote {args.out}" + (f", {jpath} and {png}" if args.report else ""))
+    extra = ([f"{jpath}", f"{png}"] if args.report else []) + (
+        [args.caliscope_out] if args.caliscope_out else []
+    )
+    print(f"wrote {args.out}" + (f", {', '.join(extra)}" if extra else ""))
     return 0
