@@ -86,29 +86,42 @@ def fill_holes(
     if idx.size == 0 or not known.any():
         return out_depth, out_support
     # only pixels within reach of a known pixel
-    dist, near = cv2.distanceTransformWithLabels(
-        np.uint8(1) - known.view(np.uint8), cv2.DIST_L2, 3, labelType=cv2.DIST_LABEL_PIXEL
-    )
-    keep = dist.ravel()[idx] <= reach
-    idx = idx[keep]
+    dist = cv2.distanceTransform(np.uint8(1) - known.view(np.uint8), cv2.DIST_L2, 3)
+    idx = idx[dist.ravel()[idx] <= reach]
     if idx.size == 0:
         return out_depth, out_support
     grey = guide if guide.ndim == 2 else cv2.cvtColor(guide, cv2.COLOR_BGR2GRAY)
     z = np.where(known, depth, np.float32(0))
-    # level l reaches 2 r 2**l pixels from its sources, which may lie beyond the nearest known
-    # pixel (a near-side one): one level more than ``reach`` alone would need
-    levels = 1 + max(0, int(np.ceil(np.log2(max(1.0, reach / (2 * radius))))))
+    # level l reaches 2 r 2**l pixels from its sources: as many levels below as ``reach`` needs
+    levels = max(0, int(np.ceil(np.log2(max(1.0, reach / (2 * radius))))))
     est = _fill_level(z, grey, idx, radius, float(sigma_color) ** 2, jump, levels)
     rest = ~(est > 0)
     if rest.any():
-        # no far-side source in reach (a hole on the near surface, away from its edge): the
-        # nearest known pixel's depth (DIST_LABEL_PIXEL numbers them 1, 2, ... in raster order)
-        label = near.ravel()[idx[rest]]
-        est[rest] = depth.ravel()[np.flatnonzero(known.ravel())[label - 1]]
+        # no far-side source in reach (a hole on the near surface, away from its edge)
+        est[rest] = _nearest_known(z, known, idx[rest])
     got = est > 0
     out_depth.ravel()[idx[got]] = est[got]
     out_support.ravel()[idx[got]] = Support.FILLED
     return out_depth, out_support
+
+
+def _nearest_known(z, known, idx) -> np.ndarray:
+    """The depth of the nearest known pixel for each flat index, found on the half-size grid
+    (each cell the mean of its known pixels): float32 metres per index."""
+    h, w = z.shape
+    size = ((w + 1) // 2, (h + 1) // 2)
+    share = cv2.resize(
+        known.view(np.uint8).astype(np.float32), size, interpolation=cv2.INTER_LINEAR
+    )
+    zh = cv2.resize(z, size, interpolation=cv2.INTER_LINEAR)
+    filled = share > 0
+    _, label = cv2.distanceTransformWithLabels(
+        np.uint8(1) - filled.view(np.uint8), cv2.DIST_L2, 3, labelType=cv2.DIST_LABEL_PIXEL
+    )
+    y, x = np.divmod(idx, w)
+    # DIST_LABEL_PIXEL numbers the known cells 1, 2, ... in raster order
+    cell = np.flatnonzero(filled.ravel())[label.ravel()[(y // 2) * size[0] + x // 2] - 1]
+    return (zh.ravel()[cell] / share.ravel()[cell]).astype(np.float32)
 
 
 def _fill_level(z, grey, idx, r, eps, jump, levels: int) -> np.ndarray:
