@@ -126,12 +126,11 @@ def _nearest_known(z, known, idx) -> np.ndarray:
 
 def _fill_level(z, grey, idx, r, eps, jump, levels: int) -> np.ndarray:
     """Normalized convolution of ``z`` (H x W float32 metres, 0 unknown) at the flat pixel
-    indices ``idx``, its sources the far-side pixels (``jump``; all known pixels when None):
+    indices ``idx``, its sources the far-side pixels (``_far_side``, ``jump``):
     the guided filter on the full-size level (``grey`` given), a box filter on the levels
     below. Returns float32 metres per index, 0 where no source was in reach even ``levels``
     levels below (each half the size of the one above)."""
-    src = _far_side(z, r, jump) if jump is not None else (z > 0).view(np.uint8).astype(np.float32)
-    zsrc = z * src
+    src, zsrc = _far_side(z, r, jump)
     if grey is not None:
         gf = cv2.ximgproc.createGuidedFilter(grey, r, eps)
         den, num = gf.filter(src), gf.filter(zsrc)
@@ -160,19 +159,31 @@ def _below(zsrc, src, idx, r, jump, levels: int) -> np.ndarray:
     return _fill_level(zs, None, cells, r, 0.0, jump, levels - 1)[back]
 
 
-def _far_side(z, r, jump) -> np.ndarray:
-    """H x W float32 source weight: 1 for known pixels (z > 0) that are not the near side of a
-    hole, else 0. A hole pixel's background is the farther of the nearest known depths left
-    and right of it in its row (``_row_background``: the baseline runs along the rows, so an
-    occlusion shadow lies between its occluder and the surface behind); a known pixel more
-    than ``jump`` nearer than the background of a hole pixel within the filter's reach (2 r)
-    is the occluder's side, and feeds no hole."""
-    bg = _row_background(z)
+def _far_side(z, r, jump) -> tuple[np.ndarray, np.ndarray]:
+    """(w, z * w), H x W float32: the source weight w is 1 for known pixels (z > 0) that are not
+    the near side of a hole, else 0. A hole pixel's background is the farther of the nearest
+    known depths left and right of it in its row (``_row_background``: the baseline runs along
+    the rows, so an occlusion shadow lies between its occluder and the surface behind); a known
+    pixel more than ``jump`` nearer than the background of a hole pixel within the filter's
+    reach (2 r) is the occluder's side, and feeds no hole."""
     k = cv2.getStructuringElement(cv2.MORPH_RECT, (4 * r + 1, 4 * r + 1))
-    far = cv2.dilate(bg, k)
-    far *= np.float32(1 - jump)
-    keep = (z >= far) & (z > 0)
-    return keep.view(np.uint8).astype(np.float32)
+    far = cv2.dilate(_row_background(z), k)
+    return _sources(z, far, np.float32(1 - jump))
+
+
+@njit(cache=True, nogil=True)
+def _sources(z, far, keep):
+    """(w, z * w) for the known pixels no nearer than ``keep`` times ``far`` (one pass)."""
+    h, w = z.shape
+    src = np.empty((h, w), np.float32)
+    zsrc = np.empty((h, w), np.float32)
+    for y in range(h):
+        for x in range(w):
+            v = z[y, x]
+            ok = v > 0 and v >= far[y, x] * keep
+            src[y, x] = np.float32(1) if ok else np.float32(0)
+            zsrc[y, x] = v if ok else np.float32(0)
+    return src, zsrc
 
 
 @njit(cache=True, nogil=True)
