@@ -18,7 +18,8 @@ from .errors import RigkitError
 # (module name, one-line help) in the order --help lists them
 COMMANDS = [
     ("calibrate", "calibrate a rig from ChArUco or chessboard views and write a rig file"),
-    ("fit", "depth for the mono camera from a RealSense frame (--method feature|reproject)"),
+    ("selfcal", "self-calibrate a mono + RealSense rig from ordinary frames (no board)"),
+    ("fit", "depth for the mono camera from a RealSense frame (--method feature|reproject|auto)"),
     ("stereo", "rectify a pair, run SGBM with LR check and WLS, write disparity, depth, clouds"),
     ("eval", "compare depth maps with ground truth (coverage, AbsRel, RMSE, delta, good rate)"),
     ("board", "write a printable calibration board (PNG or PDF) at true scale"),

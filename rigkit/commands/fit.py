@@ -16,6 +16,9 @@ frame. Methods:
              (needs --rig from 'rigkit calibrate').
   feature    calibration-free: match features between the two colour images and fill SLIC
              superpixels with the matched depths (the paper's method; --preset paper|robust).
+  auto       reproject with --rig; without one, self-calibrate the rig from the first frames
+             given (--set frames=N, default 10; see 'rigkit selfcal') and reproject every frame.
+             Needs the RealSense intrinsics: --intrinsics realsense=FILE, or --bag.
 
 --image, --color, --depth and --out may each name a folder; frames pair by file-name stem.
 Depth PNGs are 16-bit in units of --depth-scale metres (RealSense: 0.001); .npy is float metres.
@@ -33,12 +36,19 @@ example:
   rigkit fit --method reproject --rig rig.yaml --bag rec.db3 --image capture/mono --out depth/
 """
 
-METHODS = ("feature", "reproject")  # listed statically so --help needs no heavy import
+METHODS = ("feature", "reproject", "auto")  # listed statically so --help needs no heavy import
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--method", required=True, choices=METHODS, help="depth-fitting method")
     p.add_argument("--rig", help="rig file (YAML); required by 'reproject'")
+    p.add_argument(
+        "--intrinsics",
+        action="append",
+        metavar="NAME=FILE",
+        help="auto without --rig: known intrinsics of camera NAME (realsense, mono) from a "
+        "one-camera rig file (repeatable)",
+    )
     p.add_argument("--image", required=True, help="mono image, or folder of them")
     p.add_argument("--color", help="RealSense colour image or folder (needed by 'feature')")
     p.add_argument(
@@ -123,6 +133,8 @@ def run(args) -> int:
     if "color" not in inputs and getattr(fitter, "needs_color", False):
         raise RigkitError(f"method '{args.method}' needs --color, the RealSense colour image")
     frames = io.pair_by_stem(inputs)
+    if args.method == "auto" and rig is None:
+        rig = _self_calibrate(args, fitter, frames)
     many = len(frames) > 1
     written = []
     for fr in progress(frames, desc=f"fit {args.method}"):
@@ -145,6 +157,71 @@ def run(args) -> int:
         f"configuration in {conf_path}"
     )
     return 0
+
+
+def _self_calibrate(args, fitter, frames):
+    """``fit --method auto`` without --rig: self-calibrate from the first ``frames`` option
+    frames (folders: ``frames`` the paired files; None: the --bag recording). Returns the rig."""
+    import logging
+
+    from .. import io
+    from ..errors import RigkitError
+    from ._common import progress
+    from .selfcal import bag_frames, load_intrinsics
+
+    known = load_intrinsics(args.intrinsics)
+    n = int(fitter.conf["frames"])
+    if n < 1:
+        raise RigkitError("--set frames=N needs N >= 1")
+    if frames is None:
+        calib, factory = bag_frames(args.image, args.bag, n, args.max_skew)
+    else:
+        if not all("color" in fr for fr in frames):
+            raise RigkitError("method 'auto' needs --color, the RealSense colour image")
+        calib, factory = [], None
+        for fr in progress(frames[:n], desc="read frames for selfcal"):
+            calib.append(
+                (
+                    io.read_image(fr["image"]),
+                    io.read_image(fr["color"]),
+                    io.read_depth(fr["depth"], scale=args.depth_scale),
+                )
+            )
+    rs_cam = known.get("realsense") or factory
+    if rs_cam is None:
+        raise RigkitError(
+            "method 'auto' without --rig needs the RealSense intrinsics: --intrinsics "
+            "realsense=FILE (a one-camera rig file, e.g. from 'rigkit realsense-info') or --bag"
+        )
+    for _, color, depth in calib:
+        if color.shape[:2] != depth.shape or depth.shape[1::-1] != rs_cam.size:
+            raise RigkitError(
+                f"the RealSense frames are {depth.shape[1]}x{depth.shape[0]} (colour "
+                f"{color.shape[1]}x{color.shape[0]}) but the RealSense intrinsics are for "
+                f"{rs_cam.width}x{rs_cam.height}"
+            )
+    cal = fitter.calibrate(calib, rs_cam, known.get("mono"))
+    s = cal.sigma
+    logging.getLogger("rigkit.fit").info(
+        "auto: self-calibrated from %d frame(s): RMS %.2f px, 1-sigma rotation %.3f deg, "
+        "translation %.2f mm, fx %.2f%%",
+        cal.n_frames,
+        cal.rms_px,
+        s["rotation_deg"],
+        s["translation_mm"],
+        s["fx_pct"],
+    )
+    return cal.rig
+
+
+def _rig_source(fitter) -> dict:
+    """For the record of ``auto``: where its rig came from (a self-calibration's summary)."""
+    cal = getattr(fitter, "calibration", None)
+    if getattr(fitter, "name", "") != "auto":
+        return {}
+    if cal is None:
+        return {"rig_source": "rig file"}
+    return {"rig_source": _plain(cal.summary()), "selfcal_rig": cal.rig.to_dict()}
 
 
 def _fit_one(args, fitter, rig, stem, many, mono, color, depth, submit=None):

@@ -32,6 +32,6 @@ def fit(method: str, mono, rs_color, rs_depth, rig=None, **options) -> DepthResu
 
 
 # Importing the method modules registers them (after FITTERS exists).
-from . import feature, reproject  # noqa: E402, F401
+from . import auto, feature, reproject  # noqa: E402, F401
 
 __all__ = ["FITTERS", "DepthFitter", "DepthResult", "Support", "fit", "merge_conf", "register"]

@@ -1,0 +1,200 @@
+"""Self-calibration (``rigkit selfcal``, ``rigkit fit --method auto``): every figure of docs/selfcal.md.
+
+Parts (all by default, or name some with --parts):
+  synthetic   rigs from rigkit.calib.selfcal_synthetic: a textured room 0.6-5 m, 5 frames, mono
+              1920x1200 with k1 = -0.06, RealSense 640x480 with degraded depth, ~50 mm and ~2
+              degrees apart (each seed draws its own RealSense pose, frame subset and depth
+              noise). Known intrinsics: rotation and translation error; unknown: fx error; for
+              both, whether the reported 1-sigma covers the true error.
+  drift       the seed-0 rig given as --rig after turning it by 1 degree and moving it 10 mm, and
+              unchanged: the drift reported against the truth.
+  speed       selfcal of 5 frames, medians of --repeats runs, on all cores and on one.
+  middlebury  the six dev scenes, one frame each, only the RealSense intrinsics given: auto
+              against reproject with the true rig and against feature robust.
+
+The mono renders (1920x1200, the slow part) are cached in --cache; the RealSense views are
+rendered for each seed (its pose differs).
+
+usage: .venv/bin/python benchmarks/selfcal.py [--parts synthetic,drift,speed,middlebury]
+           [--seeds 20] [--cache /tmp/rigkit-selfcal-cache] [--json out.json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from rigkit.calib import selfcal_synthetic as ss
+from rigkit.calib.selfcal import self_calibrate
+from rigkit.calib.selfcal_boot import angle_deg
+from rigkit.rig import Rig
+
+MONO_SIZE = (1920, 1200)
+POOL = 10  # mono poses rendered once; each seed uses 5 of them
+N_FRAMES = 5
+
+
+def mono_pool(cache: Path):
+    """The room, its POOL world poses and the mono renders (cached as .npz)."""
+    scene = ss.room(0)
+    poses = ss.world_poses(POOL, seed=0)
+    rig = ss.true_rig(seed=0)
+    path = cache / "mono_pool_v1.npz"
+    if path.exists():
+        monos = list(np.load(path)["monos"])
+    else:
+        cache.mkdir(parents=True, exist_ok=True)
+        t0 = time.perf_counter()
+        monos = ss.render_mono(rig, poses, scene)
+        np.savez(path, monos=np.stack(monos))
+        print(f"# rendered {POOL} mono views in {time.perf_counter() - t0:.0f} s -> {path}")
+    return scene, poses, monos
+
+
+def seed_frames(seed: int, scene, poses, monos):
+    """(true rig, frames) of one seed: its own RealSense pose, 5 of the pool's poses, its own
+    depth noise."""
+    rig = ss.true_rig(seed=seed)
+    pick = np.random.default_rng(seed).choice(POOL, N_FRAMES, replace=False)
+    rs = ss.render_realsense(rig, [poses[i] for i in pick], scene, degrade_seed=seed)
+    return rig, [(monos[i], c, d) for i, (c, d) in zip(pick, rs, strict=True)]
+
+
+def errors(true: Rig, est: Rig) -> dict:
+    T0, T1 = true.transform("mono", "realsense"), est.transform("mono", "realsense")
+    return {
+        "rotation_deg": angle_deg(T1[:3, :3], T0[:3, :3]),
+        "translation_mm": float(np.linalg.norm(T1[:3, 3] - T0[:3, 3]) * 1000),
+        "fx_pct": float(abs(est["mono"].fx / true["mono"].fx - 1) * 100),
+    }
+
+
+def synthetic(seeds, cache: Path) -> list[dict]:
+    scene, poses, monos = mono_pool(cache)
+    rows = []
+    print("| seed | mode | rot err ° | σ | trans err mm | σ | fx err % | σ | RMS px | points | s |")
+    print("| ---: | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |")
+    for seed in seeds:
+        rig, frames = seed_frames(seed, scene, poses, monos)
+        for mode in ("known", "unknown"):
+            t0 = time.perf_counter()
+            res = self_calibrate(
+                frames, rig["realsense"], MONO_SIZE, rig["mono"] if mode == "known" else None
+            )
+            dt = time.perf_counter() - t0
+            e, s = errors(rig, res.rig), res.sigma
+            rows.append(
+                {
+                    "seed": seed,
+                    "mode": mode,
+                    "err": e,
+                    "sigma": s,
+                    "rms": res.rms_px,
+                    "points": res.n_points,
+                    "seconds": dt,
+                    "fixed": res.fixed,
+                }
+            )
+            print(
+                f"| {seed} | {mode} | {e['rotation_deg']:.4f} | {s['rotation_deg']:.4f} | "
+                f"{e['translation_mm']:.3f} | {s['translation_mm']:.3f} | {e['fx_pct']:.4f} | "
+                f"{s['fx_pct']:.4f} | {res.rms_px:.3f} | {res.n_points} | {dt:.1f} |",
+                flush=True,
+            )
+    for mode in ("known", "unknown"):
+        rs = [r for r in rows if r["mode"] == mode]
+        print(f"\n{mode} intrinsics over {len(rs)} seeds:")
+        for k in ("rotation_deg", "translation_mm", "fx_pct"):
+            if mode == "known" and k == "fx_pct":
+                continue
+            err = np.array([r["err"][k] for r in rs])
+            sig = np.array([r["sigma"][k] for r in rs])
+            print(
+                f"  {k}: max error {err.max():.4f}, median {np.median(err):.4f}; 1-sigma covers "
+                f"the error in {int(np.sum(err <= sig))} of {len(rs)} (median sigma "
+                f"{np.median(sig):.4f}, median error / sigma {np.median(err / sig):.2f})"
+            )
+    return rows
+
+
+def moved(rig: Rig, degrees: float, mm: float) -> Rig:
+    """The rig with the RealSense turned by ``degrees`` (axis (1, 1, 0)) and moved ``mm``
+    along (1, -1, 1) / sqrt(3)."""
+    dR = cv2.Rodrigues(np.array([1.0, 1.0, 0.0]) / np.sqrt(2) * np.deg2rad(degrees))[0]
+    R, t = rig.poses["realsense"]
+    dt = np.array([1.0, -1.0, 1.0]) / np.sqrt(3) * mm / 1000
+    return Rig(dict(rig.cameras), {"realsense": (dR @ R, t + dt)}, "mono")
+
+
+def drift(cache: Path) -> list[dict]:
+    scene, poses, monos = mono_pool(cache)
+    rig, frames = seed_frames(0, scene, poses, monos)
+    rows = []
+    print("\n| start rig | reported rotation ° (σ) | reported translation mm (σ) | moved? |")
+    print("| --- | ---: | ---: | --- |")
+    for label, start in (("true rig", rig), ("turned 1°, moved 10 mm", moved(rig, 1.0, 10.0))):
+        d = self_calibrate(frames, rig["realsense"], MONO_SIZE, start=start).drift
+        rows.append({"start": label, **d})
+        print(
+            f"| {label} | {d['rotation_deg']:.4f} ({d['rotation_sigma_deg']:.4f}) | "
+            f"{d['translation_mm']:.3f} ({d['translation_sigma_mm']:.3f}) | {d['moved']} |"
+        )
+    return rows
+
+
+def speed(cache: Path, repeats: int) -> dict:
+    scene, poses, monos = mono_pool(cache)
+    rig, frames = seed_frames(0, scene, poses, monos)
+    out = {}
+    n_all = cv2.getNumThreads()
+    for mode in ("known", "unknown"):
+        for threads in (n_all, 1):
+            cv2.setNumThreads(threads)
+            ts = []
+            for _ in range(repeats):
+                t0 = time.perf_counter()
+                self_calibrate(
+                    frames, rig["realsense"], MONO_SIZE, rig["mono"] if mode == "known" else None
+                )
+                ts.append(time.perf_counter() - t0)
+            out[f"{mode}, {threads} thread(s)"] = float(np.median(ts))
+    cv2.setNumThreads(n_all)
+    print("\n| selfcal, 5 frames 1920x1200 + 640x480 | median s |")
+    print("| --- | ---: |")
+    for k, v in out.items():
+        print(f"| {k} | {v:.2f} |")
+    return out
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+    p.add_argument("--parts", default="synthetic,drift,speed,middlebury")
+    p.add_argument("--seeds", type=int, default=20)
+    p.add_argument("--repeats", type=int, default=5)
+    p.add_argument("--cache", type=Path, default=Path("/tmp/rigkit-selfcal-cache"))
+    p.add_argument("--json", help="also write every row as JSON here")
+    a = p.parse_args(argv)
+    parts = a.parts.split(",")
+    out = {}
+    if "synthetic" in parts:
+        out["synthetic"] = synthetic(range(a.seeds), a.cache)
+    if "drift" in parts:
+        out["drift"] = drift(a.cache)
+    if "speed" in parts:
+        out["speed"] = speed(a.cache, a.repeats)
+    if "middlebury" in parts:
+        from selfcal_middlebury import middlebury  # noqa: PLC0415 (benchmarks/ is the path)
+
+        out["middlebury"] = middlebury()
+    if a.json:
+        Path(a.json).write_text(json.dumps(out, indent=1, default=float))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,237 @@
+"""Self-calibration (``rigkit.calib.selfcal``, ``rigkit selfcal``) and ``fit --method auto``.
+
+Synthetic rigs with exact ground truth (a textured room, a distorted mono camera beside a
+RealSense with degraded depth), small images so the suite stays fast; the bad-input cases each
+give one sentence and exit 2; one Middlebury scene checks auto against the true calibration.
+"""
+
+from __future__ import annotations
+
+import json
+
+import cv2
+import numpy as np
+import pytest
+
+from rigkit import io
+from rigkit import synthetic as sy
+from rigkit.calib import selfcal_synthetic as ss
+from rigkit.calib.selfcal import SelfCalError, self_calibrate
+from rigkit.calib.selfcal_boot import angle_deg
+from rigkit.cli import main
+from rigkit.evaluate import depth_metrics
+from rigkit.fit import FITTERS
+from rigkit.rig import Rig
+
+MONO = (560, 350)
+RS = (320, 240)
+
+
+@pytest.fixture(scope="module")
+def rig():
+    return ss.true_rig(MONO, RS, k1=-0.06, seed=3)
+
+
+@pytest.fixture(scope="module")
+def frames(rig):
+    return ss.rig_frames(rig, 3, seed=3, scene=ss.room(3, boxes=3))
+
+
+def pose_errors(true: Rig, est: Rig):
+    T0, T1 = true.transform("mono", "realsense"), est.transform("mono", "realsense")
+    return angle_deg(T1[:3, :3], T0[:3, :3]), np.linalg.norm(T1[:3, 3] - T0[:3, 3]) * 1000
+
+
+def moved(rig: Rig, degrees: float, mm: float) -> Rig:
+    dR = cv2.Rodrigues(np.array([1.0, 1.0, 0.0]) / np.sqrt(2) * np.deg2rad(degrees))[0]
+    R, t = rig.poses["realsense"]
+    return Rig(dict(rig.cameras), {"realsense": (dR @ R, t + np.array([mm, 0, 0]) / 1000)})
+
+
+def test_known_intrinsics_recover_the_pose_with_an_honest_sigma(rig, frames):
+    res = self_calibrate(frames, rig["realsense"], MONO, rig["mono"])
+    rot, tr = pose_errors(rig, res.rig)
+    assert res.mode == "known" and res.n_frames == 3 and res.n_points > 100
+    assert rot < 0.3 and tr < 5.0
+    assert res.rms_px < 2.5  # matched at 350x219: a pixel there is 1.8 here
+    # the bootstrap is neither zero nor absurd, and within a few sigma of the true error
+    s = res.sigma
+    assert 0 < s["rotation_deg"] < 0.3 and 0 < s["translation_mm"] < 5
+    assert rot < 5 * s["rotation_deg"] + 0.01 and tr < 5 * s["translation_mm"] + 0.2
+    assert res.rig["mono"] == rig["mono"] and res.rig["realsense"] == rig["realsense"]
+
+
+def test_unknown_intrinsics_recover_focal_length_and_distortion(rig, frames):
+    res = self_calibrate(frames, rig["realsense"], MONO)
+    mono = res.rig["mono"]
+    assert res.mode == "unknown"
+    assert abs(mono.fx / rig["mono"].fx - 1) < 0.01
+    assert abs(mono.fy / rig["mono"].fy - 1) < 0.01
+    assert abs(mono.dist[0] - rig["mono"].dist[0]) < 0.02  # k1 = -0.06
+    rot, tr = pose_errors(rig, res.rig)
+    assert rot < 1.0 and tr < 15  # small images: rotation trades against cx, cy
+    assert rot < 4 * res.sigma["rotation_deg"] + 0.05
+    assert {"fx", "fy", "k1"} <= set(res.free)
+    assert 0 < res.sigma["fx_pct"] < 1
+
+
+def test_drift_is_reported_when_the_mount_moved_and_not_on_the_true_rig(rig, frames):
+    same = self_calibrate(frames, rig["realsense"], MONO, start=rig).drift
+    assert not same["moved"]
+    d = self_calibrate(frames, rig["realsense"], MONO, start=moved(rig, 1.0, 10.0)).drift
+    assert d["moved"]
+    assert abs(d["rotation_deg"] - 1.0) < 0.2 and abs(d["translation_mm"] - 10.0) < 3.0
+
+
+def test_single_frame_auto_fit_reprojects_with_a_self_calibrated_rig(rig, frames):
+    mono, color, depth = frames[0]
+    res = FITTERS["auto"](fill=False).fit(mono, color, depth, Rig({"realsense": rig["realsense"]}))
+    ref = FITTERS["reproject"]().fit(mono, color, depth, rig)
+    truth = sy.render(ss.room(3, boxes=3), ss._CachedRays(rig["mono"]), *ss.world_poses(3, 3)[0])[1]
+    g_auto = depth_metrics(res.depth, truth)["good_rate"]
+    g_ref = depth_metrics(ref.depth, truth)["good_rate"]
+    assert g_auto >= 0.9 * g_ref and g_ref > 0.5
+    src = res.info["rig_source"]
+    assert src["source"] == "selfcal" and src["frames"] == 1 and "rotation_deg" in src["sigma"]
+    # with a calibrated rig it is reproject itself
+    with_rig = FITTERS["auto"](fill=False).fit(mono, color, depth, rig)
+    assert with_rig.info["rig_source"] == {"source": "rig"}
+    assert np.array_equal(np.isnan(with_rig.depth), np.isnan(ref.depth))
+
+
+def test_textureless_frames_are_refused_in_one_sentence(rig):
+    flat = (np.full(MONO[::-1] + (3,), 120, np.uint8), np.full(RS[::-1] + (3,), 120, np.uint8))
+    depth = np.full(RS[::-1], 2.0, np.float32)
+    with pytest.raises(SelfCalError, match="too little texture"):
+        self_calibrate([(*flat, depth)] * 2, rig["realsense"], MONO, rig["mono"])
+
+
+def test_planar_scene_is_refused(rig):
+    wall = [sy.plane([0, 0, 2.5], np.eye(3), 6.0, 4.0, seed=5)]
+    T = rig.pose("realsense")
+    mono, _ = sy.render(wall, rig["mono"])
+    color, depth = sy.render(wall, rig["realsense"], T[:3, :3], T[:3, 3])
+    for known in (rig["mono"], None):
+        with pytest.raises(SelfCalError, match="one plane"):
+            self_calibrate([(mono, color, depth)], rig["realsense"], MONO, known)
+
+
+def test_frames_without_depth_are_refused(rig, frames):
+    mono, color, depth = frames[0]
+    with pytest.raises(SelfCalError, match="no valid depth"):
+        self_calibrate([(mono, color, np.full_like(depth, np.nan))], rig["realsense"], MONO)
+
+
+@pytest.fixture(scope="module")
+def folders(rig, frames, tmp_path_factory):
+    root = tmp_path_factory.mktemp("selfcal")
+    for sub in ("mono", "color", "depth"):
+        (root / sub).mkdir()
+    for i, (mono, color, depth) in enumerate(frames):
+        io.write_image(root / "mono" / f"{i:03d}.png", mono)
+        io.write_image(root / "color" / f"{i:03d}.png", color)
+        io.write_depth(root / "depth" / f"{i:03d}.png", depth)
+    Rig({"realsense": rig["realsense"]}).save(root / "rs.yaml")
+    return root
+
+
+def _args(root, *extra):
+    return [
+        "selfcal",
+        "--image",
+        str(root / "mono"),
+        "--color",
+        str(root / "color"),
+        "--depth",
+        str(root / "depth"),
+        "--intrinsics",
+        f"realsense={root / 'rs.yaml'}",
+        *extra,
+    ]
+
+
+def test_cli_selfcal_writes_a_rig_file_and_report(rig, folders, tmp_path, capsys):
+    out, rep = tmp_path / "rig.yaml", tmp_path / "report.json"
+    assert main(_args(folders, "--out", str(out), "--report", str(rep))) == 0
+    got = Rig.load(out)  # the contract: it loads as any rig file
+    assert set(got.cameras) == {"mono", "realsense"} and got.reference == "mono"
+    assert abs(got["mono"].fx / rig["mono"].fx - 1) < 0.01
+    report = json.loads(rep.read_text())
+    assert report["frames"] == 3 and report["points"] > 100 and report["rms_px"] < 2.5
+    assert report["mono_intrinsics"] == "unknown" and "translation_mm" in report["sigma"]
+    assert got.extra["selfcal"]["points"] == report["points"]
+    assert "wrote" in capsys.readouterr().out
+    # the drift check against the rig it just wrote: no movement
+    out2 = tmp_path / "rig2.yaml"
+    assert main(_args(folders, "--rig", str(out), "--out", str(out2))) == 0
+    assert "no drift beyond the noise" in capsys.readouterr().out
+
+
+def test_cli_refuses_mismatched_frame_counts_in_one_sentence(folders, tmp_path, capsys):
+    depth = tmp_path / "depth"
+    depth.mkdir()
+    for f in sorted((folders / "depth").iterdir())[:2]:
+        (depth / f.name).write_bytes(f.read_bytes())
+    args = _args(folders, "--out", str(tmp_path / "rig.yaml"))
+    args[args.index("--depth") + 1] = str(depth)
+    assert main(args) == 2
+    err = capsys.readouterr().err.strip()
+    assert "frame counts differ" in err and len(err.splitlines()) == 1
+    assert not (tmp_path / "rig.yaml").exists()
+
+
+def test_cli_refuses_textureless_and_depthless_frames_with_exit_2(rig, tmp_path, capsys):
+    for name, color, depth in (
+        ("flat", np.full(RS[::-1] + (3,), 90, np.uint8), np.full(RS[::-1], 2.0, np.float32)),
+        ("nodepth", None, np.full(RS[::-1], np.nan, np.float32)),
+    ):
+        root = tmp_path / name
+        for sub in ("mono", "color", "depth"):
+            (root / sub).mkdir(parents=True)
+        mono = np.full(MONO[::-1] + (3,), 90, np.uint8)
+        io.write_image(root / "mono" / "0.png", mono)
+        io.write_image(root / "color" / "0.png", color if color is not None else mono[:240, :320])
+        io.write_depth(root / "depth" / "0.png", depth)
+        Rig({"realsense": rig["realsense"]}).save(root / "rs.yaml")
+        assert main(_args(root, "--out", str(root / "rig.yaml"))) == 2
+        err = capsys.readouterr().err.strip()
+        assert len(err.splitlines()) == 1 and "Traceback" not in err
+        assert ("too little texture" if name == "flat" else "no valid depth") in err
+        assert not (root / "rig.yaml").exists()
+
+
+def test_cli_fit_auto_self_calibrates_then_reprojects_every_frame(rig, folders, tmp_path):
+    out = tmp_path / "depth"
+    args = [
+        "fit",
+        "--method",
+        "auto",
+        "--image",
+        str(folders / "mono"),
+        "--color",
+        str(folders / "color"),
+        "--depth",
+        str(folders / "depth"),
+        "--intrinsics",
+        f"realsense={folders / 'rs.yaml'}",
+        "--out",
+        str(out),
+        "--set",
+        "frames=2",
+    ]
+    assert main(args) == 0
+    assert len(list(out.glob("*.png"))) == 3
+    import yaml
+
+    rec = yaml.safe_load((out / "rigkit-fit.conf.yaml").read_text())
+    assert rec["method"] == "auto" and rec["rig_source"]["frames"] == 2
+    assert rec["rig_source"]["sigma"]["rotation_deg"] > 0
+    d = io.read_depth(out / "000.png")
+    assert np.isfinite(d).mean() > 0.5
+
+
+def test_cli_fit_auto_without_realsense_intrinsics_is_refused(folders, tmp_path, capsys):
+    args = ["fit", "--method", "auto", "--image", str(folders / "mono"), "--color"]
+    args += [str(folders / "color"), "--depth", str(folders / "depth"), "--out", str(tmp_path)]
+    assert main(args) == 2
+    assert "RealSense intrinsics" in capsys.readouterr().err
