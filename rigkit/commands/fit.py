@@ -23,12 +23,15 @@ frame. Methods:
 --image, --color, --depth and --out may each name a folder; frames pair by file-name stem.
 Depth PNGs are 16-bit in units of --depth-scale metres (RealSense: 0.001); .npy is float metres.
 
---bag REC.db3|REC.bag replaces --color and --depth: the RealSense recording is played once, and
-each mono image (--image, a folder with timestamps.csv as 'rigkit capture' writes it, or files
-named by their time in ms) gets the recorded frame nearest in time. The depth is aligned to the
-recording's colour camera by rs.align, or by rigkit's reprojection when the rig has a
-'realsense_depth' camera (from 'rigkit realsense-info') or --bag-align rigkit is given; the
-reproject method skips that step and reprojects the depth camera straight into the mono camera.
+--bag REC replaces --color and --depth: a RealSense recording (librealsense's .db3/.bag, or a
+ROS bag of the realsense2_camera node: .bag, .db3, .mcap or a rosbag2 folder) is played once,
+and each mono image (--image, a folder with timestamps.csv as 'rigkit capture' writes it, or
+files named by their time in ms) gets the recorded frame nearest in time (--max-skew), whose
+colour frame has the depth frame nearest to it (--depth-skew). The depth is aligned to the
+recording's colour camera by rs.align (a ROS bag's aligned_depth_to_color topic), or by
+rigkit's reprojection when the rig has a 'realsense_depth' camera (from 'rigkit realsense-info')
+or --bag-align rigkit is given; the reproject method skips that step and reprojects the depth
+camera straight into the mono camera. Depth of 65535 or past --max-depth is unknown.
 
 example:
   rigkit fit --method reproject --rig rig.yaml --image mono.png --depth rs_depth.png \\
@@ -89,7 +92,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help="override one option of the method (repeatable)",
     )
     p.add_argument("--preview", metavar="PNG", help="write a picture of the result (or a folder)")
-    p.add_argument("--out-support", metavar="PNG", help="write the support codes as an 8-bit PNG")
+    p.add_argument(
+        "--out-support",
+        metavar="PNG",
+        help="write the support codes (0 unknown, 1 observed, 2 filled, 3 occluded, 4 outside "
+        "the RealSense's view) as an 8-bit PNG, and a coloured picture with a legend beside it "
+        "(NAME.color.png)",
+    )
 
 
 def run(args) -> int:
@@ -233,7 +242,7 @@ def _fit_one(args, fitter, rig, stem, many, mono, color, depth, submit=None):
 
     import numpy as np
 
-    from .. import io
+    from .. import io, viz
     from ..rig import Rig
     from ._common import output_path
 
@@ -244,11 +253,10 @@ def _fit_one(args, fitter, rig, stem, many, mono, color, depth, submit=None):
     camera = None if rig is None else Rig({args.mono: rig["mono"]})
     submit(io.write_depth, out, result.depth, 0.001, camera)
     if args.out_support:
-        submit(
-            io.write_image,
-            output_path(args.out_support, stem, many, ".png"),
-            result.support.astype(np.uint8),
-        )
+        raw = output_path(args.out_support, stem, many, ".png")
+        submit(io.write_image, raw, result.support.astype(np.uint8))
+        # the raw codes (0-4) look black in a viewer: a coloured copy with its legend beside
+        submit(io.write_image, raw.with_suffix(".color.png"), viz.support_picture(result.support))
     if args.preview:
         submit(
             io.write_image,
