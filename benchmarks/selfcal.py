@@ -1,4 +1,4 @@
-"""Self-calibration (``rigkit selfcal``, ``rigkit fit --method auto``): every figure of docs/selfcal.md.
+"""Self-calibration (`rigkit selfcal`, `rigkit fit --method auto`): the figures of docs/selfcal.md.
 
 Parts (all by default, or name some with --parts):
   synthetic   rigs from rigkit.calib.selfcal_synthetic: a textured room 0.6-5 m, 5 frames, mono

@@ -19,11 +19,10 @@ from rigkit.calib import selfcal_synthetic as ss
 from rigkit.calib.selfcal import SelfCalError, self_calibrate
 from rigkit.calib.selfcal_boot import angle_deg
 from rigkit.cli import main
-from rigkit.evaluate import depth_metrics
 from rigkit.fit import FITTERS
 from rigkit.rig import Rig
 
-MONO = (560, 350)
+MONO = (512, 320)
 RS = (320, 240)
 
 
@@ -35,6 +34,11 @@ def rig():
 @pytest.fixture(scope="module")
 def frames(rig):
     return ss.rig_frames(rig, 3, seed=3, scene=ss.room(3, boxes=3))
+
+
+@pytest.fixture(scope="module")
+def mono_rays(rig):
+    return ss._CachedRays(rig["mono"])  # undistorting every pixel is the slow part of a render
 
 
 def pose_errors(true: Rig, est: Rig):
@@ -86,17 +90,17 @@ def test_drift_is_reported_when_the_mount_moved_and_not_on_the_true_rig(rig, fra
 def test_single_frame_auto_fit_reprojects_with_a_self_calibrated_rig(rig, frames):
     mono, color, depth = frames[0]
     res = FITTERS["auto"](fill=False).fit(mono, color, depth, Rig({"realsense": rig["realsense"]}))
-    ref = FITTERS["reproject"]().fit(mono, color, depth, rig)
-    truth = sy.render(ss.room(3, boxes=3), ss._CachedRays(rig["mono"]), *ss.world_poses(3, 3)[0])[1]
-    g_auto = depth_metrics(res.depth, truth)["good_rate"]
-    g_ref = depth_metrics(ref.depth, truth)["good_rate"]
-    assert g_auto >= 0.9 * g_ref and g_ref > 0.5
+    ref = FITTERS["reproject"]().fit(mono, color, depth, rig)  # the true calibration
+    both = np.isfinite(ref.depth) & np.isfinite(res.depth)
+    assert both.sum() > 0.9 * np.isfinite(ref.depth).sum()
+    rel = np.abs(res.depth[both] / ref.depth[both] - 1)
+    assert np.mean(rel < 0.02) > 0.95
     src = res.info["rig_source"]
     assert src["source"] == "selfcal" and src["frames"] == 1 and "rotation_deg" in src["sigma"]
     # with a calibrated rig it is reproject itself
     with_rig = FITTERS["auto"](fill=False).fit(mono, color, depth, rig)
     assert with_rig.info["rig_source"] == {"source": "rig"}
-    assert np.array_equal(np.isnan(with_rig.depth), np.isnan(ref.depth))
+    assert np.array_equal(with_rig.depth, ref.depth, equal_nan=True)
 
 
 def test_textureless_frames_are_refused_in_one_sentence(rig):
@@ -106,10 +110,10 @@ def test_textureless_frames_are_refused_in_one_sentence(rig):
         self_calibrate([(*flat, depth)] * 2, rig["realsense"], MONO, rig["mono"])
 
 
-def test_planar_scene_is_refused(rig):
+def test_planar_scene_is_refused(rig, mono_rays):
     wall = [sy.plane([0, 0, 2.5], np.eye(3), 6.0, 4.0, seed=5)]
     T = rig.pose("realsense")
-    mono, _ = sy.render(wall, rig["mono"])
+    mono, _ = sy.render(wall, mono_rays)
     color, depth = sy.render(wall, rig["realsense"], T[:3, :3], T[:3, 3])
     for known in (rig["mono"], None):
         with pytest.raises(SelfCalError, match="one plane"):
@@ -218,6 +222,8 @@ def test_cli_fit_auto_self_calibrates_then_reprojects_every_frame(rig, folders, 
         str(out),
         "--set",
         "frames=2",
+        "--set",
+        "fill=false",  # the hole filling is not what this tests (and costs a JIT compile)
     ]
     assert main(args) == 0
     assert len(list(out.glob("*.png"))) == 3

@@ -55,7 +55,7 @@ DEFAULTS = {
     "sigma_px": 1.0,  # matching noise before it is measured from the residuals
     "depth_noise_at_1m": 0.0024,  # D415 depth standard deviation at 1 m (m), grows as z^2
     "bootstrap": 40,
-    "block_cells": 3,  # bootstrap blocks: frame x (3 x 3) image cells
+    "block_cells": 0,  # bootstrap blocks: frame x (n x n) image cells; 0: n for >= 25 blocks
     "seed": 0,
 }
 

@@ -42,7 +42,8 @@ def bootstrap(x, free, pts, sig, c, rng, size) -> dict:
     """Standard deviations of the estimate x (RMS deviation of the replicates from it):
     rotation_deg, translation_mm (the rig's t), fx_pct, px_at_1m / 3m / 10m (a point on the
     RealSense's optical axis projected into the mono image). size: mono (W, H)."""
-    b = blocks(pts, size, c["block_cells"])
+    n_frames = int(pts.frame.max()) + 1 if len(pts) else 1
+    b = blocks(pts, size, c["block_cells"] or max(3, int(np.ceil(np.sqrt(25 / n_frames)))))
     ids, inv = np.unique(b, return_inverse=True)
     members = [np.flatnonzero(inv == k) for k in range(len(ids))]
     R0, t0 = rig_pose(x)

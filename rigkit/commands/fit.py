@@ -127,6 +127,8 @@ def run(args) -> int:
             )
         from .fit_bag import run_bag
 
+        if args.method == "auto" and rig is None:
+            rig = full_rig = _self_calibrate(args, fitter, None)
         return run_bag(args, fitter, rig, full_rig)
     if not args.depth:
         raise RigkitError("--depth is required (or give a RealSense recording with --bag)")
@@ -159,6 +161,7 @@ def run(args) -> int:
         "depth_scale": args.depth_scale,
         "max_depth_m": args.max_depth,
         "frames": len(frames),
+        **_rig_source(fitter),
     }
     conf_path = _write_record(written, many, record)
     print(
@@ -175,6 +178,7 @@ def _self_calibrate(args, fitter, frames):
 
     from .. import io
     from ..errors import RigkitError
+    from ..io.realsense_frames import limit_depth
     from ._common import progress
     from .selfcal import bag_frames, load_intrinsics
 
@@ -183,7 +187,7 @@ def _self_calibrate(args, fitter, frames):
     if n < 1:
         raise RigkitError("--set frames=N needs N >= 1")
     if frames is None:
-        calib, factory = bag_frames(args.image, args.bag, n, args.max_skew)
+        calib, factory = bag_frames(args.image, args.bag, n, args.max_skew, args.max_depth)
     else:
         if not all("color" in fr for fr in frames):
             raise RigkitError("method 'auto' needs --color, the RealSense colour image")
@@ -193,7 +197,7 @@ def _self_calibrate(args, fitter, frames):
                 (
                     io.read_image(fr["image"]),
                     io.read_image(fr["color"]),
-                    io.read_depth(fr["depth"], scale=args.depth_scale),
+                    limit_depth(io.read_depth(fr["depth"], scale=args.depth_scale), args.max_depth),
                 )
             )
     rs_cam = known.get("realsense") or factory

@@ -83,7 +83,7 @@ def run_bag(args, fitter, rig, full_rig) -> int:
     from ..io.realsense import open_recording
     from ..io.realsense_frames import assign_nearest, read_timestamps
     from ._common import progress
-    from .fit import _fit_one, _plain, _write_record, check_frame
+    from .fit import _fit_one, _plain, _rig_source, _write_record, check_frame
 
     log = logging.getLogger("rigkit.fit")
     monos = io.list_files(args.image, io.images.IMAGE_EXTS)
@@ -181,6 +181,7 @@ def run_bag(args, fitter, rig, full_rig) -> int:
         else stats.get("align"),
         "max_depth_m": args.max_depth,
         "frames": len(written),
+        **_rig_source(fitter),
         "pairing_skew_ms": {
             "median": float(np.median(abs_skew)) if abs_skew.size else None,
             "max": float(abs_skew.max()) if abs_skew.size else None,

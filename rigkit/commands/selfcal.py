@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 
 from ._common import add_depth_scale  # stdlib only: keeps --help fast
+from .fit import MAX_DEPTH_M
 
 DESCRIPTION = """\
 Self-calibrate a mono + RealSense rig from the frames themselves: features matched between the
@@ -71,6 +72,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help="override a self-calibration option (rigkit.calib.selfcal.DEFAULTS)",
     )
     add_depth_scale(p)
+    p.add_argument(
+        "--max-depth",
+        type=float,
+        default=MAX_DEPTH_M,
+        metavar="M",
+        help=f"depth farther than this is unknown, as is 65535 in recordings (default "
+        f"{MAX_DEPTH_M:g} m)",
+    )
 
 
 def run(args) -> int:
@@ -88,7 +97,9 @@ def run(args) -> int:
     if args.bag:
         if args.color or args.depth:
             raise RigkitError("give either --bag or --color/--depth, not both")
-        frames, factory = bag_frames(args.image, args.bag, args.max_frames, args.max_skew)
+        frames, factory = bag_frames(
+            args.image, args.bag, args.max_frames, args.max_skew, args.max_depth
+        )
     else:
         if not (args.color and args.depth):
             raise RigkitError("selfcal needs --color and --depth (or a recording with --bag)")
@@ -178,6 +189,7 @@ def folder_frames(args) -> list:
     """(mono, colour, depth) per frame from --image/--color/--depth, one of each per frame."""
     from .. import io
     from ..errors import RigkitError
+    from ..io.realsense_frames import limit_depth
     from ._common import progress
 
     files = {
@@ -201,7 +213,7 @@ def folder_frames(args) -> list:
     for fr in progress(pairs[: args.max_frames], desc="read frames"):
         mono = io.read_image(fr["image"])
         color = io.read_image(fr["color"])
-        depth = io.read_depth(fr["depth"], scale=args.depth_scale)
+        depth = limit_depth(io.read_depth(fr["depth"], scale=args.depth_scale), args.max_depth)
         if color.shape[:2] != depth.shape:
             raise RigkitError(
                 f"{fr['depth'].name} is {depth.shape[1]}x{depth.shape[0]} but {fr['color'].name} "
@@ -213,13 +225,13 @@ def folder_frames(args) -> list:
     return frames
 
 
-def bag_frames(image, bag, max_frames: int, max_skew: float):
+def bag_frames(image, bag, max_frames: int, max_skew: float, max_depth: float = MAX_DEPTH_M):
     """(frames, factory RealSense colour camera) from mono images paired with a recording."""
     import numpy as np
 
     from .. import io
     from ..errors import RigkitError
-    from ..io.realsense import Recording
+    from ..io.realsense import open_recording
     from ..io.realsense_frames import assign_nearest, read_timestamps
 
     monos = io.list_files(image, io.images.IMAGE_EXTS)
@@ -230,9 +242,12 @@ def bag_frames(image, bag, max_frames: int, max_skew: float):
             "file,timestamp_ms, as 'rigkit capture' writes) or name them by their time in ms"
         )
     frames = []
-    with Recording(bag) as rec:
-        factory = rec.rig()["realsense"] if "realsense" in rec.streams else None
-        it = rec.frames(align="auto")
+    with open_recording(bag) as rec:
+        try:
+            factory = rec.rig()["realsense"]
+        except RigkitError:  # no colour stream, or its calibration is missing
+            factory = None
+        it = rec.frames(align="auto", max_depth=max_depth)
         try:
             if times is None:
                 first = next(it, None)

@@ -32,16 +32,16 @@ class AutoFitter(FitterBase):
 
     Options: those of ``reproject`` (``fill`` on by default: a complete depth map), ``frames``
     (how many frames the CLI self-calibrates from, at most) and ``selfcal`` (a dict of options
-    over ``rigkit.calib.selfcal.DEFAULTS``; by default fx may be known to 5% instead of 2%).
+    over ``rigkit.calib.selfcal.DEFAULTS``; by default fx may be known to 10% instead of 2%).
     """
 
-    # fx known to 5% is enough here: the depth it carries depends on fx and t_z together, which
+    # fx known to 10% is enough here: the depth it carries depends on fx and t_z together, which
     # the frames do determine (a rig file for other scenes wants selfcal's 2%)
     default_conf = {
         **ReprojectFitter.default_conf,
         "fill": True,
         "frames": 10,
-        "selfcal": {"max_fx_std": 0.05},
+        "selfcal": {"max_fx_std": 0.10},
     }
     needs_color = True
 
