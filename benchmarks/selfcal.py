@@ -74,7 +74,7 @@ def errors(true: Rig, est: Rig) -> dict:
     }
 
 
-def synthetic(seeds, cache: Path) -> list[dict]:
+def synthetic(seeds, cache: Path, conf: dict | None = None) -> list[dict]:
     scene, poses, monos = mono_pool(cache)
     rows = []
     print("| seed | mode | rot err ° | σ | trans err mm | σ | fx err % | σ | RMS px | points | s |")
@@ -84,7 +84,11 @@ def synthetic(seeds, cache: Path) -> list[dict]:
         for mode in ("known", "unknown"):
             t0 = time.perf_counter()
             res = self_calibrate(
-                frames, rig["realsense"], MONO_SIZE, rig["mono"] if mode == "known" else None
+                frames,
+                rig["realsense"],
+                MONO_SIZE,
+                rig["mono"] if mode == "known" else None,
+                conf=conf,
             )
             dt = time.perf_counter() - t0
             e, s = errors(rig, res.rig), res.sigma
@@ -148,27 +152,111 @@ def drift(cache: Path) -> list[dict]:
 
 
 def speed(cache: Path, repeats: int) -> dict:
+    """selfcal of 5 frames (all threads and one), SIFT at 640x480 as the machine's pace (92 ms
+    quoted in FACTS.md), and auto's per-frame cost after calibrating against reproject's."""
+    from rigkit.fit import FITTERS
+
     scene, poses, monos = mono_pool(cache)
     rig, frames = seed_frames(0, scene, poses, monos)
     out = {}
     n_all = cv2.getNumThreads()
+    grey = cv2.cvtColor(frames[0][1], cv2.COLOR_BGR2GRAY)
+    sift = cv2.SIFT_create()
     for mode in ("known", "unknown"):
         for threads in (n_all, 1):
             cv2.setNumThreads(threads)
-            ts = []
+            ts, ref = [], []
             for _ in range(repeats):
+                t0 = time.perf_counter()
+                sift.detectAndCompute(grey, None)
+                ref.append(time.perf_counter() - t0)
                 t0 = time.perf_counter()
                 self_calibrate(
                     frames, rig["realsense"], MONO_SIZE, rig["mono"] if mode == "known" else None
                 )
                 ts.append(time.perf_counter() - t0)
             out[f"{mode}, {threads} thread(s)"] = float(np.median(ts))
+            out[f"SIFT 640x480 reference during {mode}, {threads}"] = float(np.median(ref))
     cv2.setNumThreads(n_all)
-    print("\n| selfcal, 5 frames 1920x1200 + 640x480 | median s |")
+    auto = FITTERS["auto"](fill=False)
+    auto.calibrate(frames, rig["realsense"])
+    rep = FITTERS["reproject"]()
+    ta, tr = [], []
+    for k in range(max(repeats, 5) * len(frames)):  # interleaved, warm (JIT compiled)
+        mono, color, depth = frames[k % len(frames)]
+        t0 = time.perf_counter()
+        auto.fit(mono, color, depth)
+        ta.append(time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        rep.fit(mono, color, depth, auto.calibration.rig)
+        tr.append(time.perf_counter() - t0)
+    out["auto per frame after calibration"] = float(np.median(ta[len(frames) :]))
+    out["reproject per frame"] = float(np.median(tr[len(frames) :]))
+    print("\n| timing (median) | s |")
     print("| --- | ---: |")
     for k, v in out.items():
-        print(f"| {k} | {v:.2f} |")
+        print(f"| {k} | {v:.3f} |")
+    ratio = out["auto per frame after calibration"] / out["reproject per frame"]
+    print(f"auto / reproject per frame: {ratio:.2f}")
     return out
+
+
+def middlebury(selfcal_conf: dict | None = None) -> list[dict]:
+    """auto (RealSense intrinsics only, one frame) against reproject with the true rig, both
+    without and with hole filling, and feature robust; good rates. ``selfcal_conf``: options
+    over auto's self-calibration ones."""
+    from rigkit.compare import realsense_view
+    from rigkit.datasets import DEV_SCENES, load_scene
+    from rigkit.errors import RigkitError
+    from rigkit.evaluate import depth_metrics
+    from rigkit.fit import FITTERS
+
+    sc = {**FITTERS["auto"].default_conf["selfcal"], **(selfcal_conf or {})}
+    runs = {
+        "auto": ("auto", {"fill": False, "selfcal": sc}, False),
+        "reproject": ("reproject", {}, True),
+        "auto-fill": ("auto", {"selfcal": sc}, False),
+        "reproject-fill": ("reproject", {"fill": True}, True),
+        "robust": ("feature", {}, False),
+    }
+    rows = []
+    print(
+        "\n| scene | depth | " + " | ".join(runs) + " | auto ÷ reproject | auto-fill ÷ "
+        "reproject-fill |"
+    )
+    print("| --- | --- |" + " ---: |" * (len(runs) + 2))
+    for name in DEV_SCENES:
+        scene = load_scene(name)
+        for cond in ("clean", "degraded"):
+            f = realsense_view(scene, scale=0.5, degrade=cond == "degraded", seed=0)
+            only_rs = Rig({"realsense": f.rig["realsense"]})
+            g = {}
+            for label, (method, opts, true_rig) in runs.items():
+                try:
+                    res = FITTERS[method](**opts).fit(
+                        f.mono, f.rs_color, f.rs_depth, f.rig if true_rig else only_rs
+                    )
+                    g[label] = depth_metrics(res.depth, f.gt, f.mask)["good_rate"]
+                except RigkitError as exc:  # a refusal scores 0: nothing was given
+                    print(f"# {name} {cond} {label}: {exc}")
+                    g[label] = 0.0
+            rows.append({"scene": name, "condition": cond, **g})
+            print(
+                f"| {name} | {cond} | "
+                + " | ".join(f"{g[k]:.3f}" for k in runs)
+                + f" | {g['auto'] / g['reproject']:.3f} | "
+                f"{g['auto-fill'] / g['reproject-fill']:.3f} |",
+                flush=True,
+            )
+    for cond in ("clean", "degraded"):
+        m = {k: np.mean([r[k] for r in rows if r["condition"] == cond]) for k in runs}
+        worst = min(r["auto"] / r["reproject"] for r in rows if r["condition"] == cond)
+        print(
+            f"mean ({cond}): "
+            + ", ".join(f"{k} {v:.3f}" for k, v in m.items())
+            + f"; worst scene auto / reproject {worst:.3f}"
+        )
+    return rows
 
 
 def main(argv=None) -> int:
@@ -178,19 +266,27 @@ def main(argv=None) -> int:
     p.add_argument("--repeats", type=int, default=5)
     p.add_argument("--cache", type=Path, default=Path("/tmp/rigkit-selfcal-cache"))
     p.add_argument("--json", help="also write every row as JSON here")
+    p.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="a self-calibration option (rigkit.calib.selfcal.DEFAULTS) for every part",
+    )
     a = p.parse_args(argv)
+    import yaml
+
     parts = a.parts.split(",")
+    conf = {k: yaml.safe_load(v) for k, v in (x.split("=", 1) for x in a.set)}
     out = {}
     if "synthetic" in parts:
-        out["synthetic"] = synthetic(range(a.seeds), a.cache)
+        out["synthetic"] = synthetic(range(a.seeds), a.cache, conf)
     if "drift" in parts:
         out["drift"] = drift(a.cache)
     if "speed" in parts:
         out["speed"] = speed(a.cache, a.repeats)
     if "middlebury" in parts:
-        from selfcal_middlebury import middlebury  # noqa: PLC0415 (benchmarks/ is the path)
-
-        out["middlebury"] = middlebury()
+        out["middlebury"] = middlebury(conf)
     if a.json:
         Path(a.json).write_text(json.dumps(out, indent=1, default=float))
     return 0

@@ -298,6 +298,11 @@ def advice(mean, calib, res, base) -> str:
         f"- **No calibration, or a rig that moves: `feature --preset robust`** "
         f"(good rate {pct(rob)}, against {pct(pap)} for the paper's method). It needs texture "
         f"in both images and says so when matching fails.\n"
+        f"- **No board, but a calibrated route: `auto`** (good rate {pct(mean['degraded', 'auto'])}"
+        f" with degraded depth, given only the RealSense intrinsics). It self-calibrates the rig "
+        f"from the frames (`rigkit selfcal`; here from one frame each) and reprojects with it, "
+        f"then fills holes as `--fill` does; with more frames, calibrate once and reuse the rig "
+        f"file. It refuses frames that cannot determine the rig (docs/selfcal.md).\n"
         f"- **`feature --preset paper`** only to reproduce the paper: superpixel means give "
         f"blocky depth and leave superpixels without matches empty.\n"
         f"- **Stereo** needs two cameras of similar resolution and a calibration; it is shown "
@@ -324,8 +329,11 @@ pixel that has one, occluded pixels included.
 - **good**: the share of ground-truth pixels within 5% of the truth (missing counts as not good).
 
 Methods: `reproject` (calibrated; the Middlebury rig's real geometry), `feature-paper` (the paper's
-method as published), `feature-robust` (rigkit's improved calibration-free method) and `stereo`
-(`rigkit stereo`, balanced preset, on the full-size pair: a reference, not a RealSense set-up).
+method as published), `feature-robust` (rigkit's improved calibration-free method), `auto`
+(`rigkit fit --method auto`: the rig self-calibrated from this one frame, given only the RealSense
+intrinsics, then reproject with hole filling; its time includes the self-calibration) and
+`stereo` (`rigkit stereo`, balanced preset, on the full-size pair: a reference, not a RealSense
+set-up).
 
 ## Metrics
 """

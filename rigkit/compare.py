@@ -15,6 +15,7 @@ import cv2
 import numpy as np
 
 from .datasets import StereoScene
+from .errors import RigkitError
 from .rig import Rig
 from .synthetic import degrade_depth
 
@@ -86,7 +87,11 @@ METHODS = {
     "reproject-fill": ("reproject", {"fill": True}),
     "feature-paper": ("feature", {"preset": "paper"}),
     "feature-robust": ("feature", {"preset": "robust"}),
+    # self-calibrated from this one frame, given only the RealSense intrinsics (SELF_CALIBRATING)
+    "auto": ("auto", {}),
 }
+# methods that get only the RealSense camera of the rig: they solve the rest themselves
+SELF_CALIBRATING = ("auto",)
 
 
 def run_fitters(frame: RigFrame, methods: dict | None = None, warm_up: bool = True) -> dict:
@@ -99,10 +104,17 @@ def run_fitters(frame: RigFrame, methods: dict | None = None, warm_up: bool = Tr
     out = {}
     for label, (name, options) in (methods or METHODS).items():
         fitter = FITTERS[name](**options)
-        if warm_up:
-            fitter.fit(frame.mono, frame.rs_color, frame.rs_depth, frame.rig)
+        rig = frame.rig
+        if name in SELF_CALIBRATING:
+            rig = Rig({"realsense": frame.rig["realsense"]})
         t0 = time.perf_counter()
-        res = fitter.fit(frame.mono, frame.rs_color, frame.rs_depth, frame.rig)
+        try:
+            if warm_up:
+                fitter.fit(frame.mono, frame.rs_color, frame.rs_depth, rig)
+                t0 = time.perf_counter()
+            res = fitter.fit(frame.mono, frame.rs_color, frame.rs_depth, rig)
+        except RigkitError as exc:  # a self-calibration may refuse a frame: no depth, say why
+            res = _refused(frame.mono.shape[:2], exc)
         out[label] = {
             "depth": res.depth,
             "support": res.support,
@@ -110,6 +122,15 @@ def run_fitters(frame: RigFrame, methods: dict | None = None, warm_up: bool = Tr
             "info": res.info,
         }
     return out
+
+
+def _refused(shape, exc):
+    """An all-unknown result for a method that refused the frame (``info["refused"]``)."""
+    from .fit.base import DepthResult
+
+    return DepthResult(
+        np.full(shape, np.nan, np.float32), np.zeros(shape, np.uint8), {"refused": str(exc)}
+    )
 
 
 def stereo_depth(scene, preset: str = "balanced") -> tuple[np.ndarray, float]:

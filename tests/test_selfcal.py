@@ -241,3 +241,26 @@ def test_cli_fit_auto_without_realsense_intrinsics_is_refused(folders, tmp_path,
     args += [str(folders / "color"), "--depth", str(folders / "depth"), "--out", str(tmp_path)]
     assert main(args) == 2
     assert "RealSense intrinsics" in capsys.readouterr().err
+
+
+def test_cli_selfcal_on_the_real_recording_recovers_a_rescaled_view(data_root, tmp_path, capsys):
+    """Real D435 colour + depth (--bag, factory intrinsics); the 'mono' image is the colour
+    frame enlarged 1.5x, so the true rig is known: the same pose and fx 1.5x the RealSense's."""
+    from rigkit.io.realsense import open_recording
+
+    bag = data_root / "realsense" / "single_depth_color_640x480.bag"
+    with open_recording(bag) as rec:
+        rs_cam = rec.rig()["realsense"]
+        frame = next(rec.frames(align="auto"))
+    (tmp_path / "mono").mkdir()
+    big = cv2.resize(frame.color, (960, 720), interpolation=cv2.INTER_CUBIC)
+    io.write_image(tmp_path / "mono" / "view.png", big)  # no time in its name: first frame
+    out = tmp_path / "rig.yaml"
+    args = ["selfcal", "--image", str(tmp_path / "mono"), "--bag", str(bag), "--out", str(out)]
+    assert main(args) == 0, capsys.readouterr().err
+    got = Rig.load(out)
+    true = rs_cam.scaled(960, 720)
+    assert abs(got["mono"].fx / true.fx - 1) < 0.005 and abs(got["mono"].cx - true.cx) < 2
+    T = got.transform("mono", "realsense")
+    assert angle_deg(T[:3, :3], np.eye(3)) < 0.1 and np.linalg.norm(T[:3, 3]) < 0.002
+    assert got["realsense"] == rs_cam  # the factory intrinsics, as the recording holds them
