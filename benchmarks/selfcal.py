@@ -237,6 +237,11 @@ def middlebury(selfcal_conf: dict | None = None) -> list[dict]:
                         f.mono, f.rs_color, f.rs_depth, f.rig if true_rig else only_rs
                     )
                     g[label] = depth_metrics(res.depth, f.gt, f.mask)["good_rate"]
+                    if label == "auto":
+                        src = res.info["rig_source"]
+                        g["auto_selfcal"] = {k: src[k] for k in ("rms_px", "points", "fixed")} | {
+                            "fx_sigma_pct": src["sigma"]["fx_pct"]
+                        }
                 except RigkitError as exc:  # a refusal scores 0: nothing was given
                     print(f"# {name} {cond} {label}: {exc}")
                     g[label] = 0.0
@@ -244,10 +249,16 @@ def middlebury(selfcal_conf: dict | None = None) -> list[dict]:
             print(
                 f"| {name} | {cond} | "
                 + " | ".join(f"{g[k]:.3f}" for k in runs)
-                + f" | {g['auto'] / g['reproject']:.3f} | "
-                f"{g['auto-fill'] / g['reproject-fill']:.3f} |",
+                + f" | {g['auto'] / max(g['reproject'], 1e-9):.3f} | "
+                f"{g['auto-fill'] / max(g['reproject-fill'], 1e-9):.3f} |",
                 flush=True,
             )
+            if "auto_selfcal" in g:
+                a = g["auto_selfcal"]
+                print(
+                    f"#   auto's selfcal: RMS {a['rms_px']:.2f} px, {a['points']} points, fx sigma "
+                    f"{a['fx_sigma_pct']:.2f}%, held {', '.join(a['fixed']) or 'nothing'}"
+                )
     for cond in ("clean", "degraded"):
         m = {k: np.mean([r[k] for r in rows if r["condition"] == cond]) for k in runs}
         worst = min(r["auto"] / r["reproject"] for r in rows if r["condition"] == cond)
