@@ -197,6 +197,16 @@ def caliscope(root: Path) -> None:
     _print_multiview("caliscope's camera_array.toml (in sample)", their_mv.to_dict())
     _print_multiview("rigkit, everything from the videos, in sample", cal.multiview["in_sample"])
     _print_multiview("rigkit, 2-fold held out over moments", cal.multiview["held_out"])
+    for label, c in cal.multiview["candidates"].items():
+        print(
+            f"  candidate {label}: in sample {c['in_sample_rms_px']:.3f} px, held out "
+            f"{c.get('held_out_rms_px', float('nan')):.3f} (alternating) / "
+            f"{c.get('held_out_contiguous_rms_px', float('nan')):.3f} (contiguous halves); fx "
+            + ", ".join(f"{n} {f:.1f}" for n, f in c["fx"].items())
+            + "; single-view RMS "
+            + ", ".join(f"{n} {r:.3f}" for n, r in c["single_view_rms_px"].items())
+        )
+    print(f"  chosen: {cal.choice}")
     _compare(cal.rig, theirs, "everything from the videos vs camera_array.toml")
     cal2 = calibrate_sources(
         board,
@@ -209,6 +219,96 @@ def caliscope(root: Path) -> None:
     _print_multiview("rigkit's poses with their K fixed, in sample", cal2.multiview["in_sample"])
     _print_multiview("rigkit's poses with their K fixed, held out", cal2.multiview["held_out"])
     _compare(cal2.rig, theirs, "their intrinsics fixed, our poses vs theirs")
+    floor(cal, ext / "timestamps.csv")
+
+
+def floor(cal, timestamps: Path) -> None:
+    """What the ~1 px multi-view floor goes with, on the chosen calibration (fixed): board
+    speed (motion blur), tilt (corner bias with viewing angle), the cameras' frame-time
+    differences, a per-camera delay and a rolling-shutter readout, each as a correction of the
+    corners by their image velocity (from the same camera's neighbouring frames). The delay and
+    readout are fitted on the even moments and scored on the odd ones, and the reverse."""
+    import csv
+
+    from rigkit.calib.multiview import fit_moment, fold_keys, shared_moments
+
+    ft = {
+        (f"cam{r['cam_id']}", r["sync_index"]): float(r["frame_time"])
+        for r in csv.DictReader(timestamps.open())
+    }
+    dets = paired_detections(cal.views, cal.pairing)
+    cams, T = cal.rig.cameras, {n: cal.rig.pose(n) for n in cal.rig.cameras}
+
+    def velocity(n, k):
+        d, a, b = dets[n][k], dets[n].get(str(int(k) - 1)), dets[n].get(str(int(k) + 1))
+        v = np.full((len(d), 2), np.nan)
+        if a is None or b is None:
+            return v
+        dt = ft[(n, str(int(k) + 1))] - ft[(n, str(int(k) - 1))]
+        for j, i in enumerate(d.ids):
+            ia, ib = np.flatnonzero(a.ids == i), np.flatnonzero(b.ids == i)
+            if ia.size and ib.size:
+                v[j] = (b.corners[ib[0]] - a.corners[ia[0]]) / dt
+        return v
+
+    recs = []
+    for k in shared_moments(dets):
+        obs = {n: dets[n][k] for n in cams if k in dets[n] and len(dets[n][k]) >= 6}
+        Tb, res = fit_moment(cams, T, obs)
+        tbar = np.mean([ft[(n, k)] for n in obs])
+        for n, r in res.items():
+            Xc = (T[n] @ Tb @ np.r_[obs[n].object_points.mean(0), 1])[:3]
+            normal = (T[n] @ Tb)[:3, 2]
+            tilt = np.degrees(np.arccos(abs(normal @ Xc) / np.linalg.norm(Xc)))
+            y = obs[n].corners[:, 1:2] / cal.views[n].size[1] - 0.5
+            recs.append((n, k, r, velocity(n, k), ft[(n, k)] - tbar, tilt, y))
+
+    def rms(rs):
+        r = np.concatenate(rs)
+        return float(np.sqrt(np.mean(np.sum(r**2, axis=1))))
+
+    print("\n== the multi-view floor (caliscope session, rigkit's chosen calibration fixed)")
+    print(f"  multi-view RMS {rms([x[2] for x in recs]):.3f} px over {len(recs)} views")
+    known = [x for x in recs if np.isfinite(x[3]).all()]
+    speed = np.array([np.median(np.linalg.norm(x[3], axis=1)) for x in known])
+    for lo, hi in ((0, 25), (25, 50), (50, 100), (100, 1e9)):
+        sel = [x for x, s in zip(known, speed, strict=True) if lo <= s < hi]
+        if sel:
+            print(
+                f"  board speed {lo}-{hi:.0f} px/s: {len(sel)} views, RMS "
+                f"{rms([x[2] for x in sel]):.3f} px"
+            )
+    for lo, hi in ((0, 35), (35, 50), (50, 65), (65, 90)):
+        sel = [x for x in recs if lo <= x[5] < hi]
+        if sel:
+            print(f"  tilt {lo}-{hi} deg: {len(sel)} views, RMS {rms([x[2] for x in sel]):.3f} px")
+    dts = np.array([abs(x[4]) for x in known]) * 1000
+    print(
+        f"  frame-time spread within a moment: median {np.median(dts):.1f} ms, max "
+        f"{dts.max():.1f} ms; {len(known)} of {len(recs)} views have both neighbouring frames"
+    )
+    even, odd = fold_keys({x[1] for x in known})
+    models = {
+        "known frame-time differences": lambda x: x[3] * x[4],
+        "per-camera delay": lambda x: x[3],
+        "rolling-shutter readout": lambda x: x[3] * x[6],
+    }
+    base = rms([x[2] for x in known])
+    for name, basis in models.items():
+        out = []
+        for train, test in ((even, odd), (odd, even)):
+            groups = sorted(cams) if name == "per-camera delay" else [None]
+            for g in groups:
+                tr = [x for x in known if x[1] in train and g in (None, x[0])]
+                te = [x for x in known if x[1] in test and g in (None, x[0])]
+                b = np.concatenate([basis(x) for x in tr])
+                r = np.concatenate([x[2] for x in tr])
+                c = -float(np.sum(r * b) / np.sum(b * b))  # r + c * basis = 0 at best
+                out += [x[2] + c * basis(x) for x in te]
+        print(
+            f"  corrected by a {name} (fitted on half the moments): held-out RMS "
+            f"{rms(out):.3f} px (uncorrected {base:.3f})"
+        )
 
 
 def _print_multiview(title: str, mv: dict) -> None:

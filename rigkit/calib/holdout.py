@@ -20,6 +20,7 @@ from ..errors import RigkitError
 from ..rig import Rig
 from .detect import CameraViews, Detection
 from .multiview import MultiviewScore, block_keys, fold_keys, multiview_score, shared_moments
+from .solve import fixed_intrinsics
 
 log = logging.getLogger("rigkit.calib")
 
@@ -117,6 +118,12 @@ def choose_candidate(cal, options: dict, calibrate) -> None:
                 **({"held_out_rms_px": held[lb].rms} if lb in held else {}),
                 **({"held_out_contiguous_rms_px": block[lb].rms} if lb in block else {}),
                 "fx": {n: c.fx for n, c in cands[lb][0].items()},
+                # each camera's own views with a free board pose each: what single-view RMS
+                # says about these intrinsics
+                "single_view_rms_px": {
+                    n: fixed_intrinsics(n, c, cal.views[n].detections, mc).rms
+                    for n, c in cands[lb][0].items()
+                },
             }
             for lb in cands
         },
