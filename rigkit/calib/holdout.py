@@ -7,7 +7,7 @@ bundle adjustment with each prior weight), so one pair of half-calibrations scor
 The choice also runs a second split, contiguous halves (the first half of the moments against
 the second): at a few frames per second, alternating moments are near-duplicates of each
 other, and on caliscope's session the alternating split alone chose the unregularised joint
-fit, which moved cam1's cy by 240 px. The candidate with the lowest held-out RMS over both
+fit, which moved cam1's cy by 223 px. The candidate with the lowest held-out RMS over both
 splits pooled is chosen, and the full-data calibration takes its cameras and poses. Its
 alternating-split figure is the one reported (the report lists every candidate's figures).
 """
