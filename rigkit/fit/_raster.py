@@ -70,39 +70,6 @@ def _weights(xa, ya, e1x, e1y, e2x, e2y, ia, eps):
     return (l1 >= eps) & (l2 >= eps) & (1.0 - l1 - l2 >= eps), l1, l2
 
 
-_SPAN_MIN_SLOPE = 1e-6  # a weight changing less than this per pixel does not narrow a row
-
-
-@njit(cache=True, inline="always")
-def _edge_bound(a, b, eps, lo, hi):
-    """Narrow [lo, hi] (offsets from p0 along a row) to where a weight a + b * xa >= eps."""
-    if b > _SPAN_MIN_SLOPE:
-        lo = max(lo, (eps - a) / b)
-    elif b < -_SPAN_MIN_SLOPE:
-        hi = min(hi, (eps - a) / b)
-    return lo, hi
-
-
-@njit(cache=True, inline="always")
-def _span(x0, y0, e1x, e1y, e2x, e2y, ia, y, xmin, xmax):
-    """The columns of row y worth testing for triangle (p0, p0 + e1, p0 + e2) (ia: 1 / its
-    doubled area): the three barycentric weights are affine along a row, so where each is at
-    least ``_BARY_EPS`` is solved for once per row instead of tested at every pixel of the
-    box. Widened by a pixel on each side, and weights nearly constant along the row do not
-    narrow it, so every pixel the exact per-pixel test (``_weights``) accepts stays in it and
-    the output does not change by a bit. (xs, xe) within [xmin, xmax]; xs > xe when empty."""
-    ya = y - y0
-    a1, b1 = -e2x * ya * ia, e2y * ia  # the weight of p1: a1 + b1 * xa
-    a2, b2 = e1x * ya * ia, -e1y * ia  # of p2
-    lo, hi = xmin - 1.0 - x0, xmax + 1.0 - x0
-    lo, hi = _edge_bound(a1, b1, _BARY_EPS, lo, hi)
-    lo, hi = _edge_bound(a2, b2, _BARY_EPS, lo, hi)
-    lo, hi = _edge_bound(1.0 - a1 - a2, -b1 - b2, _BARY_EPS, lo, hi)
-    if lo > hi:
-        return xmax + 1, xmin - 1
-    return max(xmin, int(np.ceil(x0 + lo)) - 1), min(xmax, int(np.floor(x0 + hi)) + 1)
-
-
 @njit(cache=True, nogil=True)
 def _tri(buf, ylo, yhi, x0, y0, w0, x1, y1, w1, x2, y2, w2, max_side):
     """Rasterise one triangle into rows [ylo, yhi] of the 1/z buffer; the largest 1/z wins."""
@@ -115,8 +82,7 @@ def _tri(buf, ylo, yhi, x0, y0, w0, x1, y1, w1, x2, y2, w2, max_side):
     ia = 1.0 / area
     d1, d2 = w1 - w0, w2 - w0
     for y in range(ymin, ymax + 1):
-        xs, xe = _span(x0, y0, e1x, e1y, e2x, e2y, ia, y, xmin, xmax)
-        for x in range(xs, xe + 1):
+        for x in range(xmin, xmax + 1):
             inside, l1, l2 = _weights(x - x0, y - y0, e1x, e1y, e2x, e2y, ia, _BARY_EPS)
             if inside:
                 iz = w0 + l1 * d1 + l2 * d2
@@ -140,10 +106,7 @@ def _quad(buf, ylo, yhi, ua, va, wa, ub, vb, wb, uc, vc, wc, ud, vd, wd, max_sid
     i1, i2 = 1.0 / area1, 1.0 / area2
     dw1b, dw1c, dw2d, dw2c = wb - wa, wc - wa, wd - wb, wc - wb
     for y in range(ymin, ymax + 1):
-        s1, t1 = _span(ua, va, e1x, e1y, e2x, e2y, i1, y, xmin, xmax)
-        s2, t2 = _span(ub, vb, f1x, f1y, f2x, f2y, i2, y, xmin, xmax)
-        for x in range(min(s1, s2), max(t1, t2) + 1):  # the union of both (an empty one is
-            # (xmax + 1, xmin - 1), which leaves the other as it is)
+        for x in range(xmin, xmax + 1):
             # weights of b and c in (a, b, c), else of d and c in (b, d, c)
             in1, l1, l2 = _weights(x - ua, y - va, e1x, e1y, e2x, e2y, i1, _BARY_EPS)
             if in1:
@@ -184,8 +147,7 @@ def _mark(reason, ylo, yhi, code, x0, y0, x1, y1, x2, y2, max_side):
         return
     ia = 1.0 / area
     for y in range(ymin, ymax + 1):
-        xs, xe = _span(x0, y0, e1x, e1y, e2x, e2y, ia, y, xmin, xmax)
-        for x in range(xs, xe + 1):
+        for x in range(xmin, xmax + 1):
             if _weights(x - x0, y - y0, e1x, e1y, e2x, e2y, ia, _BARY_EPS)[0]:
                 if reason[y, x] < code:
                     reason[y, x] = code
