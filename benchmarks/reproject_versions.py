@@ -1,0 +1,112 @@
+"""Two versions of rigkit's reprojection against each other and rs.align, in one process.
+
+Loads a second copy of rigkit from ``--baseline`` (a folder holding a ``rigkit`` package, e.g.
+``git archive COMMIT rigkit | tar -x -C DIR``) under another name, next to this checkout's, and
+times both on one thread (``--threads`` for more) with rs.align, call by call in a shuffled
+order, on the inputs of ``benchmarks/reproject_peers.py`` (``--cases``). Prints wall-clock and
+CPU medians (``time.thread_time``, which a busy shared machine inflates less) and their ratios
+to rs.align, and checks that both versions give the same depth.
+
+usage: .venv/bin/python benchmarks/reproject_versions.py --baseline DIR [--cases clean holes75]
+                                                        [--sizes 1080p 4k] [--runs 15]
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+from reproject_peers import MONO, RS, RsAlign, cached, make_rig, real_case, rendered_case
+
+from rigkit import synthetic as syn
+from rigkit.fit import FITTERS
+
+
+def load_baseline(folder: Path):
+    """The ``FITTERS`` of the rigkit package in ``folder``, imported as ``rigkit_baseline``."""
+    init = folder / "rigkit" / "__init__.py"
+    spec = importlib.util.spec_from_file_location(
+        "rigkit_baseline", init, submodule_search_locations=[str(init.parent)]
+    )
+    module = importlib.util.module_from_spec(spec)
+    sys.modules["rigkit_baseline"] = module
+    spec.loader.exec_module(module)
+    importlib.import_module("rigkit_baseline.fit.reproject")
+    return importlib.import_module("rigkit_baseline.fit").FITTERS
+
+
+def rounds(fns: dict, runs: int) -> dict:
+    """name -> (median wall s, median CPU s, last output), taking turns in a shuffled order."""
+    outs = {name: fn() for name, fn in fns.items()}  # warm
+    wall, cpu = {k: [] for k in fns}, {k: [] for k in fns}
+    order, rng = list(fns), np.random.default_rng(0)
+    for _ in range(runs):
+        rng.shuffle(order)
+        for name in order:
+            c0, w0 = time.thread_time(), time.perf_counter()
+            outs[name] = fns[name]()
+            cpu[name].append(time.thread_time() - c0)
+            wall[name].append(time.perf_counter() - w0)
+    return {k: (statistics.median(wall[k]), statistics.median(cpu[k]), outs[k]) for k in fns}
+
+
+def time_case(case, size, cam, src, baseline, args) -> str:
+    """One line: both versions and rs.align on ``src`` (in camera ``cam``) into ``size``."""
+    mono = MONO[size]
+    rig = make_rig(mono, 2.0, cam)
+    image = np.zeros((mono.height, mono.width, 3), np.uint8)
+    align = RsAlign(mono, rig.transform("realsense", "mono"), src=cam)
+    frames = align.frameset(src)
+    old = baseline["reproject"](threads=args.threads)
+    new = FITTERS["reproject"](threads=args.threads)
+    res = rounds(
+        {
+            "rs.align": lambda: align.run(frames),
+            "baseline": lambda: old.fit(image, None, src, rig).depth,
+            "this checkout": lambda: new.fit(image, None, src, rig).depth,
+        },
+        args.runs,
+    )
+    a_wall, a_cpu, _ = res["rs.align"]
+    a, b = res["baseline"][2], res["this checkout"][2]
+    same = np.array_equal(a, b, equal_nan=True)
+    line = f"{case:9s} {size:5s} rs.align {a_wall * 1e3:6.1f} ms (CPU {a_cpu * 1e3:6.1f})"
+    for name in ("baseline", "this checkout"):
+        w, c, _ = res[name]
+        line += f" | {name} {w * 1e3:6.1f} ({w / a_wall:4.2f}x) CPU {c / a_cpu:4.2f}x"
+    return line + f" | same depth: {same}"
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+    ap.add_argument("--baseline", type=Path, required=True)
+    ap.add_argument("--cases", nargs="+", default=["clean", "holes75", "real"])
+    ap.add_argument("--sizes", nargs="+", default=["1080p", "4k"], choices=list(MONO))
+    ap.add_argument("--runs", type=int, default=15)
+    ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--cache", type=Path, help="folder to keep the ray-cast RealSense depth in")
+    args = ap.parse_args(argv)
+    baseline = load_baseline(args.baseline)
+    scene = syn.default_scene()
+    R, t = make_rig(MONO["1080p"], 2.0).poses["realsense"]
+    gt_rs = cached(args.cache, "rs_2", lambda: syn.render(scene, RS, R, t)[1])
+    for case in args.cases:
+        cam = RS
+        if case == "clean":
+            src = syn.degrade_depth(gt_rs, seed=1, sigma_at_1m=0, quantum=1e-4, blob_fraction=0.05)
+        elif case.startswith("real"):
+            cam, src = real_case(case)
+        else:
+            src = rendered_case(gt_rs, case)
+        for size in args.sizes:
+            print(time_case(case, size, cam, src, baseline, args), flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
