@@ -215,3 +215,10 @@ def test_joint_refinement_recovers_focal_lengths_a_central_board_cannot():
     held = {lb: c["held_out_rms_px"] for lb, c in cands.items()}
     assert held[cal.choice] == min(held.values()) < held["per-camera"]
     assert cal.rig.extra["calibration"]["intrinsics_from"] == cal.choice
+    # the summary leads with the multi-view RMS and names the choice
+    from rigkit.calib.report import report_dict, summary_text
+
+    text = summary_text(report_dict(cal)).splitlines()
+    assert text[0].startswith("multi-view RMS ") and "held out (2-fold over moments)" in text[0]
+    assert text[2].startswith(f"  intrinsics: {cal.choice}, chosen by the held-out multi-view")
+    assert "alternating / contiguous halves" in text[2]

@@ -130,8 +130,8 @@ def choose_candidate(cal, options: dict, calibrate) -> None:
     }
     if len(cands) > 1:
         log.info(
-            f"intrinsics: {choice} chosen by the held-out multi-view RMS (alternating and "
-            "contiguous halves pooled: "
+            f"intrinsics: {choice} chosen by the held-out multi-view RMS ("
+            + ("alternating and contiguous halves pooled: " if block else "alternating halves: ")
             + ", ".join(f"{lb} {choose[lb]:.3f} px" for lb in scored)
             + ")"
         )

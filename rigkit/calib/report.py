@@ -233,16 +233,18 @@ def multiview_lines(mv: dict | None) -> list[str]:
     lines = [head, f"  per camera{' (held out)' if held else ''}: {per}"]
     cands = mv.get("candidates", {})
     if len(cands) > 1:
+        both = all("held_out_contiguous_rms_px" in c for c in cands.values())
         scored = ", ".join(
-            f"{lb} {c['held_out_rms_px']:.3f} / {c.get('held_out_contiguous_rms_px', 0):.3f}"
+            f"{lb} {c['held_out_rms_px']:.3f}"
+            + (f" / {c['held_out_contiguous_rms_px']:.3f}" if both else "")
             for lb, c in cands.items()
             if "held_out_rms_px" in c
         )
+        split = "alternating / contiguous halves" if both else "alternating halves"
         lines.append(
             f"  intrinsics: {mv['choice']}"
             + (
-                ", chosen by the held-out multi-view RMS over alternating / contiguous halves "
-                f"of the moments ({scored} px)"
+                f", chosen by the held-out multi-view RMS over {split} of the moments ({scored} px)"
                 if scored
                 else ""
             )
