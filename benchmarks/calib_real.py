@@ -2,6 +2,7 @@
 
 Prints what issue 3's "Done when" asks for:
   1. synthetic 2-camera rig (1920x1440 k1=-0.2 + 640x480, 24 poses, blur + noise): errors;
+     and the synthetic 4-camera rig with a central board (issue 19): fx of each candidate;
   2. OpenCV's chessboard stereo set: pairs detected, stereo RMS, left fx against OpenCV's 535.9,
      and OpenCV's classic pipeline (findChessboardCorners + cornerSubPix + calibrateCamera) as
      the peer, run here in the same process;
@@ -88,6 +89,30 @@ def synthetic() -> None:
         f"{rotation_angle_deg(R1 @ R0.T):.3f} deg  stereo RMS {cal.pairs[0].rms:.3f} px"
     )
     print("  (tolerances: fx, fy 0.3%; cx, cy 2 px; baseline 1%; rotation 0.2 deg)")
+
+
+def synthetic_four() -> None:
+    """The synthetic four-camera rig of tests/test_calib_multiview.py with its board in the
+    central 25% of every image: fx of each candidate against the truth."""
+    sys.path.insert(0, str(REPO / "tests"))
+    from test_calib_multiview import BOARD, board_moments, four_camera_rig, synthetic_views
+
+    rig = four_camera_rig()
+    moments = board_moments(rig, 24, seed=11, spread=0.08, tilt=20.0)
+    views, pairing = synthetic_views(rig, moments, noise=0.4, seed=21, keep=(0.5, 0.5))
+    t0 = time.perf_counter()
+    cal = calibrate_views(BOARD, views, pairing, cross_validation=False)
+    print(
+        f"\n== synthetic 4-camera rig, board in the central 25% of each image, 24 moments, "
+        f"0.4 px noise, {time.perf_counter() - t0:.1f} s"
+    )
+    for label, c in cal.multiview["candidates"].items():
+        err = "  ".join(f"{n} {100 * (f / rig[n].fx - 1):+.2f}%" for n, f in c["fx"].items())
+        print(
+            f"  {label:16s} fx error {err}; multi-view RMS in sample {c['in_sample_rms_px']:.3f}"
+            f", held out {c['held_out_rms_px']:.3f} / {c['held_out_contiguous_rms_px']:.3f} px"
+        )
+    print(f"  chosen: {cal.choice}")
 
 
 def opencv_peer(files: list[str]) -> tuple[float, float, int]:
@@ -342,6 +367,7 @@ def main() -> int:
     root = find_data_root(REPO)
     if not args.no_synthetic:
         synthetic()
+        synthetic_four()
     if root is None:
         print("../shared/data is missing: only the synthetic figures were measured")
         return 0
