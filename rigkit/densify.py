@@ -12,8 +12,9 @@ occluder then never feeds its shadow, however the colours look; the surface behi
 the guide's edges. Elsewhere every known pixel counts, as in the plain filter.
 
 Hole pixels with no source within the filter's reach (2 radii) are filled from coarser levels
-(box filters on half, quarter, ... size), as many as ``reach`` needs; pixels with no far-side
-source at all (a hole on the near surface, away from its edge) take the nearest known depth.
+(box filters on half, quarter, ... size), as many as ``reach`` needs. Pixels with no far-side
+source even there take their row background when they are OCCLUDED (they lie behind a nearer
+surface), else the nearest known depth (a hole on the near surface, away from its edge).
 Only the support codes asked for are filled (by default RealSense holes and occlusions, never
 pixels outside the RealSense's view), filled pixels are marked FILLED, and nothing farther than
 ``reach`` from known depth is filled. Measured in benchmarks/fill.py (docs/reproject.md, "Fill").
@@ -94,11 +95,16 @@ def fill_holes(
     z = np.where(known, depth, np.float32(0))
     # level l reaches 2 r 2**l pixels from its sources: as many levels below as ``reach`` needs
     levels = max(0, int(np.ceil(np.log2(max(1.0, reach / (2 * radius))))))
-    est = _fill_level(z, grey, idx, radius, float(sigma_color) ** 2, jump, levels)
+    background = _row_background(z)
+    est = _fill_level(z, grey, idx, radius, float(sigma_color) ** 2, jump, levels, background)
     rest = ~(est > 0)
     if rest.any():
-        # no far-side source in reach (a hole on the near surface, away from its edge)
-        est[rest] = _nearest_known(z, known, idx[rest])
+        # no far-side source in reach: an occluded pixel lies behind a nearer surface, so it
+        # takes its row background; any other (a hole on the near surface, away from its edge)
+        # the nearest known depth
+        at = idx[rest]
+        behind = (out_support.ravel()[at] == Support.OCCLUDED) & (background.ravel()[at] > 0)
+        est[rest] = np.where(behind, background.ravel()[at], _nearest_known(z, known, at))
     got = est > 0
     out_depth.ravel()[idx[got]] = est[got]
     out_support.ravel()[idx[got]] = Support.FILLED
@@ -124,13 +130,14 @@ def _nearest_known(z, known, idx) -> np.ndarray:
     return (zh.ravel()[cell] / share.ravel()[cell]).astype(np.float32)
 
 
-def _fill_level(z, grey, idx, r, eps, jump, levels: int) -> np.ndarray:
+def _fill_level(z, grey, idx, r, eps, jump, levels: int, background=None) -> np.ndarray:
     """Normalized convolution of ``z`` (H x W float32 metres, 0 unknown) at the flat pixel
     indices ``idx``, its sources the far-side pixels (``_far_side``, ``jump``):
     the guided filter on the full-size level (``grey`` given), a box filter on the levels
     below. Returns float32 metres per index, 0 where no source was in reach even ``levels``
-    levels below (each half the size of the one above)."""
-    src, zsrc = _far_side(z, r, jump)
+    levels below (each half the size of the one above). background: ``_row_background(z)``
+    when the caller has it."""
+    src, zsrc = _far_side(z, r, jump, background)
     if grey is not None:
         gf = cv2.ximgproc.createGuidedFilter(grey, r, eps)
         den, num = gf.filter(src), gf.filter(zsrc)
@@ -159,7 +166,7 @@ def _below(zsrc, src, idx, r, jump, levels: int) -> np.ndarray:
     return _fill_level(zs, None, cells, r, 0.0, jump, levels - 1)[back]
 
 
-def _far_side(z, r, jump) -> tuple[np.ndarray, np.ndarray]:
+def _far_side(z, r, jump, background=None) -> tuple[np.ndarray, np.ndarray]:
     """(w, z * w), H x W float32: the source weight w is 1 for known pixels (z > 0) that are not
     the near side of a hole, else 0. A hole pixel's background is the farther of the nearest
     known depths left and right of it in its row (``_row_background``: the baseline runs along
@@ -167,7 +174,7 @@ def _far_side(z, r, jump) -> tuple[np.ndarray, np.ndarray]:
     pixel more than ``jump`` nearer than the background of a hole pixel within the filter's
     reach (2 r) is the occluder's side, and feeds no hole."""
     k = cv2.getStructuringElement(cv2.MORPH_RECT, (4 * r + 1, 4 * r + 1))
-    far = cv2.dilate(_row_background(z), k)
+    far = cv2.dilate(_row_background(z) if background is None else background, k)
     return _sources(z, far, np.float32(1 - jump))
 
 

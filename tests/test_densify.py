@@ -70,11 +70,11 @@ def test_colour_edges_keep_surfaces_of_similar_depth_apart():
     assert np.mean(err[hole] > 0.02) < 0.1  # blends of the two sides stay rare
 
 
-def _box_before_wall(size=(240, 180), edge_px=0):
+def _box_before_wall(size=(240, 180), edge_px=0, baseline=0.08, reach=40):
     """A near box (1.2 m) in front of a far wall (3 m), seen by the example rig; returns the
     reprojected fit without fill, the filled (depth, support), the mono ground truth and the
     mono image."""
-    rig = syn.example_rig(mono_size=size, rs_size=(160, 120), baseline=0.08, angle_deg=0.0)
+    rig = syn.example_rig(mono_size=size, rs_size=(160, 120), baseline=baseline, angle_deg=0.0)
     scene = [syn.plane([0, 0, 3.0], np.eye(3), 8.0, 6.0, seed=1)]
     scene += syn.box([0.0, 0.0, 1.2], [0.3, 0.3, 0.3], seed=2)
     _, rs_depth = syn.render(scene, rig["realsense"], *rig.poses["realsense"])
@@ -84,7 +84,7 @@ def _box_before_wall(size=(240, 180), edge_px=0):
         )
     mono, gt = syn.render(scene, rig["mono"])
     plain = FITTERS["reproject"]().fit(mono, None, rs_depth, rig)
-    filled = fill_holes(plain.depth, mono, plain.support, reach=40)
+    filled = fill_holes(plain.depth, mono, plain.support, reach=reach)
     return plain, filled, gt, mono
 
 
@@ -100,6 +100,20 @@ def test_the_occlusion_shadow_takes_the_far_wall_never_the_box(edge_px):
     got = (support == Support.FILLED) & np.isfinite(gt)
     assert got.sum() >= shadow.sum()
     assert np.mean(rel[got] > 0.05) < 0.002  # nowhere a smear across the edge
+
+
+def test_a_shadow_wider_than_the_filter_reach_still_takes_the_wall():
+    # 30 cm baseline: the shadow is about 50 px wide; its pixels near the box are within
+    # ``reach`` of known depth (the box) but farther from the wall than the coarse level reaches
+    # (2 r 2 = 32 px): they must take the row background (the wall), never the nearest pixel
+    plain, (depth, support), gt, _ = _box_before_wall((480, 360), baseline=0.3, reach=24)
+    occluded = plain.support == Support.OCCLUDED
+    shadow = occluded & (gt > 2.9)  # (reproject marks one column of the box's outline too)
+    assert shadow.sum() > 0.95 * occluded.sum()
+    assert (shadow.sum(axis=1) >= 45).any()
+    got = shadow & (support == Support.FILLED)
+    assert got.sum() > 0.9 * shadow.sum()
+    assert np.max(np.abs(depth[got] - gt[got]) / gt[got]) < 0.01
 
 
 def test_the_plain_guided_filter_smears_into_the_same_shadow():
