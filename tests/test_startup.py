@@ -1,0 +1,50 @@
+"""A single-frame `rigkit fit` imports only what it uses (docs/startup.md): no open3d without a
+point cloud, no numba for feature, no scipy.linalg for numba's BLAS check, no tqdm for one
+frame. Checked in a fresh process, by the modules it ends with (not by timing)."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from rigkit import io
+from rigkit.synthetic import example_rig
+
+HEAVY = ("open3d", "pyrealsense2", "numba", "scipy.linalg", "tqdm", "PIL", "rerun")
+PROBE = """
+import json, sys
+from rigkit.cli import main
+rc = main(sys.argv[1:])
+print(json.dumps([rc, sorted(m for m in sys.modules if m in {heavy})]))
+"""
+
+
+@pytest.fixture(scope="module")
+def frame(tmp_path_factory):
+    d = tmp_path_factory.mktemp("frame")
+    rig = example_rig(mono_size=(160, 120), rs_size=(80, 60))
+    rig.save(d / "rig.yaml")
+    rng = np.random.default_rng(0)
+    io.write_image(d / "mono.png", rng.integers(0, 255, (120, 160, 3), dtype=np.uint8))
+    io.write_image(d / "color.png", rng.integers(0, 255, (60, 80, 3), dtype=np.uint8))
+    io.write_depth(d / "depth.png", np.full((60, 80), 2.0, np.float32))
+    return d
+
+
+def _loaded(args) -> tuple[int, list[str]]:
+    code = PROBE.format(heavy=repr(set(HEAVY)))
+    r = subprocess.run([sys.executable, "-c", code, *args], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    return tuple(json.loads(r.stdout.strip().splitlines()[-1]))
+
+
+@pytest.mark.parametrize("method", ["reproject", "feature"])
+def test_single_frame_fit_imports_only_what_it_uses(frame, method):
+    d = frame
+    args = ["fit", "--method", method, "--rig", str(d / "rig.yaml"), "--image", str(d / "mono.png")]
+    args += ["--color", str(d / "color.png"), "--depth", str(d / "depth.png")]
+    rc, heavy = _loaded([*args, "--out", str(d / f"out_{method}.png")])
+    # reproject runs numba's kernels; nothing else heavy, and never scipy.linalg (see _jit)
+    assert rc == 0 and heavy == (["numba"] if method == "reproject" else [])
