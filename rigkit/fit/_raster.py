@@ -121,6 +121,20 @@ def _quad(buf, ylo, yhi, ua, va, wa, ub, vb, wb, uc, vc, wc, ud, vd, wd, max_sid
                 buf[y, x] = iz
 
 
+@njit(cache=True, inline="always")
+def _occlude(reason, ylo, yhi, x0, y0, x1, y1, x2, y2, max_side, min_open):
+    """Mark a triangle that spans a depth jump OCCLUDED, if it opens in the target: its
+    doubled signed area (the source grid's orientation, counter-clockwise in image axes, is
+    positive) exceeds ``min_open`` (1.5 times a source triangle's at the nominal scale). A
+    triangle that opens is stretched by the parallax between its near and far corners: the
+    target pixels it covers see past the nearer surface's edge, where the RealSense could not.
+    One that is only sheared (along the baseline, an edge parallel to it) or folded (the near
+    surface moving over the far one) hides nothing the target can see: marking those drew a
+    band one source pixel wide along every such edge."""
+    if (x1 - x0) * (y2 - y0) - (y1 - y0) * (x2 - x0) > min_open:
+        _mark(reason, ylo, yhi, REASON_OCCLUDED, x0, y0, x1, y1, x2, y2, max_side)
+
+
 @njit(cache=True, nogil=True)
 def _mark(reason, ylo, yhi, code, x0, y0, x1, y1, x2, y2, max_side):
     """Raise ``reason`` to ``code`` over one triangle (no depth test)."""
@@ -145,6 +159,19 @@ def _smooth(za, zb, zc, ratio):
     float32, as ``_full_row`` and ``idle_cells`` test it, so all three decide alike)."""
     lo = min(za, zb, zc)
     return lo > 0.0 and max(za, zb, zc) <= lo * np.float32(ratio)
+
+
+@njit(cache=True, inline="always")
+def _hides(fa, fb, fc, wa, wb, wc, ratio):
+    """True when the triangle of stand-in depths fa, fb, fc (``row_fill``; a measured pixel's
+    own depth) spans a jump and its nearest corner was measured (1/z wa, wb or wc > 0): a
+    nearer surface of the depth map then hides, from the RealSense, what the triangle covers
+    in the target. A jump between stand-ins alone is no evidence of anything nearer: inside
+    sparse depth it drew OCCLUDED streaks across whole holes (issue 12)."""
+    if _smooth(fa, fb, fc, ratio):
+        return False
+    lo = min(fa, fb, fc)
+    return (wa > 0 and fa == lo) or (wb > 0 and fb == lo) or (wc > 0 and fc == lo)
 
 
 @njit(cache=True, nogil=True)
@@ -241,7 +268,7 @@ _MIN_AREA = 1e-3  # px²: thinner cells take the scalar float64 path, where roun
 
 
 @njit(cache=True, inline="always")
-def _cell_row(U, V, IZ, full, i, W, ylo, yhi, max_side, val, K, dy0, dy1):
+def _cell_row(U, V, IZ, full, i, j0, j1, W, ylo, yhi, max_side, val, K, dy0, dy1):
     """Cell row i (the cells between source rows i and i + 1), all cells at once, for the
     full cells no larger than ``K`` x ``K`` target pixels: the 1/z each of the ``K`` x ``K``
     pixels from (x0, y0) gets from the cell's triangles (a b c) and (b d c), 0 where it is
@@ -259,22 +286,29 @@ def _cell_row(U, V, IZ, full, i, W, ylo, yhi, max_side, val, K, dy0, dy1):
     barycentric tests as ``_quad`` (shared edges belong to both triangles), in float32 on
     coordinates relative to the cell's own corners: the rounding stays near 1e-7 of the
     tolerance's 1e-6 for cells of at least ``_MIN_AREA``."""
-    n = U.shape[1] - 1
     eps = np.float32(_BARY_EPS)
     zero, one = np.float32(0.0), np.float32(1.0)
     side, fk = np.float32(max_side), np.float32(K)
     xhi, ylo_, yhi_ = np.float32(W - K), np.float32(ylo), np.float32(yhi - K + 1)
     min_area = np.float32(_MIN_AREA)
-    for j in range(n):
-        ua, ub, uc, ud = U[i, j], U[i, j + 1], U[i + 1, j], U[i + 1, j + 1]
-        va, vb, vc, vd = V[i, j], V[i, j + 1], V[i + 1, j], V[i + 1, j + 1]
-        wa, wb, wc, wd = IZ[i, j], IZ[i, j + 1], IZ[i + 1, j], IZ[i + 1, j + 1]
+    # views from column j0, indexed from 0: an index that numba cannot prove non-negative
+    # gets a wraparound select, which stops LLVM vectorising the loop (16x fewer vector ops)
+    u0, u1, v0, v1 = U[i, j0:], U[i + 1, j0:], V[i, j0:], V[i + 1, j0:]
+    iz0, iz1, fl = IZ[i, j0:], IZ[i + 1, j0:], full[i + 1, j0 + 1 :]
+    # val is 2-D: a view would have a runtime stride (no vector stores); an unsigned index
+    # has no wraparound either
+    ju0 = np.uint64(j0)
+    for j in range(j1 - j0):
+        jv = ju0 + np.uint64(j)
+        ua, ub, uc, ud = u0[j], u0[j + 1], u1[j], u1[j + 1]
+        va, vb, vc, vd = v0[j], v0[j + 1], v1[j], v1[j + 1]
+        wa, wb, wc, wd = iz0[j], iz0[j + 1], iz1[j], iz1[j + 1]
         fx0, fx1 = min(min(ua, ub), min(uc, ud)), max(max(ua, ub), max(uc, ud))
         fy0, fy1 = min(min(va, vb), min(vc, vd)), max(max(va, vb), max(vc, vd))
         xmin, xmax, ymin, ymax = np.ceil(fx0), np.floor(fx1), np.ceil(fy0), np.floor(fy1)
         e1x, e1y, e2x, e2y, area1 = _edges(ua, va, ub, vb, uc, vc)
         f1x, f1y, f2x, f2y, area2 = _edges(ub, vb, ud, vd, uc, vc)
-        ok = full[i + 1, j + 1] & (abs(area1) >= min_area) & (abs(area2) >= min_area)
+        ok = fl[j] & (abs(area1) >= min_area) & (abs(area2) >= min_area)
         ok = ok & (fx1 - fx0 <= side) & (fy1 - fy0 <= side)
         ok = ok & (xmax - xmin < fk) & (ymax - ymin < fk)
         i1 = one / (area1 if ok else one)
@@ -298,54 +332,61 @@ def _cell_row(U, V, IZ, full, i, W, ylo, yhi, max_side, val, K, dy0, dy1):
                 iz = (wa + l1 * d1b + l2 * d1c) if in1 else (wb + m1 * d2d + m2 * d2c)
                 x, y = x0 + fdx, y0 + fdy
                 inbox = (x >= xmin) & (x <= xmax) & (y >= ymin) & (y <= ymax)
-                val[dy * K + dx, j] = iz if ok & (in1 | in2) & inbox else zero
+                val[dy * K + dx, jv] = iz if ok & (in1 | in2) & inbox else zero
         if dy0 == 0:
-            val[K * K, j] = x0
-            val[K * K + 1, j] = y0
-            val[K * K + 2, j] = one if ok else zero
+            val[K * K, jv] = x0
+            val[K * K + 1, jv] = y0
+            val[K * K + 2, jv] = one if ok else zero
 
 
 @njit(cache=True, nogil=True)
-def idle_cells(U, IZ, fill, i, ratio, flags):
+def idle_cells(U, IZ, fill, i, j0, j1, ratio, flags):
     """Cell row i: set ``flags[j]`` (float32, 0 where ``_cell_row`` left the cell) to 2 where
-    ``_cell`` would do nothing: at most two known corners, and no stand-in depth jump to mark.
-    The same float32 test as ``_smooth``, so both decide alike. (Its own loop: with these
+    ``_cell`` would do nothing: at most two known corners, and no stand-in depth jump with a
+    known nearest corner to mark (``_hides``). The same float32 tests as ``_smooth`` and
+    ``_hides``, so both decide alike. (Its own loop: with these
     rows added, ``_cell_row`` reads too many arrays for LLVM to vectorise it.)"""
     zero, r32 = np.float32(0.0), np.float32(ratio)
-    for j in range(U.shape[1] - 1):
-        wa, wb, wc, wd = IZ[i, j], IZ[i, j + 1], IZ[i + 1, j], IZ[i + 1, j + 1]
-        ua, ub, uc, ud = U[i, j], U[i, j + 1], U[i + 1, j], U[i + 1, j + 1]
+    iz0, iz1, u0, u1 = IZ[i, j0:], IZ[i + 1, j0:], U[i, j0:], U[i + 1, j0:]  # see ``_cell_row``
+    f0, f1, fg = fill[i, j0:], fill[i + 1, j0:], flags[j0:]
+    for j in range(j1 - j0):
+        wa, wb, wc, wd = iz0[j], iz0[j + 1], iz1[j], iz1[j + 1]
+        ua, ub, uc, ud = u0[j], u0[j + 1], u1[j], u1[j + 1]
         nk = (wa > zero) + (wb > zero) + (wc > zero) + (wd > zero)
         placed = (ua == ua) & (ub == ub) & (uc == uc) & (ud == ud)
-        fa, fb, fc, fd = fill[i, j], fill[i, j + 1], fill[i + 1, j], fill[i + 1, j + 1]
+        fa, fb, fc, fd = f0[j], f0[j + 1], f1[j], f1[j + 1]
+        ka, kb, kc, kd = wa > zero, wb > zero, wc > zero, wd > zero
         lo1, lo2 = min(min(fa, fb), fc), min(min(fb, fd), fc)
         sm1 = (lo1 > zero) & (max(max(fa, fb), fc) <= lo1 * r32)
         sm2 = (lo2 > zero) & (max(max(fb, fd), fc) <= lo2 * r32)
-        idle = (flags[j] == zero) & (nk <= 2) & ((placed ^ True) | (sm1 & sm2))
-        flags[j] = np.float32(2.0) if idle else flags[j]
+        near1 = (ka & (fa == lo1)) | (kb & (fb == lo1)) | (kc & (fc == lo1))
+        near2 = (kb & (fb == lo2)) | (kd & (fd == lo2)) | (kc & (fc == lo2))
+        marks = placed & (((sm1 ^ True) & near1) | ((sm2 ^ True) & near2))
+        idle = (fg[j] == zero) & (nk <= 2) & (marks ^ True)
+        fg[j] = np.float32(2.0) if idle else fg[j]
 
 
 @njit(cache=True, nogil=True)
-def cell_row2(U, V, IZ, full, i, W, ylo, yhi, max_side, val):
+def cell_row2(U, V, IZ, full, i, j0, j1, W, ylo, yhi, max_side, val):
     """``_cell_row`` for K = 2 (targets up to about 1.6x the source's pixel density)."""
-    _cell_row(U, V, IZ, full, i, W, ylo, yhi, max_side, val, 2, 0, 2)
+    _cell_row(U, V, IZ, full, i, j0, j1, W, ylo, yhi, max_side, val, 2, 0, 2)
 
 
 @njit(cache=True, nogil=True)
-def cell_row3(U, V, IZ, full, i, W, ylo, yhi, max_side, val):
+def cell_row3(U, V, IZ, full, i, j0, j1, W, ylo, yhi, max_side, val):
     """``_cell_row`` for K = 3 (up to about 2.5x)."""
-    _cell_row(U, V, IZ, full, i, W, ylo, yhi, max_side, val, 3, 0, 1)
-    _cell_row(U, V, IZ, full, i, W, ylo, yhi, max_side, val, 3, 1, 2)
-    _cell_row(U, V, IZ, full, i, W, ylo, yhi, max_side, val, 3, 2, 3)
+    _cell_row(U, V, IZ, full, i, j0, j1, W, ylo, yhi, max_side, val, 3, 0, 1)
+    _cell_row(U, V, IZ, full, i, j0, j1, W, ylo, yhi, max_side, val, 3, 1, 2)
+    _cell_row(U, V, IZ, full, i, j0, j1, W, ylo, yhi, max_side, val, 3, 2, 3)
 
 
 @njit(cache=True, nogil=True)
-def cell_row4(U, V, IZ, full, i, W, ylo, yhi, max_side, val):
+def cell_row4(U, V, IZ, full, i, j0, j1, W, ylo, yhi, max_side, val):
     """``_cell_row`` for K = 4 (up to about 3.3x; denser targets take the scalar path more)."""
-    _cell_row(U, V, IZ, full, i, W, ylo, yhi, max_side, val, 4, 0, 1)
-    _cell_row(U, V, IZ, full, i, W, ylo, yhi, max_side, val, 4, 1, 2)
-    _cell_row(U, V, IZ, full, i, W, ylo, yhi, max_side, val, 4, 2, 3)
-    _cell_row(U, V, IZ, full, i, W, ylo, yhi, max_side, val, 4, 3, 4)
+    _cell_row(U, V, IZ, full, i, j0, j1, W, ylo, yhi, max_side, val, 4, 0, 1)
+    _cell_row(U, V, IZ, full, i, j0, j1, W, ylo, yhi, max_side, val, 4, 1, 2)
+    _cell_row(U, V, IZ, full, i, j0, j1, W, ylo, yhi, max_side, val, 4, 2, 3)
+    _cell_row(U, V, IZ, full, i, j0, j1, W, ylo, yhi, max_side, val, 4, 3, 4)
 
 
 def cells_per_side(scale: float) -> int:
@@ -381,7 +422,7 @@ def row_span(V, lo, hi, i0, i1):
 
 
 @njit(cache=True, inline="always")
-def _cell(buf, reason, ylo, yhi, depth, fill, U, V, IZ, full, i, j, ratio, max_side):
+def _cell(buf, reason, ylo, yhi, depth, fill, U, V, IZ, full, i, j, ratio, max_side, min_open):
     """Draw cell (i, j): its smooth triangles, or mark what it covers as OCCLUDED / HOLE."""
     ua, ub, uc, ud = U[i, j], U[i, j + 1], U[i + 1, j], U[i + 1, j + 1]
     va, vb, vc, vd = V[i, j], V[i, j + 1], V[i + 1, j], V[i + 1, j + 1]
@@ -397,11 +438,11 @@ def _cell(buf, reason, ylo, yhi, depth, fill, U, V, IZ, full, i, j, ratio, max_s
         if _smooth(za, zb, zc, ratio):
             _tri(buf, ylo, yhi, ua, va, wa, ub, vb, wb, uc, vc, wc, max_side)
         else:
-            _mark(reason, ylo, yhi, REASON_OCCLUDED, ua, va, ub, vb, uc, vc, max_side)
+            _occlude(reason, ylo, yhi, ua, va, ub, vb, uc, vc, max_side, min_open)
         if _smooth(zb, zd, zc, ratio):
             _tri(buf, ylo, yhi, ub, vb, wb, ud, vd, wd, uc, vc, wc, max_side)
         else:
-            _mark(reason, ylo, yhi, REASON_OCCLUDED, ub, vb, ud, vd, uc, vc, max_side)
+            _occlude(reason, ylo, yhi, ub, vb, ud, vd, uc, vc, max_side, min_open)
         if _smooth(za, zb, zd, ratio):
             _tri(buf, ylo, yhi, ua, va, wa, ub, vb, wb, ud, vd, wd, max_side)
         if _smooth(za, zd, zc, ratio):
@@ -421,13 +462,14 @@ def _cell(buf, reason, ylo, yhi, depth, fill, U, V, IZ, full, i, j, ratio, max_s
             _tri(buf, ylo, yhi, ua, va, wa, ub, vb, wb, uc, vc, wc, max_side)
     if ua == ua and ub == ub and uc == uc and ud == ud:  # all placed (not NaN)
         # A RealSense hole beside an occluding edge (where one imager could not see): with
-        # the stand-in depths, a triangle that still spans a jump covers what lies behind it.
-        # (The rest of a hole is already HOLE: the field-of-view polygon, see ``fov_polygon``.)
+        # the stand-in depths (the far side, ``row_fill``), a triangle that still spans a jump
+        # from a measured nearer corner covers what that surface hides (``_hides``). The rest
+        # of a hole is already HOLE: the field-of-view polygon, see ``fov_polygon``.
         fa, fb, fc, fd = fill[i, j], fill[i, j + 1], fill[i + 1, j], fill[i + 1, j + 1]
-        if not _smooth(fa, fb, fc, ratio):
-            _mark(reason, ylo, yhi, REASON_OCCLUDED, ua, va, ub, vb, uc, vc, max_side)
-        if not _smooth(fb, fd, fc, ratio):
-            _mark(reason, ylo, yhi, REASON_OCCLUDED, ub, vb, ud, vd, uc, vc, max_side)
+        if _hides(fa, fb, fc, wa, wb, wc, ratio):
+            _occlude(reason, ylo, yhi, ua, va, ub, vb, uc, vc, max_side, min_open)
+        if _hides(fb, fd, fc, wb, wd, wc, ratio):
+            _occlude(reason, ylo, yhi, ub, vb, ud, vd, uc, vc, max_side, min_open)
 
 
 @njit(cache=True, inline="always")
@@ -451,12 +493,15 @@ def _footprint_box(uc, vc, u1, v1, w1, u2, v2, w2, H, W):
 
 
 @njit(cache=True, inline="always")
-def _scatter_row(buf, reason, ylo, yhi, depth, fill, U, V, IZ, full, i, ratio, max_side, val, K):
+def _scatter_row(
+    buf, reason, ylo, yhi, depth, fill, U, V, IZ, full, i, j0, j1, ratio, max_side, min_open, val,
+    K,
+):  # fmt: skip
     """Cell row i: paint what ``cell_rowK`` computed (K x K pixels per cell, nearest wins) and
     draw the cells it left one by one (``_cell``). ``K`` = 0: every cell one by one. A constant
     in each compiled copy (``_scatter_for``), so the K x K loop unrolls."""
     kk = K * K
-    for j in range(U.shape[1] - 1):
+    for j in range(j0, j1):
         flag = val[kk + 2, j] if K > 0 else 0.0
         if flag == 2.0:
             continue
@@ -468,22 +513,30 @@ def _scatter_row(buf, reason, ylo, yhi, depth, fill, U, V, IZ, full, i, ratio, m
                     # mispredict
                     buf[y0 + dy, x0 + dx] = max(buf[y0 + dy, x0 + dx], val[dy * K + dx, j])
         else:
-            _cell(buf, reason, ylo, yhi, depth, fill, U, V, IZ, full, i, j, ratio, max_side)
+            _cell(
+                buf, reason, ylo, yhi, depth, fill, U, V, IZ, full, i, j, ratio, max_side, min_open
+            )
 
 
 def _scatter_for(K):
     """``_scatter_row`` compiled for one K (a constant of the closure, so its loops unroll)."""
 
     @njit(cache=True, nogil=True)
-    def scatter_row(buf, reason, ylo, yhi, depth, fill, U, V, IZ, full, i, ratio, max_side, val):
-        _scatter_row(buf, reason, ylo, yhi, depth, fill, U, V, IZ, full, i, ratio, max_side, val, K)
+    def scatter_row(
+        buf, reason, ylo, yhi, depth, fill, U, V, IZ, full, i, j0, j1, ratio, max_side, min_open,
+        val,
+    ):  # fmt: skip
+        _scatter_row(
+            buf, reason, ylo, yhi, depth, fill, U, V, IZ, full, i, j0, j1, ratio, max_side,
+            min_open, val, K,
+        )  # fmt: skip
 
     return scatter_row
 
 
 def rasterise(
-    depth, fill, U, V, IZ, full, fcount, fbox, fiz, lo, hi, ratio, max_side, reach, K, buf, reason,
-    ylo, yhi,
+    depth, fill, U, V, IZ, full, fcount, fbox, fiz, lo, hi, ratio, max_side, min_open, reach, K,
+    buf, reason, ylo, yhi,
 ):  # fmt: skip
     """Z-buffer the source grid into rows [ylo, yhi] of ``buf`` (H x W float32 1/z, 0 empty)
     and ``reason``.
@@ -500,7 +553,9 @@ def rasterise(
     a time in vector lanes (``cell_rowK``); the rest go one by one through ``_cell`` (K = 0:
     all of them, the reference the tests compare with). fill: the stand-in depths of
     ``row_fill``; full: ``full_cells``; fcount, fbox, fiz: ``border_footprints``; lo, hi:
-    ``row_span(V)``; reach: how far (target rows) a footprint may lie from its pixel row's span.
+    ``row_span(V)``; reach: how far (target rows) a footprint may lie from its pixel row's span;
+    min_open: the doubled target area (px²) a jump triangle must exceed to mark OCCLUDED
+    (``_occlude``).
 
     Bands of target rows never share a pixel, so threads may run bands at once (nogil).
     One compiled kernel per K (``_RASTERISE``), so a process compiles only the K its cameras
@@ -509,28 +564,40 @@ def rasterise(
     if yhi - ylo + 1 < K or buf.shape[1] < K:  # a band or image too small for K x K pixels
         K = 0
     _RASTERISE[K](
-        depth, fill, U, V, IZ, full, fcount, fbox, fiz, lo, hi, ratio, max_side, reach, buf,
-        reason, ylo, yhi,
+        depth, fill, U, V, IZ, full, fcount, fbox, fiz, lo, hi, ratio, max_side, min_open, reach,
+        buf, reason, ylo, yhi,
     )  # fmt: skip
 
 
 @njit(cache=True, inline="always")
 def _rasterise(
-    depth, fill, U, V, IZ, full, fcount, fbox, fiz, lo, hi, ratio, max_side, reach, buf, reason,
-    ylo, yhi, cell_row, scatter_row, K,
+    depth, fill, U, V, IZ, full, fcount, fbox, fiz, lo, hi, ratio, max_side, min_open, reach,
+    buf, reason, ylo, yhi, cell_row, scatter_row, K,
 ):  # fmt: skip
     """The body of ``rasterise`` for one K (a literal), with its ``cell_rowK`` and
     ``scatter_rowK``."""
     h, w = depth.shape
     W = buf.shape[1]
     val = np.zeros((K * K + 3, w - 1), np.float32)
+    known = np.empty(w, np.uint8)
+    w8 = (w - 1 + 7) // 8 * 8
+    act = np.zeros(w8, np.uint8)  # padded to whole 8-byte words, which stay 0
+    starts, stops = np.empty(w, np.int64), np.empty(w, np.int64)
     for i in range(h - 1):
         if min(lo[i], lo[i + 1]) > yhi or max(hi[i], hi[i + 1]) < ylo:
             continue
-        if K > 0:
-            cell_row(U, V, IZ, full, i, W, ylo, yhi, max_side, val)
-            idle_cells(U, IZ, fill, i, ratio, val[K * K + 2])
-        scatter_row(buf, reason, ylo, yhi, depth, fill, U, V, IZ, full, i, ratio, max_side, val)
+        # only the cells with a measured corner can draw or mark anything (``_cell``): their
+        # runs, so the cost of holes follows the measured pixels, not the cells
+        nr = _active_runs(IZ[i], IZ[i + 1], known, act, starts, stops)
+        for r in range(nr):
+            j0, j1 = starts[r], stops[r]
+            if K > 0:
+                cell_row(U, V, IZ, full, i, j0, j1, W, ylo, yhi, max_side, val)
+                idle_cells(U, IZ, fill, i, j0, j1, ratio, val[K * K + 2])
+            scatter_row(
+                buf, reason, ylo, yhi, depth, fill, U, V, IZ, full, i, j0, j1, ratio, max_side,
+                min_open, val,
+            )  # fmt: skip
     for i in range(h):  # footprints (``border_footprints``)
         if lo[i] - reach > yhi or hi[i] + reach < ylo:
             continue
@@ -542,8 +609,49 @@ def _rasterise(
                         buf[y, x] = -iz
 
 
+_GAP = 16  # runs of active cells closer than this are merged: one vector width of idle cells
+
+
+@njit(cache=True, inline="always")
+def _active_runs(iz0, iz1, known, act, starts, stops):
+    """The runs [starts[r], stops[r]) of the cells between pixel rows iz0 and iz1 (1/z, 0
+    unknown) with at least one measured corner; returns their number. Runs less than ``_GAP``
+    cells apart are merged (the cells between are idle: cheaper to pass through than to start
+    a run). A branch-free mask first (vectorised), then a scan that skips 8 cells at a time
+    where all are inactive or all active; ``act`` is padded to whole 8-byte words of 0."""
+    w = iz0.shape[0]
+    zero = np.float32(0.0)
+    for j in range(w):
+        known[j] = np.uint8(iz0[j] > zero) | np.uint8(iz1[j] > zero)
+    for j in range(w - 1):
+        act[j] = known[j] | known[j + 1]
+    words = act.view(np.uint64)
+    all_on = np.uint64(0x0101010101010101)
+    nr, on = 0, False
+    for k in range(words.shape[0]):
+        wv = words[k]
+        if (wv == 0 and not on) or (wv == all_on and on):
+            continue
+        for j in range(8 * k, 8 * k + 8):
+            a = act[j] != 0
+            if a and not on:
+                if nr > 0 and j - stops[nr - 1] < _GAP:
+                    nr -= 1  # reopen the previous run
+                else:
+                    starts[nr] = j
+                on = True
+            elif on and not a:
+                stops[nr] = j
+                nr += 1
+                on = False
+    if on:
+        stops[nr] = w - 1
+        nr += 1
+    return nr
+
+
 @njit(cache=True, nogil=True)
-def _no_cells(U, V, IZ, full, i, W, ylo, yhi, max_side, val):
+def _no_cells(U, V, IZ, full, i, j0, j1, W, ylo, yhi, max_side, val):
     """The ``cell_rowK`` of K = 0: every cell goes through ``_cell``."""
 
 
@@ -556,45 +664,45 @@ _scatter0, _scatter2, _scatter3, _scatter4 = (_SCATTER[k] for k in (0, 2, 3, 4))
 
 @njit(cache=True, nogil=True)
 def _rasterise0(
-    depth, fill, U, V, IZ, full, fcount, fbox, fiz, lo, hi, ratio, max_side, reach, buf, reason,
-    ylo, yhi,
+    depth, fill, U, V, IZ, full, fcount, fbox, fiz, lo, hi, ratio, max_side, min_open, reach,
+    buf, reason, ylo, yhi,
 ):  # fmt: skip
     _rasterise(
-        depth, fill, U, V, IZ, full, fcount, fbox, fiz, lo, hi, ratio, max_side, reach, buf,
-        reason, ylo, yhi, _no_cells, _scatter0, 0,
+        depth, fill, U, V, IZ, full, fcount, fbox, fiz, lo, hi, ratio, max_side, min_open,
+        reach, buf, reason, ylo, yhi, _no_cells, _scatter0, 0,
     )  # fmt: skip
 
 
 @njit(cache=True, nogil=True)
 def _rasterise2(
-    depth, fill, U, V, IZ, full, fcount, fbox, fiz, lo, hi, ratio, max_side, reach, buf, reason,
-    ylo, yhi,
+    depth, fill, U, V, IZ, full, fcount, fbox, fiz, lo, hi, ratio, max_side, min_open, reach,
+    buf, reason, ylo, yhi,
 ):  # fmt: skip
     _rasterise(
-        depth, fill, U, V, IZ, full, fcount, fbox, fiz, lo, hi, ratio, max_side, reach, buf,
-        reason, ylo, yhi, cell_row2, _scatter2, 2,
+        depth, fill, U, V, IZ, full, fcount, fbox, fiz, lo, hi, ratio, max_side, min_open,
+        reach, buf, reason, ylo, yhi, cell_row2, _scatter2, 2,
     )  # fmt: skip
 
 
 @njit(cache=True, nogil=True)
 def _rasterise3(
-    depth, fill, U, V, IZ, full, fcount, fbox, fiz, lo, hi, ratio, max_side, reach, buf, reason,
-    ylo, yhi,
+    depth, fill, U, V, IZ, full, fcount, fbox, fiz, lo, hi, ratio, max_side, min_open, reach,
+    buf, reason, ylo, yhi,
 ):  # fmt: skip
     _rasterise(
-        depth, fill, U, V, IZ, full, fcount, fbox, fiz, lo, hi, ratio, max_side, reach, buf,
-        reason, ylo, yhi, cell_row3, _scatter3, 3,
+        depth, fill, U, V, IZ, full, fcount, fbox, fiz, lo, hi, ratio, max_side, min_open,
+        reach, buf, reason, ylo, yhi, cell_row3, _scatter3, 3,
     )  # fmt: skip
 
 
 @njit(cache=True, nogil=True)
 def _rasterise4(
-    depth, fill, U, V, IZ, full, fcount, fbox, fiz, lo, hi, ratio, max_side, reach, buf, reason,
-    ylo, yhi,
+    depth, fill, U, V, IZ, full, fcount, fbox, fiz, lo, hi, ratio, max_side, min_open, reach,
+    buf, reason, ylo, yhi,
 ):  # fmt: skip
     _rasterise(
-        depth, fill, U, V, IZ, full, fcount, fbox, fiz, lo, hi, ratio, max_side, reach, buf,
-        reason, ylo, yhi, cell_row4, _scatter4, 4,
+        depth, fill, U, V, IZ, full, fcount, fbox, fiz, lo, hi, ratio, max_side, min_open,
+        reach, buf, reason, ylo, yhi, cell_row4, _scatter4, 4,
     )  # fmt: skip
 
 
