@@ -86,39 +86,51 @@ def fill_holes(
     if idx.size == 0 or not known.any():
         return out_depth, out_support
     # only pixels within reach of a known pixel
-    dist, near = cv2.distanceTransformWithLabels(
-        np.uint8(1) - known.view(np.uint8), cv2.DIST_L2, 3, labelType=cv2.DIST_LABEL_PIXEL
-    )
-    keep = dist.ravel()[idx] <= reach
-    idx = idx[keep]
+    dist = cv2.distanceTransform(np.uint8(1) - known.view(np.uint8), cv2.DIST_L2, 3)
+    idx = idx[dist.ravel()[idx] <= reach]
     if idx.size == 0:
         return out_depth, out_support
     grey = guide if guide.ndim == 2 else cv2.cvtColor(guide, cv2.COLOR_BGR2GRAY)
     z = np.where(known, depth, np.float32(0))
-    # level l reaches 2 r 2**l pixels from its sources, which may lie beyond the nearest known
-    # pixel (a near-side one): one level more than ``reach`` alone would need
-    levels = 1 + max(0, int(np.ceil(np.log2(max(1.0, reach / (2 * radius))))))
+    # level l reaches 2 r 2**l pixels from its sources: as many levels below as ``reach`` needs
+    levels = max(0, int(np.ceil(np.log2(max(1.0, reach / (2 * radius))))))
     est = _fill_level(z, grey, idx, radius, float(sigma_color) ** 2, jump, levels)
     rest = ~(est > 0)
     if rest.any():
-        # no far-side source in reach (a hole on the near surface, away from its edge): the
-        # nearest known pixel's depth (DIST_LABEL_PIXEL numbers them 1, 2, ... in raster order)
-        label = near.ravel()[idx[rest]]
-        est[rest] = depth.ravel()[np.flatnonzero(known.ravel())[label - 1]]
+        # no far-side source in reach (a hole on the near surface, away from its edge)
+        est[rest] = _nearest_known(z, known, idx[rest])
     got = est > 0
     out_depth.ravel()[idx[got]] = est[got]
     out_support.ravel()[idx[got]] = Support.FILLED
     return out_depth, out_support
 
 
+def _nearest_known(z, known, idx) -> np.ndarray:
+    """The depth of the nearest known pixel for each flat index, found on the half-size grid
+    (each cell the mean of its known pixels): float32 metres per index."""
+    h, w = z.shape
+    size = ((w + 1) // 2, (h + 1) // 2)
+    share = cv2.resize(
+        known.view(np.uint8).astype(np.float32), size, interpolation=cv2.INTER_LINEAR
+    )
+    zh = cv2.resize(z, size, interpolation=cv2.INTER_LINEAR)
+    filled = share > 0
+    _, label = cv2.distanceTransformWithLabels(
+        np.uint8(1) - filled.view(np.uint8), cv2.DIST_L2, 3, labelType=cv2.DIST_LABEL_PIXEL
+    )
+    y, x = np.divmod(idx, w)
+    # DIST_LABEL_PIXEL numbers the known cells 1, 2, ... in raster order
+    cell = np.flatnonzero(filled.ravel())[label.ravel()[(y // 2) * size[0] + x // 2] - 1]
+    return (zh.ravel()[cell] / share.ravel()[cell]).astype(np.float32)
+
+
 def _fill_level(z, grey, idx, r, eps, jump, levels: int) -> np.ndarray:
     """Normalized convolution of ``z`` (H x W float32 metres, 0 unknown) at the flat pixel
-    indices ``idx``, its sources the far-side pixels (``jump``; all known pixels when None):
+    indices ``idx``, its sources the far-side pixels (``_far_side``, ``jump``):
     the guided filter on the full-size level (``grey`` given), a box filter on the levels
     below. Returns float32 metres per index, 0 where no source was in reach even ``levels``
     levels below (each half the size of the one above)."""
-    src = _far_side(z, r, jump) if jump is not None else (z > 0).view(np.uint8).astype(np.float32)
-    zsrc = z * src
+    src, zsrc = _far_side(z, r, jump)
     if grey is not None:
         gf = cv2.ximgproc.createGuidedFilter(grey, r, eps)
         den, num = gf.filter(src), gf.filter(zsrc)
@@ -147,19 +159,31 @@ def _below(zsrc, src, idx, r, jump, levels: int) -> np.ndarray:
     return _fill_level(zs, None, cells, r, 0.0, jump, levels - 1)[back]
 
 
-def _far_side(z, r, jump) -> np.ndarray:
-    """H x W float32 source weight: 1 for known pixels (z > 0) that are not the near side of a
-    hole, else 0. A hole pixel's background is the farther of the nearest known depths left
-    and right of it in its row (``_row_background``: the baseline runs along the rows, so an
-    occlusion shadow lies between its occluder and the surface behind); a known pixel more
-    than ``jump`` nearer than the background of a hole pixel within the filter's reach (2 r)
-    is the occluder's side, and feeds no hole."""
-    bg = _row_background(z)
+def _far_side(z, r, jump) -> tuple[np.ndarray, np.ndarray]:
+    """(w, z * w), H x W float32: the source weight w is 1 for known pixels (z > 0) that are not
+    the near side of a hole, else 0. A hole pixel's background is the farther of the nearest
+    known depths left and right of it in its row (``_row_background``: the baseline runs along
+    the rows, so an occlusion shadow lies between its occluder and the surface behind); a known
+    pixel more than ``jump`` nearer than the background of a hole pixel within the filter's
+    reach (2 r) is the occluder's side, and feeds no hole."""
     k = cv2.getStructuringElement(cv2.MORPH_RECT, (4 * r + 1, 4 * r + 1))
-    far = cv2.dilate(bg, k)
-    far *= np.float32(1 - jump)
-    keep = (z >= far) & (z > 0)
-    return keep.view(np.uint8).astype(np.float32)
+    far = cv2.dilate(_row_background(z), k)
+    return _sources(z, far, np.float32(1 - jump))
+
+
+@njit(cache=True, nogil=True)
+def _sources(z, far, keep):
+    """(w, z * w) for the known pixels no nearer than ``keep`` times ``far`` (one pass)."""
+    h, w = z.shape
+    src = np.empty((h, w), np.float32)
+    zsrc = np.empty((h, w), np.float32)
+    for y in range(h):
+        for x in range(w):
+            v = z[y, x]
+            ok = v > 0 and v >= far[y, x] * keep
+            src[y, x] = np.float32(1) if ok else np.float32(0)
+            zsrc[y, x] = v if ok else np.float32(0)
+    return src, zsrc
 
 
 @njit(cache=True, nogil=True)

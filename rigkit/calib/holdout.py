@@ -7,7 +7,7 @@ bundle adjustment with each prior weight), so one pair of half-calibrations scor
 The choice also runs a second split, contiguous halves (the first half of the moments against
 the second): at a few frames per second, alternating moments are near-duplicates of each
 other, and on caliscope's session the alternating split alone chose the unregularised joint
-fit, which moved cam1's cy by 240 px. The candidate with the lowest held-out RMS over both
+fit, which moved cam1's cy by 223 px. The candidate with the lowest held-out RMS over both
 splits pooled is chosen, and the full-data calibration takes its cameras and poses. Its
 alternating-split figure is the one reported (the report lists every candidate's figures).
 """
@@ -20,6 +20,7 @@ from ..errors import RigkitError
 from ..rig import Rig
 from .detect import CameraViews, Detection
 from .multiview import MultiviewScore, block_keys, fold_keys, multiview_score, shared_moments
+from .solve import fixed_intrinsics
 
 log = logging.getLogger("rigkit.calib")
 
@@ -117,6 +118,12 @@ def choose_candidate(cal, options: dict, calibrate) -> None:
                 **({"held_out_rms_px": held[lb].rms} if lb in held else {}),
                 **({"held_out_contiguous_rms_px": block[lb].rms} if lb in block else {}),
                 "fx": {n: c.fx for n, c in cands[lb][0].items()},
+                # each camera's own views with a free board pose each: what single-view RMS
+                # says about these intrinsics
+                "single_view_rms_px": {
+                    n: fixed_intrinsics(n, c, cal.views[n].detections, mc).rms
+                    for n, c in cands[lb][0].items()
+                },
             }
             for lb in cands
         },
