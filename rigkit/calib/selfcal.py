@@ -22,7 +22,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-import cv2
 import numpy as np
 
 from ..camera import Camera
@@ -215,18 +214,10 @@ def _initial(pts: Points, mono_cam, size, c):
     if mono_cam is not None:
         K, dist = mono_cam.K, mono_cam.dist
         # the global RANSAC even with a start rig: a drifted mount is exactly what it checks
-        ok, rvec, tvec, inl = cv2.solvePnPRansac(
-            pts.X,
-            pts.uv,
-            K,
-            mono_cam._dist_cv(),
-            reprojectionError=c["frame_px"],
-            iterationsCount=1000,
-            confidence=0.999,
-        )
-        if not ok or inl is None:
+        found = so.pnp_ransac(pts.X, pts.uv, mono_cam, c["frame_px"], 1000)
+        if found is None:
             raise SelfCalError("no rig pose fits the matched points (RANSAC found none)")
-        x = so.pack(cv2.Rodrigues(rvec)[0], tvec.ravel(), K, dist)
+        x = so.pack(found[0], found[1], K, dist)
         if np.any(np.asarray(mono_cam.dist)[5:] != 0):
             raise SelfCalError(
                 "mono intrinsics with more than 5 distortion terms are not supported"

@@ -134,17 +134,9 @@ def collect(frames, rs_cam: Camera, mono_size, conf, mono_cam: Camera | None):
         keep = np.zeros(len(uv), bool)
         if len(uv) >= 12:
             if mono_cam is not None:
-                ok, _, _, inl = cv2.solvePnPRansac(
-                    X,
-                    uv,
-                    mono_cam.K,
-                    mono_cam._dist_cv(),
-                    reprojectionError=conf["frame_px"],
-                    iterationsCount=500,
-                    confidence=0.999,
-                )
-                if ok and inl is not None:
-                    keep[inl.ravel()] = True
+                found = so.pnp_ransac(X, uv, mono_cam, conf["frame_px"], 500)
+                if found is not None:
+                    keep[found[2]] = True
             else:
                 init = so.dlt_init(X, uv, conf["frame_share"] * W, seed=conf["seed"])
                 # no camera fits this frame alone (coplanar points, say): keep its points for

@@ -137,6 +137,23 @@ def corner_effect(x, free, cov, size) -> np.ndarray:
     return np.sqrt(np.diag(cov)) * np.linalg.norm(J, axis=0)
 
 
+def pnp_ransac(X, uv, cam, threshold_px: float, iterations: int):
+    """``cv2.solvePnPRansac`` of points X (N, 3) against pixels uv (N, 2) of camera ``cam``:
+    (R 3x3, t (3,), inlier indices) or None."""
+    ok, rvec, tvec, inl = cv2.solvePnPRansac(
+        X,
+        uv,
+        cam.K,
+        cam.dist if cam.dist.size else None,
+        reprojectionError=threshold_px,
+        iterationsCount=iterations,
+        confidence=0.999,
+    )
+    if not ok or inl is None:
+        return None
+    return cv2.Rodrigues(rvec)[0], tvec.ravel(), inl.ravel()
+
+
 def dlt_init(X: np.ndarray, uv: np.ndarray, threshold_px: float, seed: int = 0):
     """Pooled DLT inside LO-RANSAC (``rigkit.fit.feature_transfer.resect_candidates`` on the
     metric points), then the RQ decomposition of P = K [R | t]. Returns (x, inlier mask) or
