@@ -7,6 +7,8 @@ from pathlib import Path
 
 from ..errors import RigkitError
 
+MAX_DEPTH_M = 20.0  # = rigkit.io.realsense_frames.MAX_DEPTH_M, copied to keep --help fast
+
 
 def add_depth_scale(parser, what: str = "") -> None:
     """The --depth-scale option every command that reads or writes depth PNGs shares."""
@@ -17,6 +19,18 @@ def add_depth_scale(parser, what: str = "") -> None:
         default=0.001,
         metavar="M",
         help=f"metres per unit of 16-bit depth PNGs{extra} (default 0.001 = mm)",
+    )
+
+
+def add_max_depth(parser) -> None:
+    """The --max-depth option of every command that reads RealSense depth."""
+    parser.add_argument(
+        "--max-depth",
+        type=float,
+        default=MAX_DEPTH_M,
+        metavar="M",
+        help="depth farther than this is unknown, as is the z16 maximum 65535 in recordings: "
+        f"beyond any RealSense's range (default {MAX_DEPTH_M:g} m; recorded with the output)",
     )
 
 

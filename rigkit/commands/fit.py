@@ -4,10 +4,8 @@ from __future__ import annotations
 
 import argparse
 
-from ._common import ListOptions, add_depth_scale  # stdlib only: keeps --help fast
+from ._common import ListOptions, add_depth_scale, add_max_depth  # stdlib only: keeps --help fast
 from .fit_bag import add_bag_arguments
-
-MAX_DEPTH_M = 20.0  # = rigkit.io.realsense_frames.MAX_DEPTH_M, copied to keep --help fast
 
 DESCRIPTION = """\
 Fit a depth map for the mono camera, at its full resolution, from a RealSense colour + depth
@@ -68,14 +66,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "--out", required=True, help="output depth .png (16-bit mm) or .npy (float m), or a folder"
     )
     add_depth_scale(p)
-    p.add_argument(
-        "--max-depth",
-        type=float,
-        default=MAX_DEPTH_M,
-        metavar="M",
-        help="depth farther than this is unknown, as is the z16 maximum 65535 in recordings: "
-        f"beyond any RealSense's range (default {MAX_DEPTH_M:g} m; stated in the .conf.yaml)",
-    )
+    add_max_depth(p)
     add_bag_arguments(p)
     p.add_argument(
         "--mono",

@@ -4,8 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from ._common import add_depth_scale  # stdlib only: keeps --help fast
-from .fit import MAX_DEPTH_M
+from ._common import MAX_DEPTH_M, add_depth_scale, add_max_depth  # stdlib only: keeps --help fast
 
 DESCRIPTION = """\
 Self-calibrate a mono + RealSense rig from the frames themselves: features matched between the
@@ -72,14 +71,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help="override a self-calibration option (rigkit.calib.selfcal.DEFAULTS)",
     )
     add_depth_scale(p)
-    p.add_argument(
-        "--max-depth",
-        type=float,
-        default=MAX_DEPTH_M,
-        metavar="M",
-        help=f"depth farther than this is unknown, as is 65535 in recordings (default "
-        f"{MAX_DEPTH_M:g} m)",
-    )
+    add_max_depth(p)
 
 
 def run(args) -> int:
