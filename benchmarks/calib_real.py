@@ -92,10 +92,10 @@ def synthetic() -> None:
 
 
 def synthetic_four() -> None:
-    """The synthetic four-camera rig of tests/test_calib_multiview.py with its board in the
+    """The synthetic four-camera rig of tests/calib/test_multiview.py with its board in the
     central 25% of every image: fx of each candidate against the truth."""
-    sys.path.insert(0, str(REPO / "tests"))
-    from test_calib_multiview import BOARD, board_moments, four_camera_rig, synthetic_views
+    sys.path.insert(0, str(REPO / "tests" / "calib"))
+    from test_multiview import BOARD, board_moments, four_camera_rig, synthetic_views
 
     rig = four_camera_rig()
     moments = board_moments(rig, 24, seed=11, spread=0.08, tilt=20.0)

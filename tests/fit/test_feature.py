@@ -21,7 +21,7 @@ from rigkit.fit import FITTERS, Support
 from rigkit.fit import _superpixel as sp
 from rigkit.fit.feature_transfer import resect, transfer_depth
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 
 
 @pytest.fixture(scope="module")

@@ -17,7 +17,7 @@ from rigkit.calib.multiview import multiview_score
 from rigkit.calib.pipeline import paired_detections
 from rigkit.io import read_image
 
-BOARDS = Path(__file__).resolve().parents[1] / "calib" / "boards"
+BOARDS = Path(__file__).resolve().parents[2] / "calib" / "boards"
 
 
 def test_opencv_chessboard_stereo_set_meets_its_reference(data_root):

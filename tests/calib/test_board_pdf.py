@@ -11,7 +11,7 @@ from rigkit.cli import main
 from rigkit.io.pdf import pdf_bytes
 
 pdfium = pytest.importorskip("pypdfium2", reason="pypdfium2 (the [test] extra) renders PDFs")
-BOARDS = Path(__file__).resolve().parents[1] / "calib" / "boards"
+BOARDS = Path(__file__).resolve().parents[2] / "calib" / "boards"
 
 
 def _render(path, width_px: int) -> np.ndarray:

@@ -23,7 +23,7 @@ from rigkit.errors import RigkitError
 from rigkit.rig import Rig
 from rigkit.synthetic import example_rig
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 SMALL = {
     "type": "charuco",
     "squares": [7, 5],
