@@ -1,11 +1,11 @@
-"""Depth from two cameras of a rig: rectify, match (StereoSGBM), check, filter, depth, clouds.
+"""The per-pair stereo pipeline: rectify, match (StereoSGBM), check, filter, depth, clouds.
 
 The pipeline, for rig cameras ``left`` (the view that gets depth) and ``right``:
 
-1. :func:`rectify` (``rigkit.stereo_rectify``): ``cv2.stereoRectify`` + remap tables, cached per
+1. ``rectify`` (:mod:`rigkit.stereo.rectify`): ``cv2.stereoRectify`` + remap tables, cached per
    camera pair; input that is already rectified skips this and keeps its own pixel grid.
 2. :func:`match`: StereoSGBM (``MODE_SGBM_3WAY`` by default, the only mode that uses every core)
-   or StereoBM, a left-right check and a filter (``rigkit.stereo_match`` explains each choice).
+   or StereoBM, a left-right check and a filter (``rigkit.stereo.match`` explains each choice).
    Disparity is float32 pixels, ``x_left - x_right`` on the (rectified) left grid, NaN unknown.
 3. :func:`disparity_to_depth` and :func:`point_cloud` through Q (``cv2.reprojectImageTo3D``).
 
@@ -22,17 +22,15 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 
-from . import _check
-from .errors import InputError, RigkitError
-from .rig import Rig
-from .stereo_match import drop_outside, fill_invalid, raw_disparity, right_view_check, wls_filter
-from .stereo_rectify import Rectification, RectificationCache, q_matrix, rectify
+from .. import _check
+from ..errors import InputError, RigkitError
+from ..rig import Rig
+from .match import drop_outside, fill_invalid, raw_disparity, right_view_check, wls_filter
+from .rectify import Rectification, RectificationCache
 
 __all__ = [
     "DEFAULT_CONF",
     "PRESETS",
-    "Rectification",
-    "RectificationCache",
     "StereoFrame",
     "StereoPipeline",
     "StereoResult",
@@ -41,8 +39,6 @@ __all__ = [
     "disparity_to_depth",
     "match",
     "point_cloud",
-    "q_matrix",
-    "rectify",
     "resolve_conf",
 ]
 

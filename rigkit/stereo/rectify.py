@@ -21,10 +21,10 @@ from functools import cached_property
 import cv2
 import numpy as np
 
-from . import _check
-from .camera import Camera
-from .errors import InputError, RigkitError
-from .rig import Rig
+from .. import _check
+from ..camera import Camera
+from ..errors import InputError, RigkitError
+from ..rig import Rig
 
 log = logging.getLogger(__name__)
 
