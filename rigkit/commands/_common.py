@@ -69,47 +69,51 @@ def output_path(out: str, stem: str, many: bool, default_ext: str) -> Path:
     return p
 
 
+class Registry:
+    """argparse ``choices`` read from a library registry the first time argparse needs them
+    (to check a value, or for ``--help``), so that the CLI keeps no copy of the names and
+    ``rigkit --help`` imports nothing heavy. ``load() -> iterable of names``; ``source`` says
+    which registry it is (``"rigkit.fit.FITTERS"``), for the test that ties the two."""
+
+    def __init__(self, load, source: str):
+        self._load, self.source, self._names = load, source, None
+
+    def names(self) -> list[str]:
+        if self._names is None:
+            self._names = list(self._load())
+        return self._names
+
+    def __iter__(self):
+        return iter(self.names())
+
+    def __contains__(self, value) -> bool:
+        return value in self.names()
+
+    def __len__(self) -> int:
+        return len(self.names())
+
+
 class ListOptions(argparse.Action):
-    """``--list-options [METHOD]``: print the ``--set`` keys (with their defaults and every
-    preset's values) and exit, like ``--help``. ``lister(name or None) -> str`` builds the text
-    (it may import the library: it runs only when asked)."""
+    """``--list-options [METHOD]``: print the ``--set`` keys (their defaults, every preset's
+    values, what each accepts and its help, from the declarations) and exit, like ``--help``.
+    ``lister(name or None) -> str`` builds the text (it may import the library: it runs only
+    when asked); without a name it gets the ``--method`` given before it, if any."""
 
     def __init__(self, option_strings, dest, lister=None, **kwargs):
-        kwargs.setdefault("help", "list the --set keys with their defaults per preset, and exit")
+        kwargs.setdefault(
+            "help",
+            "list the --set keys with their defaults, presets, allowed values and help, and exit",
+        )
         kwargs.setdefault("nargs", "?")
         super().__init__(option_strings, dest, default=argparse.SUPPRESS, **kwargs)
         self.lister = lister
 
     def __call__(self, parser, namespace, values, option_string=None):
+        if values is None or values == []:
+            values = getattr(namespace, "method", None)
         try:
             text = self.lister(values)
         except RigkitError as exc:
             parser.exit(2, f"{parser.prog}: error: {exc}\n")
         print(text)  # on stdout, like --help
         parser.exit(0)
-
-
-def options_table(title: str, default: dict, presets: dict[str, dict], default_preset=None) -> str:
-    """The ``--set`` keys of one method as text: each key, the value it takes without
-    ``--preset`` and the value under each preset (the presets' differences marked with *)."""
-
-    def show(v):
-        return "-" if v is None else str(v)
-
-    names = list(presets)
-    keys = [k for k in default if k != "preset"]
-    head = f"{title}  (--set KEY=VALUE"
-    head += f"; --preset {' | '.join(names)}, default {default_preset}" if names else ""
-    head += ")"
-    cols = ["key", "default", *names]
-    rows = []
-    for k in keys:
-        vals = [show(default[k])] + [show({**default, **presets[n]}[k]) for n in names]
-        mark = "*" if len(set(vals[1:])) > 1 else ""
-        rows.append([k + mark, *vals])
-    widths = [max(len(r[i]) for r in [cols, *rows]) for i in range(len(cols))]
-    lines = [head, "  " + "  ".join(c.ljust(w) for c, w in zip(cols, widths, strict=True))]
-    lines += ["  " + "  ".join(c.ljust(w) for c, w in zip(r, widths, strict=True)) for r in rows]
-    if names:
-        lines.append("  (* the presets differ here)")
-    return "\n".join(lines)

@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 import re
 
+from ._common import Registry  # stdlib only: keeps --help fast
+
 DESCRIPTION = """\
 Calibrate every camera of a rig from views of a ChArUco board or a chessboard, and the pose of
 each camera relative to the reference, then write the rig file that 'rigkit fit --method
@@ -35,7 +37,14 @@ examples:
       --out rig.yaml --report report.json --caliscope-out camera_array.toml
 """
 
-MODELS = ("k1", "k2", "k2p", "k3", "rational")  # static copy: --help must not import cv2
+
+def _models():
+    from ..calib.solve import MODELS
+
+    return list(MODELS)
+
+
+MODELS = Registry(_models, "rigkit.calib.solve.MODELS")  # read when argparse needs it
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -76,6 +85,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--model",
         choices=MODELS,
+        metavar="MODEL",
         default="k2p",
         help="distortion coefficients solved: k1 | k2 (k1,k2) | k2p (k1,k2,p1,p2; default) | "
         "k3 (k1,k2,p1,p2,k3) | rational (8)",

@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import argparse
 
-from ._common import ListOptions, add_depth_scale, add_max_depth  # stdlib only: keeps --help fast
+# stdlib only: keeps --help fast
+from ._common import ListOptions, Registry, add_depth_scale, add_max_depth
 from .fit_bag import add_bag_arguments
 
 DESCRIPTION = """\
@@ -37,11 +38,32 @@ example:
   rigkit fit --method reproject --rig rig.yaml --bag rec.db3 --image capture/mono --out depth/
 """
 
-METHODS = ("feature", "reproject", "auto")  # listed statically so --help needs no heavy import
+
+def _methods():
+    from ..fit import FITTERS
+
+    return sorted(FITTERS)
+
+
+def _presets():
+    from ..fit import FITTERS
+
+    return sorted({name for cls in FITTERS.values() for name in cls.presets})
+
+
+# read from the registries when argparse needs them: no copy of the names here
+METHODS = Registry(_methods, "rigkit.fit.FITTERS")
+PRESETS = Registry(_presets, "rigkit.fit.FITTERS[*].presets")
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--method", required=True, choices=METHODS, help="depth-fitting method")
+    p.add_argument(
+        "--method",
+        required=True,
+        choices=METHODS,
+        metavar="METHOD",
+        help="depth-fitting method: %(choices)s",
+    )
     p.add_argument(
         "--rig",
         help="rig file (YAML): required by reproject; feature ignores it; auto reprojects with it",
@@ -82,8 +104,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument(
         "--preset",
-        help="named configuration of the method: feature paper | robust (default: robust); "
-        "reproject has none",
+        choices=PRESETS,
+        metavar="NAME",
+        help="named configuration of the method (%(choices)s; --list-options lists each "
+        "method's): feature (default: robust)",
     )
     p.add_argument(
         "--fill",
@@ -115,10 +139,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def list_options(method: str | None) -> str:
-    """The ``--set`` keys of one method (or of every method), for ``--list-options``."""
+    """The ``--set`` keys of one method (or of every method), for ``--list-options``, from
+    each fitter's declarations (``rigkit.options``)."""
     from ..errors import RigkitError
     from ..fit import FITTERS
-    from ._common import options_table
+    from ..options import describe
 
     if method is not None and method not in FITTERS:
         raise RigkitError(f"unknown method {method!r}; choose one of {', '.join(sorted(FITTERS))}")
@@ -126,7 +151,7 @@ def list_options(method: str | None) -> str:
     for name in [method] if method else sorted(FITTERS):
         cls = FITTERS[name]
         preset = cls.default_conf.get("preset")
-        tables.append(options_table(f"fit --method {name}", cls.default_conf, cls.presets, preset))
+        tables.append(describe(f"fit --method {name}", cls.options, cls.presets, preset))
     return "\n\n".join(tables)
 
 

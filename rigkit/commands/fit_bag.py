@@ -13,6 +13,17 @@ from __future__ import annotations
 
 import argparse
 
+from ._common import Registry  # stdlib only: keeps --help fast
+
+
+def _align_modes():
+    from ..io.realsense import ALIGN_MODES
+
+    return ALIGN_MODES
+
+
+ALIGN_MODES = Registry(_align_modes, "rigkit.io.realsense.ALIGN_MODES")
+
 
 def add_bag_arguments(p: argparse.ArgumentParser) -> None:
     """The --bag options of ``rigkit fit``."""
@@ -26,9 +37,11 @@ def add_bag_arguments(p: argparse.ArgumentParser) -> None:
     add_topic_argument(p)
     p.add_argument(
         "--bag-align",
-        choices=("auto", "rs", "rigkit", "none"),
+        choices=ALIGN_MODES,
+        metavar="MODE",
         default="auto",
-        help="how --bag depth reaches the mono camera. auto: reproject takes it straight from "
+        help="how --bag depth reaches the mono camera (%(choices)s). auto: reproject takes it "
+        "straight from "
         "the depth camera (factory or rig pose); other methods get it aligned to colour by "
         "rigkit when the rig has 'realsense_depth', else by rs.align (none when registered)",
     )

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from ._common import ListOptions, add_depth_scale  # stdlib only: keeps --help fast
+from ._common import ListOptions, Registry, add_depth_scale  # stdlib only: keeps --help fast
 
 DESCRIPTION = """\
 Depth for the left camera from a stereo pair of any two rig cameras (two mono cameras, the mono
@@ -29,7 +29,14 @@ example:
                 --out-depth depth.png --out-cloud cloud.ply --preview preview.png
 """
 
-PRESETS = ("fast", "balanced", "quality")  # listed statically so --help needs no heavy import
+
+def _presets():
+    from ..stereo import PRESETS
+
+    return list(PRESETS)
+
+
+PRESETS = Registry(_presets, "rigkit.stereo.PRESETS")  # read when argparse needs it
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -56,7 +63,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
     # the default since the rectified grid stopped being it; kept so old command lines run
     p.add_argument("--left-grid", action="store_true", help=argparse.SUPPRESS)
-    p.add_argument("--preset", default="balanced", choices=PRESETS, help="(default: balanced)")
+    p.add_argument(
+        "--preset",
+        default="balanced",
+        choices=PRESETS,
+        metavar="NAME",
+        help="named configuration: %(choices)s (default: balanced)",
+    )
     p.add_argument("--near", type=float, metavar="M", help="nearest depth searched (default 0.3)")
     p.add_argument("--far", type=float, metavar="M", help="farthest depth searched (default 10)")
     p.add_argument(
@@ -158,10 +171,10 @@ def run(args) -> int:
 
 
 def _list_options(_name) -> str:
-    from ..stereo import DEFAULT_CONF, PRESETS
-    from ._common import options_table
+    from ..options import describe
+    from ..stereo.options import OPTIONS, PRESETS
 
-    return options_table("stereo", DEFAULT_CONF, PRESETS, "balanced")
+    return describe("stereo", OPTIONS, PRESETS, "balanced")
 
 
 def _camera_names(rig, left: str | None, right: str | None) -> tuple[str, str]:

@@ -14,7 +14,10 @@ the self-calibration's uncertainty.
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 from ..errors import RigkitError
+from ..options import Option, defaults
 from ..rig import Rig
 from . import register
 from .base import DepthResult, FitterBase
@@ -35,14 +38,17 @@ class AutoFitter(FitterBase):
     over ``rigkit.calib.selfcal.DEFAULTS``; by default fx may be known to 10% instead of 2%).
     """
 
-    # fx known to 10% is enough here: the depth it carries depends on fx and t_z together, which
-    # the frames do determine (a rig file for other scenes wants selfcal's 2%)
-    default_conf = {
-        **ReprojectFitter.default_conf,
-        "fill": True,
-        "frames": 10,
-        "selfcal": {"max_fx_std": 0.10},
+    options = {
+        **ReprojectFitter.options,
+        "fill": replace(ReprojectFitter.options["fill"], default=True),
+        "frames": Option(10, "how many frames the CLI self-calibrates from, at most", int, low=1),
+        # fx known to 10% is enough here: the depth it carries depends on fx and t_z together,
+        # which the frames do determine (a rig file for other scenes wants selfcal's 2%)
+        "selfcal": Option(
+            {"max_fx_std": 0.10}, "options over rigkit.calib.selfcal.DEFAULTS (a mapping)", dict
+        ),
     }
+    default_conf = defaults(options)
     needs_color = True
 
     def __init__(self, **options):

@@ -9,6 +9,7 @@ from typing import Any, ClassVar, Protocol, runtime_checkable
 import numpy as np
 
 from ..errors import InputError
+from ..options import Option, check
 from ..rig import Rig
 from ..viz import (
     colorize_depth,
@@ -89,12 +90,15 @@ def merge_conf(default: dict, options: dict[str, Any], method: str) -> dict:
 class FitterBase:
     """Shared plumbing for fitters: option merging over ``default_conf``, presets, a preview.
 
-    A subclass sets ``default_conf`` (and optionally ``presets``: name -> partial conf, applied
-    under the user's options), then implements ``fit``. ``needs_rig`` / ``needs_color`` let the
-    CLI say what is missing before any work starts.
+    A subclass declares its ``options`` (name -> :class:`rigkit.options.Option`: type, range,
+    help) and sets ``default_conf`` (and optionally ``presets``: name -> partial conf, applied
+    under the user's options), then implements ``fit``. Every value is checked against its
+    declaration when the fitter is built, so a bad one is refused before any work.
+    ``needs_rig`` / ``needs_color`` let the CLI say what is missing before any work starts.
     """
 
     name: ClassVar[str] = "?"
+    options: ClassVar[dict[str, Option]] = {}
     default_conf: ClassVar[dict] = {}
     presets: ClassVar[dict[str, dict]] = {}
     needs_rig: ClassVar[bool] = False
@@ -111,6 +115,7 @@ class FitterBase:
                 )
             base.update(self.presets[preset])
         self.conf = merge_conf(base, options, self.name)
+        check(self.options, options, f"method {self.name!r}")
         if preset is not None:
             self.conf["preset"] = preset
 

@@ -40,75 +40,11 @@ from .feature_fill import (
     nearest_in_superpixel,
 )
 from .feature_match import matches_with_depth, resize_to
+from .feature_options import FALLBACKS, OPTIONS, PAPER, ROBUST
 from .feature_transfer import photo_cost, plane_transfer, resect_candidates, transfer_depth
 from .feature_upsample import upsample_edges
 
 log = logging.getLogger("rigkit.fit.feature")
-
-PAPER = {
-    "detector": "sift",  # Figure 5's dense, blob-like keypoints; scale-invariant across cameras
-    "n_features": 0,  # all SIFT finds
-    "ratio": 0.75,  # Lowe's ratio test, the OpenCV tutorial value
-    "ransac": "fundamental",  # a 3-D scene seen from two places; a homography assumes a plane
-    "ransac_px": 3.0,  # cv2.findFundamentalMat's default
-    "unique": False,
-    "work_scale": 1.0,  # Step 1: the mono image at exactly the RealSense colour resolution
-    "keep_aspect": False,  # the paper stretches; we refuse aspect ratios that differ (>2%)
-    "resize": "linear",  # eq. (1) is cv2.resize with its default interpolation
-    "superpixels": 50,  # SLIC regions; the paper gives none: the best of a sweep (docs)
-    "slic_algorithm": "slico",  # cv2.ximgproc.createSuperpixelSLIC's default
-    "slic_iterations": 10,  # the OpenCV documentation's suggested count
-    "slic_scale": 1.0,
-    "edge_jump": None,  # keep every match, wherever its depth comes from
-    "aggregate": "mean",  # eq. (5)
-    "fill_colour": None,  # superpixels without matches stay empty ("0")
-    "transfer": "none",  # only the matched pixels carry depth
-    "min_matches": 8,  # the fundamental matrix needs 8
-    "fill_min_matches": 8,  # fewer matches with depth: all unknown
-    "retry": None,  # (robust only) a second detector for low-texture frames: "sift", "orb_dense"
-    "retry_below": 0,  # (robust only) run it when fewer matches than this have depth
-    "resect_min_inliers": 12,  # (robust only) fewer resection inliers: no projective transfer
-    "fallback": None,  # (robust only) superpixels for the matches when nothing transfers
-    "transfer_px": 2.0,  # (robust only) RANSAC threshold of the resection
-    "denoise": 0,  # (robust only) median filter size for the carried depth, 0 = none
-    "hole_fill": "superpixel",  # (robust only) or "nearest" or "background" (see fill functions)
-    "photo_check": False,  # (robust only) pick among equally good fits by image agreement
-    "upsample": "nearest",  # eq. (6); "edge": colour-guided at depth edges (feature_upsample)
-    "max_gap": 0.1,  # (robust only) widest hole "background" fills, as a share of the image
-    "fill": True,  # false: keep only OBSERVED pixels (the CLI's --fill is the default here)
-}
-
-# Each change from PAPER measured on benchmarks/transfer_middlebury.py (docs/feature.md).
-ROBUST = {
-    **PAPER,
-    "detector": "orb",  # SIFT: +0.006 clean, -0.002 degraded, 80 ms slower at 640x480
-    "n_features": 2000,
-    "keep_aspect": True,  # any aspect ratio: match at the mono's own shape
-    "resize": "fast",  # 2 ms instead of 23 for 4384x3288; same accuracy
-    "superpixels": 600,  # they only fill holes now: smaller ones follow the image better
-    "slic_algorithm": "slic",
-    "slic_iterations": 1,  # with slic_scale 0.5: ~5 ms instead of 110, no worse (docs)
-    "slic_scale": 0.5,
-    "aggregate": "median",
-    "fill_colour": 12.0,  # empty superpixels from their most similar neighbour (Lab distance)
-    "transfer": "projective",  # the big one: 0.29 -> 0.92 good rate
-    "hole_fill": "background",
-    "photo_check": True,  # guards against a bad resection when matches are few (art)
-    "upsample": "edge",
-    "min_matches": 12,  # a resection needs 6; 12 leaves RANSAC something to choose from
-    "retry": "sift",
-    "retry_below": 70,  # measured: 100 costs art (degraded) 0.011; 12 leaves 3 variants below paper
-    "fallback": "paper",
-}
-
-# What the superpixel fill of the matches uses when no transfer worked (``fallback``).
-FALLBACKS = {
-    "paper": {
-        k: PAPER[k]
-        for k in ("superpixels", "slic_algorithm", "slic_iterations", "slic_scale", "aggregate")
-    }
-    | {"fill_colour": None},
-}
 
 
 @register("feature")
@@ -121,6 +57,7 @@ class FeatureFitter(FitterBase):
     UNKNOWN. ``info`` holds counts, per-stage timings (s) and ``diagnostics`` for the preview.
     """
 
+    options = OPTIONS  # every key, its type, range and help: feature_options.py
     default_conf = {**ROBUST, "preset": "robust"}
     presets = {"paper": PAPER, "robust": ROBUST}
     needs_color = True

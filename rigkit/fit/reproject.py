@@ -27,6 +27,7 @@ import numpy as np
 from .. import _check
 from ..camera import Camera
 from ..errors import InputError, RigkitError
+from ..options import Option, defaults
 from ..rig import Rig
 from . import register
 from .base import DepthResult, FitterBase, Support
@@ -37,6 +38,21 @@ _R_MARGIN = 1.5
 # A triangle wider or taller than this many source-pixel footprints in the target is a wrap
 # or a point next to the mono camera's plane, never a real surface patch.
 _MAX_SIDE_FOOTPRINTS = 24
+
+OPTIONS: dict[str, Option] = {
+    "max_jump": Option(
+        0.05,
+        "relative depth step between neighbouring RealSense pixels that cuts a surface",
+        low=0,
+        low_open=True,
+    ),
+    "threads": Option(0, "CPU threads (0: all this process may use, at most 8)", int, low=0),
+    "fill": Option(False, "edge-aware hole filling guided by the mono image", bool),
+    "fill_reach": Option(24, "how far (mono pixels) filling may reach", int, low=1),
+    "fill_sigma": Option(
+        16.0, "colour sensitivity of the filling (grey levels)", low=0, low_open=True
+    ),
+}
 
 
 @register("reproject")
@@ -51,21 +67,13 @@ class ReprojectFitter(FitterBase):
     ``fill_sigma`` its colour sensitivity (grey levels).
     """
 
-    default_conf = {
-        "max_jump": 0.05,
-        "threads": 0,
-        "fill": False,
-        "fill_reach": 24,
-        "fill_sigma": 16.0,
-    }
+    options = OPTIONS
+    default_conf = defaults(OPTIONS)
     needs_rig = True
     needs_color = False
 
     def __init__(self, **options):
-        super().__init__(**options)
-        jump = self.conf["max_jump"]
-        if not isinstance(jump, (int, float)) or not jump > 0:
-            raise InputError(f"max_jump must be a positive number, got {jump!r}")
+        super().__init__(**options)  # checks every value against OPTIONS
         self._rays_cache: dict = {}  # per RealSense camera: its centre and corner rays
         self._r2_cache: dict = {}  # per mono camera: max_radius2
         self._pool: ThreadPoolExecutor | None = None  # kept: starting threads costs each call

@@ -9,8 +9,9 @@ The pipeline, for rig cameras ``left`` (the view that gets depth) and ``right``:
    Disparity is float32 pixels, ``x_left - x_right`` on the (rectified) left grid, NaN unknown.
 3. :func:`disparity_to_depth` and :func:`point_cloud` through Q (``cv2.reprojectImageTo3D``).
 
-Named presets (``PRESETS``) merge over ``DEFAULT_CONF``; the disparity range comes from the rig
-(focal length, baseline, doffs) and a near/far range in metres unless given in pixels.
+Named presets (``PRESETS``) merge over ``DEFAULT_CONF`` (``options.py`` declares every option);
+the disparity range comes from the rig (focal length, baseline, doffs) and a near/far range in
+metres unless given in pixels.
 """
 
 from __future__ import annotations
@@ -26,6 +27,7 @@ from .. import _check
 from ..errors import InputError, RigkitError
 from ..rig import Rig
 from .match import drop_outside, fill_invalid, raw_disparity, right_view_check, wls_filter
+from .options import DEFAULT_CONF, PRESETS, resolve_conf
 from .rectify import Rectification, RectificationCache
 
 __all__ = [
@@ -42,50 +44,6 @@ __all__ = [
     "resolve_conf",
 ]
 
-DEFAULT_CONF: dict = {
-    "matcher": "sgbm",  # sgbm | bm
-    "mode": "sgbm_3way",  # sgbm_3way | sgbm | hh | hh4
-    "block_size": 3,
-    "p1": 8,  # P1 = p1 * channels * block_size^2 (OpenCV's sample scaling)
-    "p2": 32,  # P2 = p2 * channels * block_size^2
-    "prefilter_cap": 63,
-    "uniqueness": 10,
-    "speckle_window": 100,
-    "speckle_range": 2,  # in pixels of disparity (OpenCV multiplies by 16 internally)
-    "lr_check": "internal",  # internal (SGBM disp12MaxDiff) | right (right matcher) | none
-    "lr_max_diff": 1.0,  # px
-    "filter": "fill",  # fill | wls | none
-    "fill_scale": 0.5,  # resolution of the fill smoother (1.0 = full)
-    "fill_lambda": 8000.0,
-    "fill_sigma": 1.5,
-    "wls_lambda": 8000.0,
-    "wls_sigma": 1.5,
-    "pad": True,  # pad on the left so the first columns get the whole search range
-    "downscale": 1,  # match at 1/downscale resolution, then upsample
-    "near": 0.3,  # metres: sets the largest disparity searched
-    "far": 10.0,  # metres: sets the smallest
-    "min_disparity": None,  # px; None = from near/far and the rig
-    "num_disparities": None,  # px, multiple of 16; None = from near/far and the rig
-    "rectify_alpha": 0.0,  # stereoRectify alpha: 0 only valid pixels, 1 all source pixels
-    "min_confidence": 0.0,  # NaN where confidence is lower (1.0 keeps only measured pixels)
-}
-
-PRESETS: dict[str, dict] = {
-    # a quarter of the pixels and half the disparities: ~4x cheaper, coarser edges
-    "fast": {"downscale": 2, "speckle_window": 50, "fill_scale": 1.0},
-    # SGBM 3-way, internal LR check, fill at half resolution (the defaults)
-    "balanced": {},
-    # a second (right) matcher for the LR check and a full-resolution fill
-    "quality": {"lr_check": "right", "fill_scale": 1.0},
-}
-
-_CHOICES = {
-    "matcher": ("sgbm", "bm"),
-    "mode": ("sgbm_3way", "sgbm", "hh", "hh4"),
-    "lr_check": ("internal", "right", "none"),
-    "filter": ("fill", "wls", "none"),
-}
-
 
 @dataclass
 class StereoResult:
@@ -99,33 +57,6 @@ class StereoResult:
     disparity: np.ndarray
     confidence: np.ndarray
     info: dict = field(default_factory=dict)
-
-
-def resolve_conf(preset: str = "balanced", options: dict | None = None) -> dict:
-    """``DEFAULT_CONF`` with preset ``preset`` and then ``options`` merged over it.
-
-    Raises InputError naming an unknown preset, key or choice.
-    """
-    if preset not in PRESETS:
-        raise InputError(f"unknown stereo preset {preset!r}; known: {', '.join(PRESETS)}")
-    options = dict(options or {})
-    unknown = sorted(set(options) - set(DEFAULT_CONF))
-    if unknown:
-        raise InputError(
-            f"unknown stereo option(s) {', '.join(unknown)}; known: {', '.join(DEFAULT_CONF)}"
-        )
-    conf = {**DEFAULT_CONF, **PRESETS[preset], **options, "preset": preset}
-    for key, choices in _CHOICES.items():
-        if conf[key] not in choices:
-            raise InputError(f"stereo option {key} must be one of {', '.join(choices)}")
-    bs = conf["block_size"]
-    if not isinstance(bs, int) or bs < 1 or bs % 2 == 0 or (conf["matcher"] == "bm" and bs < 5):
-        raise InputError(f"block_size must be an odd integer (>= 5 for bm), got {bs!r}")
-    if conf["matcher"] == "bm" and (conf["filter"] == "wls" or conf["lr_check"] == "right"):
-        raise InputError("filter 'wls' and lr_check 'right' need matcher 'sgbm' (a right matcher)")
-    if not (isinstance(conf["downscale"], int) and conf["downscale"] >= 1):
-        raise InputError(f"downscale must be a positive integer, got {conf['downscale']!r}")
-    return conf
 
 
 def disparity_range(

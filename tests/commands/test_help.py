@@ -59,3 +59,49 @@ def test_list_options_prints_every_key_of_each_method(capsys):
         main(["stereo", "--list-options"])
     out = capsys.readouterr().out
     assert all(k in out for k in DEFAULT_CONF) and "quality" in out
+
+
+def test_list_options_after_method_shows_that_methods_declarations(capsys):
+    with pytest.raises(SystemExit) as e:
+        main(["fit", "--method", "feature", "--list-options"])
+    assert e.value.code == 0
+    out = capsys.readouterr().out
+    assert "fit --method feature" in out and "fit --method reproject" not in out
+    for key, opt in FITTERS["feature"].options.items():
+        line = next(ln for ln in out.splitlines() if ln.split()[:1] in ([key], [key + "*"]))
+        assert opt.accepts() in line and opt.help in line, key
+    with pytest.raises(SystemExit):
+        main(["stereo", "--list-options"])
+    out = capsys.readouterr().out
+    assert "one of sgbm_3way, sgbm, hh, hh4" in out and "a multiple of 16" in out
+
+
+def test_every_cli_choice_comes_from_its_registry():
+    """No command keeps a copy of a registry's names: every argparse choice list is a Registry,
+    and it holds exactly the names of the registry it names."""
+    from rigkit.calib.solve import MODELS
+    from rigkit.commands._common import Registry
+    from rigkit.io.realsense import ALIGN_MODES
+    from rigkit.stereo import PRESETS
+
+    expected = {
+        "rigkit.fit.FITTERS": sorted(FITTERS),
+        "rigkit.fit.FITTERS[*].presets": sorted({p for c in FITTERS.values() for p in c.presets}),
+        "rigkit.stereo.PRESETS": list(PRESETS),
+        "rigkit.calib.solve.MODELS": list(MODELS),
+        "rigkit.io.realsense.ALIGN_MODES": list(ALIGN_MODES),
+    }
+    seen = set()
+    for name, p in _subparsers().items():
+        for action in p._actions:
+            if action.choices is None or isinstance(action, argparse._SubParsersAction):
+                continue
+            where = f"rigkit {name} {action.option_strings}"
+            assert isinstance(action.choices, Registry), f"{where}: a static copy of choices"
+            assert list(action.choices) == expected[action.choices.source], where
+            seen.add(action.choices.source)
+    assert seen == set(expected)  # each registry reaches the CLI
+    # and each name is accepted where it is offered
+    for method in FITTERS:
+        args = build_parser().parse_args(["fit", "--method", method, "--image", "i", "--out", "o"])
+        assert args.method == method
