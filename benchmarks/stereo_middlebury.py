@@ -234,8 +234,9 @@ def speed(reps: int) -> None:
             f"- ratio balanced / {ref[-3:]}: {med[key] / med[ref]:.2f}x of medians, "
             f"{low[key] / low[ref]:.2f}x of minima"
         )
-    for key in ("rectify_s", "match_s", "filter_s"):
-        print(f"  - balanced {key[:-2]}: {1000 * statistics.median(i[key] for i in stages):.1f} ms")
+    for key in ("rectify", "match", "filter"):
+        ms = 1000 * statistics.median(i["timings"][key] for i in stages)
+        print(f"  - balanced {key}: {ms:.1f} ms")
 
 
 def main() -> None:

@@ -28,7 +28,6 @@ COMMANDS = [
     ("realsense-info", "write a RealSense's factory calibration (recording or device) as a rig"),
     ("view", "write a Rerun recording of a rig and a frame's depth, to turn around in 3-D"),
 ]
-EXTRA_COMMANDS: list[tuple[str, str]] = []  # later features append (name, help) here
 
 
 class HelpFormatter(argparse.RawDescriptionHelpFormatter):
@@ -58,7 +57,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--version", action="version", version=f"rigkit {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
-    for name, help_text in COMMANDS + EXTRA_COMMANDS:
+    for name, help_text in COMMANDS:
         mod = importlib.import_module(f".commands.{name.replace('-', '_')}", __package__)
         p = sub.add_parser(
             name,

@@ -114,7 +114,7 @@ def run_fitters(frame: RigFrame, methods: dict | None = None, warm_up: bool = Tr
                 t0 = time.perf_counter()
             res = fitter.fit(frame.mono, frame.rs_color, frame.rs_depth, rig)
         except RigkitError as exc:  # a self-calibration may refuse a frame: no depth, say why
-            res = _refused(frame.mono.shape[:2], exc)
+            res = _refused(frame.mono.shape[:2], exc, fitter.conf)
         out[label] = {
             "depth": res.depth,
             "support": res.support,
@@ -124,13 +124,14 @@ def run_fitters(frame: RigFrame, methods: dict | None = None, warm_up: bool = Tr
     return out
 
 
-def _refused(shape, exc):
-    """An all-unknown result for a method that refused the frame (``info["refused"]``)."""
-    from .fit.base import DepthResult
+def _refused(shape, exc, conf: dict):
+    """An all-unknown result for a method that refused the frame (``info["refused"]``), in the
+    shared info schema."""
+    from .fit.base import DepthResult, Support, support_counts
 
-    return DepthResult(
-        np.full(shape, np.nan, np.float32), np.zeros(shape, np.uint8), {"refused": str(exc)}
-    )
+    support = np.full(shape, Support.UNKNOWN, np.uint8)
+    info = {"refused": str(exc), "timings": {"total": 0.0}, "counts": support_counts(support)}
+    return DepthResult(np.full(shape, np.nan, np.float32), support, {**info, "conf": dict(conf)})
 
 
 def stereo_depth(scene, preset: str = "balanced") -> tuple[np.ndarray, float]:

@@ -160,7 +160,7 @@ def run(args) -> int:
             "%s: %.1f%% of pixels have depth, %.0f ms",
             stem,
             100 * np.isfinite(depth).mean(),
-            1000 * res.info["total_s"],
+            1000 * res.info["timings"]["total"],
         )
     conf_path = written[0].parent / "rigkit-stereo.conf.yaml" if many else None
     conf_path = conf_path or written[0].with_suffix(".conf.yaml")

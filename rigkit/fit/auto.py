@@ -14,6 +14,7 @@ the self-calibration's uncertainty.
 
 from __future__ import annotations
 
+import time
 from dataclasses import replace
 
 from ..errors import RigkitError
@@ -73,6 +74,8 @@ class AutoFitter(FitterBase):
         return self.calibration
 
     def fit(self, mono, rs_color, rs_depth, rig: Rig | None = None) -> DepthResult:
+        t0 = time.perf_counter()
+        selfcal_s = None
         if rig is not None and {"mono", "realsense"} <= set(rig.cameras):
             use, source = rig, {"source": "rig"}
         else:
@@ -93,9 +96,13 @@ class AutoFitter(FitterBase):
                     mono.shape[1::-1],
                     conf=dict(self.conf["selfcal"]),
                 )
+                selfcal_s = time.perf_counter() - t0
             use = cal.rig
             source = {"source": "selfcal", **cal.summary()}
         res = self._reproject.fit(mono, rs_color, rs_depth, use)
         res.info["rig_source"] = source
         res.info["conf"] = dict(self.conf)
+        if selfcal_s is not None:  # the stages of reproject, after the self-calibration
+            res.info["timings"] = {"selfcal": selfcal_s, **res.info["timings"]}
+            res.info["timings"]["total"] = time.perf_counter() - t0
         return res

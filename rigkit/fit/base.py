@@ -32,13 +32,38 @@ class Support(IntEnum):
     OUTSIDE = 4  # outside the RealSense field of view (no depth)
 
 
+# The shared timing stage names (seconds under info["timings"]); a method uses those it has.
+STAGES = (
+    "selfcal",  # auto: self-calibrating the rig from the frame
+    "rectify",  # stereo: remapping the pair
+    "resize",  # feature: the mono image to the working size
+    "match",  # feature matching (feature), disparity search (stereo)
+    "transfer",  # feature: carrying the depth across
+    "reproject",  # reproject: the z-buffered reprojection
+    "superpixels",  # feature: SLIC
+    "fill",  # hole filling (feature, reproject)
+    "filter",  # stereo: the fill or WLS filter of the disparity
+    "upsample",  # feature: enlarging to full size
+    "total",  # every method: the whole call
+)
+
+
+def support_counts(support: np.ndarray) -> dict[str, int]:
+    """Pixels per :class:`Support` code, keyed by its lower-case name (``info["counts"]``)."""
+    return {s.name.lower(): int(np.count_nonzero(support == s)) for s in Support}
+
+
 @dataclass
 class DepthResult:
     """Depth for the mono camera.
 
     depth: H x W float32 metres at the mono camera's full resolution, NaN unknown.
     support: H x W uint8 :class:`Support` codes.
-    info: counts, timings (seconds) and the resolved configuration under ``"conf"``.
+    info: the schema every method shares (stereo's ``StereoResult`` too):
+      ``info["timings"]``: stage -> seconds, with the stage names of :data:`STAGES` and always
+      ``"total"``; ``info["counts"]``: name -> number (for fitters, pixels per Support code,
+      lower-case: ``"observed"``, ``"filled"``, ...); ``info["conf"]``: the resolved
+      configuration. Method-specific entries (``"diagnostics"``, ``"rig_source"``) sit beside.
     """
 
     depth: np.ndarray

@@ -31,7 +31,7 @@ from ..errors import RigkitError
 from ..viz import colorize_depth, depth_colorbar, depth_range, figure_grid, with_key
 from . import _superpixel as sp
 from . import register
-from .base import DepthResult, FitterBase, Support
+from .base import DepthResult, FitterBase, Support, support_counts
 from .feature_fill import (
     background_fill,
     fill_cracks,
@@ -188,6 +188,7 @@ class FeatureFitter(FitterBase):
             support = cv2.resize(support, (W, H), interpolation=cv2.INTER_NEAREST)
         t["upsample"] = time.perf_counter() - t0
         t["total"] = sum(t.values())
+        info["counts"] = support_counts(support)
         info["diagnostics"] = {
             "mono_small": small,
             "mono_pts": m.mono,
@@ -235,9 +236,9 @@ def working_size(mono_size, rs_size, scale: float = 1.0, keep_aspect: bool = Tru
 def _unknown(size, info) -> DepthResult:
     W, H = size
     info["timings"]["total"] = sum(info["timings"].values())
-    return DepthResult(
-        np.full((H, W), np.nan, np.float32), np.full((H, W), Support.UNKNOWN, np.uint8), info
-    )
+    support = np.full((H, W), Support.UNKNOWN, np.uint8)
+    info["counts"] = support_counts(support)
+    return DepthResult(np.full((H, W), np.nan, np.float32), support, info)
 
 
 def draw_matches(a, b, pa, pb, max_lines: int = 300) -> np.ndarray:

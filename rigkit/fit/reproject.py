@@ -30,7 +30,7 @@ from ..errors import InputError, RigkitError
 from ..options import Option, defaults
 from ..rig import Rig
 from . import register
-from .base import DepthResult, FitterBase, Support
+from .base import DepthResult, FitterBase, Support, support_counts
 
 # Points whose normalised radius exceeds this factor times the mono image's largest (at its
 # border) are dropped before distortion: the polynomial can fold them back into the image.
@@ -115,7 +115,8 @@ class ReprojectFitter(FitterBase):
             )
         finally:
             self._spare.append(work)
-        info = {"conf": dict(self.conf), "seconds_reproject": time.perf_counter() - t0}
+        timings = {"reproject": time.perf_counter() - t0}
+        info = {"conf": dict(self.conf), "timings": timings}
         if self.conf["fill"]:
             from ..densify import fill_holes
 
@@ -127,10 +128,10 @@ class ReprojectFitter(FitterBase):
                 reach=int(self.conf["fill_reach"]),
                 sigma_color=float(self.conf["fill_sigma"]),
             )
-            info["seconds_fill"] = time.perf_counter() - t1
-            counts = {s.name.lower(): int(np.count_nonzero(support == s)) for s in Support}
+            timings["fill"] = time.perf_counter() - t1
+            counts = support_counts(support)
         info["counts"] = counts
-        info["seconds"] = time.perf_counter() - t0
+        timings["total"] = time.perf_counter() - t0
         return DepthResult(depth, support, info)
 
     def _n_threads(self) -> int:

@@ -179,13 +179,13 @@ def fill_invalid(
     num, den = cv2.split(out)
     holes = ~valid
     filled = disp.copy()
-    conf = valid.astype(np.float32)
+    confidence = valid.astype(np.float32)
     # under 0.1% support the ratio is numerical noise: leave such pixels unknown
     dh = den[holes]
     with np.errstate(divide="ignore", invalid="ignore"):
         filled[holes] = np.where(dh > 1e-3, num[holes] / dh, np.nan)
-    conf[holes] = np.where(dh > 1e-3, np.clip(dh, 0.0, 0.999), 0.0)
-    return filled, conf
+    confidence[holes] = np.where(dh > 1e-3, np.clip(dh, 0.0, 0.999), 0.0)
+    return filled, confidence
 
 
 def wls_filter(

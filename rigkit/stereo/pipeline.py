@@ -51,12 +51,23 @@ class StereoResult:
 
     disparity: H x W float32 pixels (``x_left - x_right`` on the left grid), NaN unknown.
     confidence: H x W float32 in [0, 1]: 1 measured and checked, below 1 filled, 0 unknown.
-    info: timings (seconds) and the resolved configuration under ``"conf"``.
+    info: the schema of ``rigkit.fit.base.DepthResult``: ``"timings"`` (seconds: ``"match"``,
+    ``"filter"``, ``"total"``; ``StereoPipeline`` adds ``"rectify"``), ``"counts"`` (pixels:
+    ``"pixels"``, ``"measured"`` with confidence 1, ``"valid"`` with a disparity) and ``"conf"``
+    (the resolved configuration).
     """
 
     disparity: np.ndarray
     confidence: np.ndarray
     info: dict = field(default_factory=dict)
+
+
+def _counts(disp: np.ndarray, confidence: np.ndarray) -> dict[str, int]:
+    return {
+        "pixels": int(disp.size),
+        "measured": int(np.count_nonzero(confidence >= 1)),
+        "valid": int(np.count_nonzero(np.isfinite(disp))),
+    }
 
 
 def disparity_range(
@@ -105,29 +116,29 @@ def match(
     if s > 1:
         return _match_downscaled(left, right, conf, s, matchers)
     t0 = time.perf_counter()
-    info: dict = {"conf": dict(conf)}
+    timings: dict = {}
     if conf["filter"] == "wls":
         disp, confidence = wls_filter(left, right, conf, matchers)
-        info["match_s"] = time.perf_counter() - t0
+        timings["match"] = time.perf_counter() - t0  # the WLS filter needs the two matchers'
     else:
         disp, state = raw_disparity(left, right, conf, matchers)
         if conf["lr_check"] == "right":
             disp = right_view_check(disp, state, conf)
         t1 = time.perf_counter()
-        info["match_s"] = t1 - t0
-        info["measured"] = float(np.isfinite(disp).mean())
+        timings["match"] = t1 - t0
         if conf["filter"] == "fill":
             disp, confidence = fill_invalid(
                 disp, left, conf["fill_lambda"], conf["fill_sigma"], conf["fill_scale"]
             )
         else:
             confidence = np.isfinite(disp).astype(np.float32)
-        info["filter_s"] = time.perf_counter() - t1
+        timings["filter"] = time.perf_counter() - t1
     # a fill far from measured pixels is a ratio of two tiny numbers: keep it inside the range
     lo, hi = _search_range(conf)
     drop_outside(disp, confidence, lo, hi)
     _apply_min_confidence(disp, confidence, conf["min_confidence"])
-    info["valid"] = float(np.isfinite(disp).mean())
+    timings["total"] = time.perf_counter() - t0
+    info = {"timings": timings, "counts": _counts(disp, confidence), "conf": dict(conf)}
     return StereoResult(disp, confidence, info)
 
 
@@ -147,6 +158,7 @@ def _apply_min_confidence(disp: np.ndarray, confidence: np.ndarray, threshold: f
 
 def _match_downscaled(left, right, conf: dict, s: int, matchers: dict | None) -> StereoResult:
     """Match at 1/s resolution (range scaled to match) and bring the result back up."""
+    t0 = time.perf_counter()
     h, w = left.shape[:2]
     ws, hs = max(1, round(w / s)), max(1, round(h / s))
     ls = cv2.resize(left, (ws, hs), interpolation=cv2.INTER_AREA)
@@ -162,7 +174,8 @@ def _match_downscaled(left, right, conf: dict, s: int, matchers: dict | None) ->
     confidence = cv2.resize(small.confidence, (w, h), interpolation=cv2.INTER_NEAREST)
     drop_outside(disp, confidence, *_search_range(conf))
     _apply_min_confidence(disp, confidence, conf["min_confidence"])
-    info = dict(small.info, conf=dict(conf), valid=float(np.isfinite(disp).mean()))
+    timings = {**small.info["timings"], "total": time.perf_counter() - t0}
+    info = {"timings": timings, "counts": _counts(disp, confidence), "conf": dict(conf)}
     return StereoResult(disp, confidence, info)
 
 
@@ -299,5 +312,6 @@ class StereoPipeline:
         t1 = time.perf_counter()
         res = match(lr, rr, self.conf, self._matchers)
         depth = disparity_to_depth(res.disparity, rect.Q)
-        info = dict(res.info, rectify_s=t1 - t0, total_s=time.perf_counter() - t0)
+        timings = {"rectify": t1 - t0, **res.info["timings"], "total": time.perf_counter() - t0}
+        info = dict(res.info, timings=timings)
         return StereoFrame(res.disparity, res.confidence, depth, lr, rect, info)

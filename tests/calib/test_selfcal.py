@@ -97,6 +97,8 @@ def test_single_frame_auto_fit_reprojects_with_a_self_calibrated_rig(rig, frames
     assert np.mean(rel < 0.02) > 0.95
     src = res.info["rig_source"]
     assert src["source"] == "selfcal" and src["frames"] == 1 and "rotation_deg" in src["sigma"]
+    t = res.info["timings"]  # the shared info schema: the self-calibration is a stage
+    assert list(t) == ["selfcal", "reproject", "total"] and t["total"] >= t["selfcal"] > 0
     # with a calibrated rig it is reproject itself
     with_rig = FITTERS["auto"](fill=False).fit(mono, color, depth, rig)
     assert with_rig.info["rig_source"] == {"source": "rig"}
