@@ -8,5 +8,5 @@ from .camera import Camera
 from .errors import InputError, RigkitError
 from .rig import Rig
 
-__version__ = "0.1.0"
+__version__ = "0.1.0"  # the only place the version is written (pyproject.toml reads it)
 __all__ = ["Camera", "Rig", "RigkitError", "InputError", "__version__"]

@@ -31,10 +31,13 @@ def image(arr, name: str, channels: tuple[int, ...] = (1, 3)) -> np.ndarray:
 
 
 def bgr(arr, name: str) -> np.ndarray:
-    """Check an H x W x 3 uint8 BGR image (grey H x W is accepted and expanded)."""
+    """Check an H x W x 3 uint8 BGR image; grey (H x W, or H x W x 1) is accepted and
+    expanded to three equal channels, so every caller gets H x W x 3."""
     image(arr, name)
     if arr.dtype != np.uint8:
         raise InputError(f"{name} must be uint8, got {arr.dtype}")
+    if arr.ndim == 3 and arr.shape[2] == 1:
+        arr = arr[:, :, 0]
     if arr.ndim == 2:
         arr = np.repeat(arr[:, :, None], 3, axis=2)
     return arr

@@ -222,13 +222,26 @@ def spanning_tree(detections: dict[str, dict[str, Detection]], reference: str, m
 
 
 def chain(edges_poses: dict[tuple[str, str], tuple[np.ndarray, np.ndarray]], reference: str):
-    """Compose parent->child poses into reference->camera poses. Returns name -> (R, t)."""
+    """Compose parent->child poses into reference->camera poses. Returns name -> (R, t).
+
+    edges_poses: (parent, child) -> (R 3x3, t 3 metres), ``X_child = R @ X_parent + t``.
+    Raises RigkitError naming the cameras when an edge's parent never links to ``reference``
+    (a pass that places nothing would otherwise repeat for ever).
+    """
     poses = {reference: (np.eye(3), np.zeros(3))}
     pending = dict(edges_poses)
     while pending:
+        placed = False
         for (p, c), (R, t) in list(pending.items()):
             if p in poses:
                 Rp, tp = poses[p]
                 poses[c] = (R @ Rp, R @ tp + t)
                 del pending[(p, c)]
+                placed = True
+        if not placed:
+            cut = sorted({c for _, c in pending})
+            raise RigkitError(
+                f"camera(s) {', '.join(cut)} have no chain of shared board views to the "
+                f"reference {reference!r}"
+            )
     return poses

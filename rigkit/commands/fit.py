@@ -25,12 +25,13 @@ Depth PNGs are 16-bit in units of --depth-scale metres (RealSense: 0.001); .npy 
 --bag REC replaces --color and --depth: a RealSense recording (librealsense's .db3/.bag, or a
 ROS bag of the realsense2_camera node: .bag, .db3, .mcap or a rosbag2 folder) is played once,
 and each mono image (--image, a folder with timestamps.csv as 'rigkit capture' writes it, or
-files named by their time in ms) gets the recorded frame nearest in time (--max-skew), whose
-colour frame has the depth frame nearest to it (--depth-skew). The depth is aligned to the
-recording's colour camera by rs.align (a ROS bag's aligned_depth_to_color topic), or by
-rigkit's reprojection when the rig has a 'realsense_depth' camera (from 'rigkit realsense-info')
-or --bag-align rigkit is given; the reproject method skips that step and reprojects the depth
-camera straight into the mono camera. Depth of 65535 or past --max-depth is unknown.
+files named by their time in ms: 1702563456123.5.png, not a frame number like 000001.png) gets
+the recorded frame nearest in time (--max-skew), whose colour frame has the depth frame nearest
+to it (--depth-skew). The depth is aligned to the recording's colour camera by rs.align (a ROS
+bag's aligned_depth_to_color topic), or by rigkit's reprojection when the rig has a
+'realsense_depth' camera (from 'rigkit realsense-info') or --bag-align rigkit is given; the
+reproject method skips that step and reprojects the depth camera straight into the mono camera.
+Depth of 65535 or past --max-depth is unknown.
 
 example:
   rigkit fit --method reproject --rig rig.yaml --image mono.png --depth rs_depth.png \\

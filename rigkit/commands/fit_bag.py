@@ -105,7 +105,7 @@ def run_bag(args, fitter, rig, full_rig) -> int:
         raise RigkitError(
             f"the mono images in {args.image} carry no timestamps: add timestamps.csv "
             "(columns file,timestamp_ms, as 'rigkit capture' writes) or name them by their "
-            "time in milliseconds"
+            "time in milliseconds (at least 4 digits, no leading zero)"
         )
     order = sorted(range(len(monos)), key=lambda i: times[i]) if times else [0]
     many = len(monos) > 1

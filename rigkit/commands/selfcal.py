@@ -231,7 +231,8 @@ def bag_frames(image, bag, max_frames: int, max_skew: float, max_depth: float = 
     if times is None and len(monos) > 1:
         raise RigkitError(
             f"the mono images in {image} carry no timestamps: add timestamps.csv (columns "
-            "file,timestamp_ms, as 'rigkit capture' writes) or name them by their time in ms"
+            "file,timestamp_ms, as 'rigkit capture' writes) or name them by their time in ms "
+            "(at least 4 digits, no leading zero)"
         )
     frames = []
     with open_recording(bag) as rec:

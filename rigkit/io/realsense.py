@@ -48,6 +48,7 @@ from .realsense_frames import (
     color_to_bgr,
     depth_to_metres,
     enum_name,
+    frame_depth_units,
     pair_nearest,
 )
 
@@ -110,9 +111,18 @@ class Recording(RecordingBase):
                     self._rig = rig_from_profiles(profiles, extra, self.lacks)
             except RigkitError as exc:
                 self._rig_error = str(exc)
-        finally:
-            del profiles
-            ctx.unload_device(str(self.path))
+        except BaseException as exc:
+            # an error while reading wins: unloading must not replace it with its own
+            profiles.clear()
+            try:
+                ctx.unload_device(str(self.path))
+            except RuntimeError:
+                pass
+            if isinstance(exc, RuntimeError):  # pyrealsense2's own: say which file, in one line
+                raise RigkitError(f"pyrealsense2 cannot read {self.path}: {exc}") from None
+            raise
+        profiles.clear()  # the profiles die with the device
+        ctx.unload_device(str(self.path))
         self.stats: dict = {}
 
     @property
@@ -177,7 +187,7 @@ class Recording(RecordingBase):
         self.stats["window_ms"] = float(max_skew_ms)
         for c, d, skew in pair_nearest(self._events(), max_skew_ms, self._note_drop):
             depth = aligner(c, d)
-            units = d[0].get_units() if hasattr(d[0], "get_units") else self.depth_units
+            units = frame_depth_units(d[0], self.depth_units)
             self.stats["pairs"] += 1
             self.stats["max_skew_ms"] = max(self.stats["max_skew_ms"], abs(skew))
             yield RealSenseFrame(
@@ -213,7 +223,7 @@ class Recording(RecordingBase):
                 frame_number=int(f.get_frame_number()),
                 depth_timestamp=t,
                 depth_frame_number=int(f.get_frame_number()),
-                depth_units=float(f.as_depth_frame().get_units() or self.depth_units),
+                depth_units=float(frame_depth_units(f, self.depth_units)),
                 domain=enum_name(f.get_frame_timestamp_domain()),
                 aligned=registered,
             )
@@ -307,7 +317,7 @@ class Recording(RecordingBase):
                 if kind == "color":
                     payload = (f, color_to_bgr(f))
                 else:
-                    du = f.as_depth_frame().get_units() or units
+                    du = frame_depth_units(f, units)
                     payload = (f, depth_to_metres(f, du, getattr(self, "_max_depth", MAX_DEPTH_M)))
                 yield kind, f.get_timestamp(), payload
         finally:
@@ -315,14 +325,21 @@ class Recording(RecordingBase):
                 state["running"] = False
                 buf.clear()
                 cond.notify_all()
-            for sensor in started:
-                try:
-                    sensor.stop()
-                    sensor.close()
-                except RuntimeError:
-                    pass
+            release_sensors(started)
             try:
                 ctx.unload_device(str(self.path))
+            except RuntimeError:
+                pass
+
+
+def release_sensors(sensors) -> None:
+    """Stop, then close, each started sensor. Each call has its own guard: a sensor whose
+    ``stop`` fails (the playback already ended) must still be closed, and one failing sensor
+    must not leave the others open."""
+    for sensor in sensors:
+        for step in (sensor.stop, sensor.close):
+            try:
+                step()
             except RuntimeError:
                 pass
 

@@ -7,6 +7,7 @@ Pure helpers shared by bag playback (``rigkit.io.realsense``) and live capture
 
 from __future__ import annotations
 
+import re
 from collections import deque
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
@@ -117,6 +118,17 @@ def color_to_bgr(frame) -> np.ndarray:
         h, w = frame.get_height(), frame.get_width()
         data = np.ascontiguousarray(data, dtype=np.uint8).reshape(h, w, 2)
     return cv2.cvtColor(np.ascontiguousarray(data, dtype=np.uint8), conv)
+
+
+def frame_depth_units(frame, fallback: float | None) -> float | None:
+    """Metres per z16 unit of one depth frame (its own ``get_units``), else ``fallback``.
+
+    frame: an ``rs.frame`` as a callback or frameset hands it out: only its ``rs.depth_frame``
+    view (``as_depth_frame()``) has ``get_units``, so a plain frame is viewed as one first.
+    """
+    view = frame if hasattr(frame, "get_units") else frame.as_depth_frame()
+    units = view.get_units() if view else None
+    return float(units) if units else fallback
 
 
 def depth_to_metres(frame, units: float, max_depth: float | None = MAX_DEPTH_M) -> np.ndarray:
@@ -258,10 +270,23 @@ def _assigned(i, t, item, key, max_skew_ms, on_skip):
         on_skip(i, item, skew)
 
 
+# A file name is a time in ms only when it looks like one: at least 4 digits before an optional
+# decimal part and no leading zero (1702563456123.5, 45231.112, 1000). Zero-padded or short
+# numbers (000001, 0042, 7) are frame numbers, as capture tools write them, not 1 ms, 42 ms, 7 ms
+# (docs/decisions.md).
+_TIME_STEM = re.compile(r"[1-9][0-9]{3,}(\.[0-9]+)?")
+
+
+def stem_time_ms(stem: str) -> float | None:
+    """The time (ms) a file stem gives, or None when the stem does not look like a time."""
+    return float(stem) if _TIME_STEM.fullmatch(stem) else None
+
+
 def read_timestamps(files, folder=None) -> list[float] | None:
     """Capture times (ms) of image ``files``: from ``timestamps.csv`` beside them (columns
-    ``file,timestamp_ms``, as ``rigkit capture`` writes), else from stems that are numbers
-    (``1702563456123.5.png``); None when neither gives every file a time."""
+    ``file,timestamp_ms``, as ``rigkit capture`` writes), else from stems that look like times
+    (:func:`stem_time_ms`: ``1702563456123.5.png``, not ``000001.png``); None when neither
+    gives every file a time."""
     import csv
     from pathlib import Path
 
@@ -278,7 +303,5 @@ def read_timestamps(files, folder=None) -> list[float] | None:
             return [float(rows[f.name]) for f in files]
         except ValueError as exc:
             raise RigkitError(f"{table}: a timestamp is not a number ({exc})") from None
-    try:
-        return [float(f.stem) for f in files]
-    except ValueError:
-        return None
+    times = [stem_time_ms(f.stem) for f in files]
+    return None if None in times else times

@@ -40,6 +40,19 @@ def test_version():
     assert r.returncode == 0 and r.stdout.startswith("rigkit 0.")
 
 
+def test_the_version_is_written_once():
+    """pyproject.toml reads the version from rigkit.__version__ instead of repeating it."""
+    import tomllib
+    from pathlib import Path
+
+    import rigkit
+
+    meta = tomllib.loads((Path(rigkit.__file__).parents[1] / "pyproject.toml").read_text())
+    assert "version" not in meta["project"] and "version" in meta["project"]["dynamic"]
+    assert meta["tool"]["setuptools"]["dynamic"]["version"] == {"attr": "rigkit.__version__"}
+    assert run("--version").stdout.strip() == f"rigkit {rigkit.__version__}"
+
+
 def test_missing_input_file_is_one_sentence_without_traceback(tmp_path):
     r = run(*reproject_args(tmp_path))
     assert r.returncode != 0
