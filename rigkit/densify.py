@@ -80,35 +80,105 @@ def fill_holes(
         raise InputError(f"sigma_color must be a positive grey level, got {sigma_color!r}")
     if not 0 < jump < 1:
         raise InputError(f"jump must be a share between 0 and 1, got {jump!r}")
-    out_depth, out_support = depth.copy(), support.astype(np.uint8, copy=True)
     lut = np.zeros(256, np.uint8)
     lut[[int(c) for c in fill_codes]] = 1
-    idx = np.flatnonzero(cv2.LUT(out_support, lut).view(bool) & ~known)
-    if idx.size == 0 or not known.any():
-        return out_depth, out_support
+    # one pass for what the numpy version took six temporaries and a fancy index to find
+    z, unknown, background, wanted, n_known = _prepare(depth, support.astype(np.uint8), lut)
+    if wanted == 0 or n_known == 0:
+        return depth.copy(), support.astype(np.uint8, copy=True)
     # only pixels within reach of a known pixel
-    dist = cv2.distanceTransform(np.uint8(1) - known.view(np.uint8), cv2.DIST_L2, 3)
-    idx = idx[dist.ravel()[idx] <= reach]
-    if idx.size == 0:
-        return out_depth, out_support
+    dist = cv2.distanceTransform(unknown, cv2.DIST_L2, 3)
     grey = guide if guide.ndim == 2 else cv2.cvtColor(guide, cv2.COLOR_BGR2GRAY)
-    z = np.where(known, depth, np.float32(0))
     # level l reaches 2 r 2**l pixels from its sources: as many levels below as ``reach`` needs
     levels = max(0, int(np.ceil(np.log2(max(1.0, reach / (2 * radius))))))
-    background = _row_background(z)
-    est = _fill_level(z, grey, idx, radius, float(sigma_color) ** 2, jump, levels, background)
-    rest = ~(est > 0)
-    if rest.any():
+    src, zsrc = _far_side(z, radius, jump, background)
+    gf = cv2.ximgproc.createGuidedFilter(grey, radius, float(sigma_color) ** 2)
+    den, num = gf.filter(src), gf.filter(zsrc)
+    out_depth, out_support, rest = _combine(
+        depth,
+        support.astype(np.uint8),
+        unknown,
+        lut,
+        dist,
+        np.float32(reach),
+        den,
+        num,
+        np.uint8(Support.FILLED),
+    )
+    if rest.size == 0:
+        return out_depth, out_support
+    est = np.zeros(rest.size, np.float32)
+    if levels > 0 and min(z.shape) >= 4 * radius:
+        est = _below(zsrc, src, rest, radius, jump, levels)
+    left = ~(est > 0)
+    if left.any():
         # no far-side source in reach: an occluded pixel lies behind a nearer surface, so it
         # takes its row background; any other (a hole on the near surface, away from its edge)
         # the nearest known depth
-        at = idx[rest]
-        behind = (out_support.ravel()[at] == Support.OCCLUDED) & (background.ravel()[at] > 0)
-        est[rest] = np.where(behind, background.ravel()[at], _nearest_known(z, known, at))
+        at = rest[left]
+        back = background.ravel()[at]
+        behind = (out_support.ravel()[at] == Support.OCCLUDED) & (back > 0)
+        fill = back.copy()
+        if not behind.all():
+            fill[~behind] = _nearest_known(z, unknown == 0, at[~behind])
+        est[left] = fill
     got = est > 0
-    out_depth.ravel()[idx[got]] = est[got]
-    out_support.ravel()[idx[got]] = Support.FILLED
+    out_depth.ravel()[rest[got]] = est[got]
+    out_support.ravel()[rest[got]] = Support.FILLED
     return out_depth, out_support
+
+
+@njit(cache=True, nogil=True)
+def _prepare(depth, support, lut):
+    """One pass over H x W ``depth`` (float32 metres, NaN unknown) and ``support`` (uint8):
+    z (float32, 0 unknown), unknown (uint8 1/0, for the distance transform), the row background
+    of each hole pixel (``_row_background``), how many unknown pixels have a code in ``lut``
+    (uint8 1 for the codes to fill), and how many pixels are known."""
+    h, w = depth.shape
+    z = np.empty((h, w), np.float32)
+    unknown = np.empty((h, w), np.uint8)
+    background = np.zeros((h, w), np.float32)
+    wanted = 0
+    n_known = 0
+    for y in range(h):
+        for x in range(w):
+            v = depth[y, x]
+            if v > 0:  # False for NaN
+                z[y, x] = v
+                unknown[y, x] = 0
+                n_known += 1
+            else:
+                z[y, x] = 0
+                unknown[y, x] = 1
+                wanted += lut[support[y, x]]
+        _row_sweeps(z, background, y)  # the row is still in cache
+    return z, unknown, background, wanted, n_known
+
+
+@njit(cache=True, nogil=True)
+def _combine(depth, support, unknown, lut, dist, reach, den, num, filled):
+    """The filled copies of ``depth`` and ``support``: each unknown pixel with a code in ``lut``
+    within ``reach`` of known depth takes ``num / den`` (and the code ``filled``) where the
+    source weight ``den`` is at least ``_MIN_WEIGHT``. Returns (depth, support, the flat
+    indices of the wanted pixels that got nothing: int64)."""
+    h, w = depth.shape
+    out = depth.copy()
+    codes = support.copy()
+    rest = np.empty(h * w, np.int64)
+    n = 0
+    min_weight = np.float32(_MIN_WEIGHT)
+    for y in range(h):
+        for x in range(w):
+            if unknown[y, x] and lut[support[y, x]] and dist[y, x] <= reach:
+                d = den[y, x]
+                e = np.float32(num[y, x] / d) if d > min_weight else np.float32(0)
+                if e > 0:
+                    out[y, x] = e
+                    codes[y, x] = filled
+                else:
+                    rest[n] = y * w + x
+                    n += 1
+    return out, codes, rest[:n].copy()
 
 
 def _nearest_known(z, known, idx) -> np.ndarray:
@@ -197,21 +267,27 @@ def _sources(z, far, keep):
 def _row_background(z):
     """H x W float32: for each hole pixel (z == 0) the farther of the nearest known depths to
     its left and right in its row (the one side where the other is open), 0 elsewhere."""
-    h, w = z.shape
-    out = np.zeros((h, w), np.float32)
-    for y in range(h):
-        last = np.float32(0)
-        for x in range(w):
-            v = z[y, x]
-            if v > 0:
-                last = v
-            else:
-                out[y, x] = last
-        last = np.float32(0)
-        for x in range(w - 1, -1, -1):
-            v = z[y, x]
-            if v > 0:
-                last = v
-            elif last > out[y, x]:
-                out[y, x] = last
+    out = np.zeros(z.shape, np.float32)
+    for y in range(z.shape[0]):
+        _row_sweeps(z, out, y)
     return out
+
+
+@njit(cache=True, nogil=True)
+def _row_sweeps(z, out, y):
+    """Row ``y`` of ``_row_background``: a sweep from the left, then one from the right."""
+    w = z.shape[1]
+    last = np.float32(0)
+    for x in range(w):
+        v = z[y, x]
+        if v > 0:
+            last = v
+        else:
+            out[y, x] = last
+    last = np.float32(0)
+    for x in range(w - 1, -1, -1):
+        v = z[y, x]
+        if v > 0:
+            last = v
+        elif last > out[y, x]:
+            out[y, x] = last
