@@ -37,8 +37,8 @@ class Option:
     default: the value without a preset. kind: bool, int, float (ints are accepted), str or
     dict. choices: the allowed values (a str option with choices). low/high: the range
     (inclusive; ``low_open`` makes ``low`` exclusive). none: ``None`` is allowed too (it means
-    "off" or "from elsewhere", as ``help`` says). rule/rule_text: one more condition and how
-    to say it ("odd", "a multiple of 16").
+    "off" or "from elsewhere", as ``help`` says). rule/rule_text: one more condition and the
+    words for what it leaves ("an odd integer", "a multiple of 16").
     """
 
     default: Any
@@ -73,7 +73,7 @@ class Option:
         if value is None:
             return self.none
         if self.choices is not None:
-            return isinstance(value, str | bool | numbers.Number) and value in self.choices
+            return isinstance(value, self.kind) and value in self.choices
         if self.kind is bool:
             return (
                 isinstance(value, bool) or getattr(getattr(value, "dtype", None), "kind", "") == "b"

@@ -101,6 +101,11 @@ def test_every_cli_choice_comes_from_its_registry():
             assert list(action.choices) == expected[action.choices.source], where
             seen.add(action.choices.source)
     assert seen == set(expected)  # each registry reaches the CLI
+    # the prose of --help describes every registered method and stereo preset, none missing
+    from rigkit.commands import fit, stereo
+
+    assert all(f"\n  {m} " in fit.DESCRIPTION for m in FITTERS)
+    assert all(f"{p} (" in stereo.DESCRIPTION for p in PRESETS)
     # and each name is accepted where it is offered
     for method in FITTERS:
         args = build_parser().parse_args(["fit", "--method", method, "--image", "i", "--out", "o"])
