@@ -174,6 +174,10 @@ def load_board(path) -> BoardSpec:
 
 
 # -- printable boards -------------------------------------------------------------------------
+MAX_DPI = 4800  # beyond any office or photo printer's true resolution
+MAX_BOARD_PIXELS = 1_000_000_000  # 1 GB of grey: an A0 board at 1000 dpi fits
+
+
 def board_image(spec: BoardSpec, dpi: float = 300.0, margin_mm: float = 10.0) -> np.ndarray:
     """The board at true scale for printing at ``dpi``: H x W uint8 grey, white margin of
     ``margin_mm`` around the pattern, the board parameters written in the bottom margin."""
@@ -185,6 +189,16 @@ def board_image(spec: BoardSpec, dpi: float = 300.0, margin_mm: float = 10.0) ->
     sq_px = spec.square * px_per_m
     if sq_px < 8:
         raise RigkitError(f"at {dpi:g} dpi a square is only {sq_px:.1f} px; raise --dpi")
+    m = round(margin_mm / 25.4 * dpi)
+    # the text needs ~4 mm; a smaller margin grows at the bottom only
+    bottom = max(m, round(6 / 25.4 * dpi))
+    page = (w + 2 * m) * (h + m + bottom)
+    if dpi > MAX_DPI or page > MAX_BOARD_PIXELS:
+        raise RigkitError(
+            f"at {dpi:g} dpi with a {margin_mm:g} mm margin the page would be "
+            f"{w + 2 * m}x{h + m + bottom} px ({page / 1e6:.0f} MP); rigkit writes at most "
+            f"{MAX_DPI} dpi and {MAX_BOARD_PIXELS / 1e6:.0f} MP, so lower --dpi or --margin-mm"
+        )
     if spec.type == "charuco":
         pattern = spec.cv_board().generateImage((w, h), marginSize=0, borderBits=1)
     else:
@@ -194,9 +208,6 @@ def board_image(spec: BoardSpec, dpi: float = 300.0, margin_mm: float = 10.0) ->
         pattern = np.where(cell == 0, 0, 255).astype(np.uint8)
     if spec.inverted:
         pattern = 255 - pattern
-    m = round(margin_mm / 25.4 * dpi)
-    # the text needs ~4 mm; a smaller margin grows at the bottom only
-    bottom = max(m, round(6 / 25.4 * dpi))
     img = np.full((h + m + bottom, w + 2 * m), 255, np.uint8)
     img[m : m + h, m : m + w] = pattern
     text = f"rigkit board: {spec.describe()}; print at {dpi:g} dpi, 100% scale"

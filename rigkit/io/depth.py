@@ -23,6 +23,8 @@ from .. import _check
 from ..errors import RigkitError
 from ..viz import colorize_depth  # noqa: F401  (pictures live in rigkit.viz; kept here for callers)
 from .atomic import atomic_write
+from .decode import DEFAULT_MAX_PIXELS, read_checked
+from .images import encode_image
 
 log = logging.getLogger(__name__)
 DEPTH_EXTS = (".png", ".npy", ".pfm")
@@ -65,21 +67,22 @@ def write_pfm(path, arr: np.ndarray) -> Path:
     return atomic_write(path, lambda p: p.write_bytes(head + np.flipud(a).tobytes()))
 
 
-def read_depth(path, scale: float = 0.001) -> np.ndarray:
+def read_depth(
+    path, scale: float = 0.001, max_pixels: int | None = DEFAULT_MAX_PIXELS
+) -> np.ndarray:
     """Read a depth map as H x W float32 metres with NaN unknown.
 
     path: ``.png`` (16-bit, value * ``scale`` metres, 0 unknown), ``.npy`` (float metres, NaN or
     0 unknown) or ``.pfm`` (float metres, inf unknown). scale: metres per PNG unit, e.g. the
-    RealSense ``depth_units`` (default 0.001).
+    RealSense ``depth_units`` (default 0.001). max_pixels: largest width * height accepted,
+    checked before decoding (None: no limit); a truncated or damaged PNG is refused.
     """
     path = Path(path)
     if not path.is_file():
         raise RigkitError(f"depth file {path} does not exist")
     ext = path.suffix.lower()
     if ext == ".png":
-        raw = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
-        if raw is None:
-            raise RigkitError(f"cannot read {path} as a PNG image")
+        raw = read_checked(path, cv2.IMREAD_UNCHANGED, "depth file", max_pixels)
         if raw.dtype != np.uint16 or raw.ndim != 2:
             raise RigkitError(
                 f"{path} is a {raw.dtype} image with shape {raw.shape}; a depth PNG must be "
@@ -88,10 +91,7 @@ def read_depth(path, scale: float = 0.001) -> np.ndarray:
         depth = raw.astype(np.float32) * np.float32(scale)
         depth[raw == 0] = np.nan
     elif ext == ".npy":
-        try:
-            depth = np.load(path, allow_pickle=False)
-        except ValueError as exc:
-            raise RigkitError(f"cannot read {path} as a numpy array: {exc}") from None
+        depth = _load_npy(path, max_pixels)
         if depth.ndim != 2 or not np.issubdtype(depth.dtype, np.floating):
             raise RigkitError(
                 f"{path} must hold an H x W float array, got {depth.dtype} {depth.shape}"
@@ -178,8 +178,8 @@ def _write_depth_file(path: Path, depth: np.ndarray, scale: float) -> Path:
                 65535 * scale,
             )
         units[over | (units < 0)] = 0
-        png = units.astype(np.uint16)
-        return atomic_write(path, lambda p: cv2.imwrite(str(p), png))
+        data = encode_image(path, units.astype(np.uint16))
+        return atomic_write(path, lambda p: p.write_bytes(data))
     if ext == ".npy":
         return atomic_write(path, lambda p: np.save(p, depth.astype(np.float32)))
     if ext == ".pfm":
@@ -187,11 +187,13 @@ def _write_depth_file(path: Path, depth: np.ndarray, scale: float) -> Path:
     raise RigkitError(f"unknown depth format {ext!r} for {path}; use .png, .npy or .pfm")
 
 
-def read_disparity(path, scale: float = 1.0) -> np.ndarray:
+def read_disparity(
+    path, scale: float = 1.0, max_pixels: int | None = DEFAULT_MAX_PIXELS
+) -> np.ndarray:
     """Read a disparity map as float32 pixels with NaN unknown.
 
     ``.pfm``/``.npy`` hold pixels (inf/NaN unknown); a ``.png`` holds disparity * (1/scale)
-    with 0 unknown (Middlebury 2003: scale 1/4, 2005: 1/3).
+    with 0 unknown (Middlebury 2003: scale 1/4, 2005: 1/3). max_pixels as in ``read_depth``.
     """
     path = Path(path)
     if not path.is_file():
@@ -200,10 +202,13 @@ def read_disparity(path, scale: float = 1.0) -> np.ndarray:
     if ext == ".pfm":
         d = read_pfm(path)
     elif ext == ".npy":
-        d = np.load(path, allow_pickle=False).astype(np.float32)
+        d = _load_npy(path, max_pixels)
+        if d.ndim != 2 or not np.issubdtype(d.dtype, np.floating):
+            raise RigkitError(f"{path} must hold an H x W float array, got {d.dtype} {d.shape}")
+        d = d.astype(np.float32)
     elif ext == ".png":
-        raw = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
-        if raw is None or raw.ndim != 2:
+        raw = read_checked(path, cv2.IMREAD_UNCHANGED, "disparity file", max_pixels)
+        if raw.ndim != 2:
             raise RigkitError(f"cannot read {path} as a single-channel disparity PNG")
         d = raw.astype(np.float32) * np.float32(scale)
         d[raw == 0] = np.nan
@@ -211,6 +216,22 @@ def read_disparity(path, scale: float = 1.0) -> np.ndarray:
         raise RigkitError(f"unknown disparity format {ext!r} for {path}; use .pfm, .npy or .png")
     d[~np.isfinite(d)] = np.nan
     return d
+
+
+def _load_npy(path: Path, max_pixels: int | None) -> np.ndarray:
+    """A .npy array, its shape checked against ``max_pixels`` through a memory map before it is
+    read into memory."""
+    try:
+        mapped = np.load(path, allow_pickle=False, mmap_mode="r")
+    except (ValueError, OSError, EOFError) as exc:
+        raise RigkitError(f"cannot read {path} as a numpy array: {exc}") from None
+    n = int(np.prod(mapped.shape[:2])) if mapped.ndim >= 2 else mapped.size
+    if max_pixels is not None and n > max_pixels:
+        raise RigkitError(
+            f"{path} holds a {'x'.join(map(str, mapped.shape))} array, over the limit of "
+            f"{max_pixels / 1e6:g} MP; raise --max-pixels if it is meant to be this large"
+        )
+    return np.array(mapped)
 
 
 def write_disparity(path, disp: np.ndarray) -> Path:

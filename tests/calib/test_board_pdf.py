@@ -44,3 +44,16 @@ def test_pdf_bytes_refuses_colour_and_bad_dpi():
         pdf_bytes(np.zeros((4, 4, 3), np.uint8), 300)
     with pytest.raises(ValueError, match="dpi"):
         pdf_bytes(np.zeros((4, 4), np.uint8), 0)
+
+
+@pytest.mark.parametrize(
+    ("dpi", "margin"), [("100000", "10"), ("5000", "10"), ("300", "1e9"), ("1200", "20000")]
+)
+def test_board_size_and_dpi_are_bounded_before_any_allocation(dpi, margin, tmp_path, capsys):
+    """`rigkit board --dpi 100000` once tried to allocate 1.4 TB ("internal error")."""
+    out = tmp_path / "b.png"
+    argv = ["board", "--board", str(BOARDS / "charuco_a4.yaml"), "--out", str(out)]
+    assert main([*argv, "--dpi", dpi, "--margin-mm", margin]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "lower --dpi or --margin-mm" in err and len(err.splitlines()) == 1
+    assert not out.exists()
