@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
 from ..errors import RigkitError
@@ -113,3 +114,20 @@ def options_table(title: str, default: dict, presets: dict[str, dict], default_p
     if names:
         lines.append("  (* the presets differ here)")
     return "\n".join(lines)
+
+
+def add_skip_missing(p) -> None:
+    """--skip-missing: leave out the frames one input lacks (named in the summary) instead of
+    refusing the batch."""
+    p.add_argument(
+        "--skip-missing",
+        action="store_true",
+        help="leave out frames that one input lacks, naming each (default: refuse the batch)",
+    )
+
+
+def report_skipped(pairing) -> None:
+    """Print, to stderr, the frames a ``Pairing`` left out and which input lacked each."""
+    for role, stems in pairing.missing.items():
+        shown = ", ".join(stems[:10]) + (f" and {len(stems) - 10} more" if len(stems) > 10 else "")
+        print(f"skipped {len(stems)} frame(s) that --{role} lacks: {shown}", file=sys.stderr)

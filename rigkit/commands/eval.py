@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from ._common import add_depth_scale  # stdlib only: keeps --help fast
+from ._common import add_depth_scale, add_skip_missing  # stdlib only: keeps --help fast
 
 DESCRIPTION = """\
 Compare predicted depth maps with ground truth, overall and per frame. --pred and --gt are each
@@ -26,7 +26,11 @@ example:
 def add_arguments(p) -> None:
     p.add_argument("--pred", required=True, help="predicted depth file or folder")
     p.add_argument("--gt", required=True, help="ground-truth depth file or folder")
-    p.add_argument("--mask", help="mask image or folder (non-zero pixels are evaluated)")
+    p.add_argument(
+        "--mask",
+        help="mask image or folder (non-zero pixels are evaluated); one image serves every frame",
+    )
+    add_skip_missing(p)
     add_depth_scale(p, "for both pred and gt")
     p.add_argument(
         "--gt-depth-scale",
@@ -49,7 +53,7 @@ def run(args) -> int:
 
     from .. import io
     from ..evaluate import evaluate_files, format_table
-    from ._common import progress
+    from ._common import progress, report_skipped
 
     inputs = {
         "pred": io.list_files(args.pred, io.depth.DEPTH_EXTS),
@@ -57,7 +61,9 @@ def run(args) -> int:
     }
     if args.mask:
         inputs["mask"] = io.list_files(args.mask, io.images.IMAGE_EXTS)
-    frames = io.pair_by_stem(inputs)
+    pairing = io.pair_frames(inputs, skip_missing=args.skip_missing, shared=("mask",))
+    report_skipped(pairing)
+    frames = pairing.frames
     report = evaluate_files(
         progress(frames, desc="eval"),
         scale=args.depth_scale,

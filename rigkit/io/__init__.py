@@ -18,7 +18,7 @@ from .depth import (
     write_pfm,
 )
 from .images import read_image, write_image
-from .pairing import list_files, pair_by_stem
+from .pairing import Pairing, list_files, pair_by_stem, pair_frames
 
 __all__ = [
     "atomic_path",
@@ -28,6 +28,8 @@ __all__ = [
     "depth_camera_path",
     "list_files",
     "pair_by_stem",
+    "pair_frames",
+    "Pairing",
     "read_depth",
     "read_depth_camera",
     "read_disparity",
