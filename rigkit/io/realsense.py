@@ -327,6 +327,10 @@ class Recording(RecordingBase):
                 pass
 
 
+def _db3s(p: Path):
+    return p.glob("*.db3") if p.is_dir() else ()
+
+
 def open_recording(path, topics: dict | None = None):
     """A recording opened for playback, whichever tool wrote it.
 
@@ -335,9 +339,12 @@ def open_recording(path, topics: dict | None = None):
     .mcap, a rosbag2 folder) through rosbags as a ``ros_bag.RosRecording``. topics: {kind:
     topic} overrides for ROS bags (kind: color, depth, color_info, depth_info).
     """
+    from .bag_check import check_sqlite
     from .ros_bag import RosRecording, bag_flavour, is_ros_path
 
     p = Path(path)
+    for db in [p] if p.suffix.lower() == ".db3" and p.is_file() else sorted(_db3s(p)):
+        check_sqlite(db)  # damage is reported as damage, not as frames that do not pair
     if is_ros_path(p):
         return RosRecording(p, topics)
     p = check_bag_path(p)
