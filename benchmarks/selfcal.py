@@ -10,13 +10,15 @@ Parts (all by default, or name some with --parts):
               unchanged: the drift reported against the truth.
   speed       selfcal of 5 frames, medians of --repeats runs, on all cores and on one.
   middlebury  the six dev scenes, one frame each, only the RealSense intrinsics given: auto
-              against reproject with the true rig and against feature robust.
+              against reproject with the true rig and against feature robust and paper;
+              --textures and --degrade-seeds add unseen variants (low texture, other noise).
 
 The mono renders (1920x1200, the slow part) are cached in --cache; the RealSense views are
 rendered for each seed (its pose differs).
 
 usage: .venv/bin/python benchmarks/selfcal.py [--parts synthetic,drift,speed,middlebury]
            [--seeds 20] [--cache /tmp/rigkit-selfcal-cache] [--json out.json]
+           [--textures original,contrast,blur,patches] [--degrade-seeds 0,1,2]
 """
 
 from __future__ import annotations
@@ -201,10 +203,18 @@ def speed(cache: Path, repeats: int) -> dict:
     return out
 
 
-def middlebury(selfcal_conf: dict | None = None) -> list[dict]:
+def middlebury(
+    selfcal_conf: dict | None = None, textures=("original",), degrade_seeds=(0,)
+) -> list[dict]:
     """auto (RealSense intrinsics only, one frame) against reproject with the true rig, both
     without and with hole filling, and feature robust; good rates. ``selfcal_conf``: options
-    over auto's self-calibration ones."""
+    over auto's self-calibration ones. ``textures``: the low-texture versions of
+    benchmarks/transfer_middlebury.py (original, contrast, blur, patches); ``degrade_seeds``:
+    the seeds of the degraded depth (0 is the dev figure, others are unseen variants). auto is
+    calibrated once per frame and then fits with each of its fills; ``auto-fill-view`` fills
+    only inside the RealSense's view, as reproject-fill does (``fill_outside=false``)."""
+    from transfer_middlebury import low_texture
+
     from rigkit.compare import realsense_view
     from rigkit.datasets import DEV_SCENES, load_scene
     from rigkit.errors import RigkitError
@@ -212,61 +222,78 @@ def middlebury(selfcal_conf: dict | None = None) -> list[dict]:
     from rigkit.fit import FITTERS
 
     sc = {**FITTERS["auto"].default_conf["selfcal"], **(selfcal_conf or {})}
-    runs = {
-        "auto": ("auto", {"fill": False, "selfcal": sc}, False),
-        "reproject": ("reproject", {}, True),
-        "auto-fill": ("auto", {"selfcal": sc}, False),
-        "reproject-fill": ("reproject", {"fill": True}, True),
-        "robust": ("feature", {}, False),
+    autos = {
+        "auto": {"fill": False, "selfcal": sc},
+        "auto-fill-view": {"fill_outside": False, "selfcal": sc},
+        "auto-fill": {"selfcal": sc},
     }
+    others = {
+        "reproject": ("reproject", {}),
+        "reproject-fill": ("reproject", {"fill": True}),
+        "robust": ("feature", {}),
+        "paper": ("feature", {"preset": "paper"}),
+    }
+    labels = [*autos, *others]
     rows = []
     print(
-        "\n| scene | depth | " + " | ".join(runs) + " | auto ÷ reproject | auto-fill ÷ "
-        "reproject-fill |"
+        "\n| scene | texture | depth | seed | " + " | ".join(labels) + " | auto ÷ reproject | "
+        "auto-fill − robust |"
     )
-    print("| --- | --- |" + " ---: |" * (len(runs) + 2))
+    print("| --- | --- | --- | ---: |" + " ---: |" * (len(labels) + 2))
     for name in DEV_SCENES:
         scene = load_scene(name)
-        for cond in ("clean", "degraded"):
-            f = realsense_view(scene, scale=0.5, degrade=cond == "degraded", seed=0)
-            only_rs = Rig({"realsense": f.rig["realsense"]})
-            g = {}
-            for label, (method, opts, true_rig) in runs.items():
-                try:
-                    res = FITTERS[method](**opts).fit(
-                        f.mono, f.rs_color, f.rs_depth, f.rig if true_rig else only_rs
+        for texture in textures:
+            for cond in ("clean", "degraded"):
+                for seed in degrade_seeds if cond == "degraded" else (0,):
+                    f = realsense_view(scene, scale=0.5, degrade=cond == "degraded", seed=seed)
+                    mono, color = low_texture(f.mono, texture), low_texture(f.rs_color, texture)
+                    g = {}
+                    try:
+                        cal = FITTERS["auto"](**autos["auto"]).calibrate(
+                            [(mono, color, f.rs_depth)], f.rig["realsense"]
+                        )
+                        s_ = cal.summary()
+                        g["auto_selfcal"] = {k: s_[k] for k in ("rms_px", "points", "fixed")}
+                        g["auto_selfcal"]["fx_sigma_pct"] = s_["sigma"]["fx_pct"]
+                    except RigkitError as exc:  # a refusal scores 0: nothing was given
+                        print(f"# {name} {texture} {cond} {seed} auto: {exc}")
+                        cal = None
+                    for label, opts in autos.items():
+                        if cal is None:
+                            g[label] = 0.0
+                            continue
+                        fitter = FITTERS["auto"](**opts)
+                        fitter.calibration = cal
+                        res = fitter.fit(mono, color, f.rs_depth)
+                        g[label] = depth_metrics(res.depth, f.gt, f.mask)["good_rate"]
+                    for label, (method, opts) in others.items():
+                        try:
+                            res = FITTERS[method](**opts).fit(mono, color, f.rs_depth, f.rig)
+                            g[label] = depth_metrics(res.depth, f.gt, f.mask)["good_rate"]
+                        except RigkitError as exc:
+                            print(f"# {name} {texture} {cond} {seed} {label}: {exc}")
+                            g[label] = 0.0
+                    row = {"scene": name, "texture": texture, "condition": cond, "seed": seed}
+                    rows.append({**row, **g})
+                    print(
+                        f"| {name} | {texture} | {cond} | {seed} | "
+                        + " | ".join(f"{g[k]:.3f}" for k in labels)
+                        + f" | {g['auto'] / max(g['reproject'], 1e-9):.3f} | "
+                        f"{g['auto-fill'] - g['robust']:+.3f} |",
+                        flush=True,
                     )
-                    g[label] = depth_metrics(res.depth, f.gt, f.mask)["good_rate"]
-                    if label == "auto":
-                        src = res.info["rig_source"]
-                        g["auto_selfcal"] = {k: src[k] for k in ("rms_px", "points", "fixed")} | {
-                            "fx_sigma_pct": src["sigma"]["fx_pct"]
-                        }
-                except RigkitError as exc:  # a refusal scores 0: nothing was given
-                    print(f"# {name} {cond} {label}: {exc}")
-                    g[label] = 0.0
-            rows.append({"scene": name, "condition": cond, **g})
+    for texture in textures:
+        for cond in ("clean", "degraded"):
+            rs = [r for r in rows if r["condition"] == cond and r["texture"] == texture]
+            m = {k: np.mean([r[k] for r in rs]) for k in labels}
+            worst = min(r["auto"] / max(r["reproject"], 1e-9) for r in rs)
+            above = sum(r["auto-fill"] > r["robust"] for r in rs)
             print(
-                f"| {name} | {cond} | "
-                + " | ".join(f"{g[k]:.3f}" for k in runs)
-                + f" | {g['auto'] / max(g['reproject'], 1e-9):.3f} | "
-                f"{g['auto-fill'] / max(g['reproject-fill'], 1e-9):.3f} |",
-                flush=True,
+                f"mean ({texture}, {cond}, {len(rs)} frames): "
+                + ", ".join(f"{k} {v:.3f}" for k, v in m.items())
+                + f"; worst auto / reproject {worst:.3f}; auto-fill above robust on {above} "
+                f"of {len(rs)}"
             )
-            if "auto_selfcal" in g:
-                a = g["auto_selfcal"]
-                print(
-                    f"#   auto's selfcal: RMS {a['rms_px']:.2f} px, {a['points']} points, fx sigma "
-                    f"{a['fx_sigma_pct']:.2f}%, held {', '.join(a['fixed']) or 'nothing'}"
-                )
-    for cond in ("clean", "degraded"):
-        m = {k: np.mean([r[k] for r in rows if r["condition"] == cond]) for k in runs}
-        worst = min(r["auto"] / r["reproject"] for r in rows if r["condition"] == cond)
-        print(
-            f"mean ({cond}): "
-            + ", ".join(f"{k} {v:.3f}" for k, v in m.items())
-            + f"; worst scene auto / reproject {worst:.3f}"
-        )
     return rows
 
 
@@ -277,6 +304,16 @@ def main(argv=None) -> int:
     p.add_argument("--repeats", type=int, default=5)
     p.add_argument("--cache", type=Path, default=Path("/tmp/rigkit-selfcal-cache"))
     p.add_argument("--json", help="also write every row as JSON here")
+    p.add_argument(
+        "--textures",
+        default="original",
+        help="middlebury: low-texture versions (original,contrast,blur,patches)",
+    )
+    p.add_argument(
+        "--degrade-seeds",
+        default="0",
+        help="middlebury: seeds of the degraded depth (0: the dev figure; others: variants)",
+    )
     p.add_argument(
         "--set",
         action="append",
@@ -297,7 +334,9 @@ def main(argv=None) -> int:
     if "speed" in parts:
         out["speed"] = speed(a.cache, a.repeats)
     if "middlebury" in parts:
-        out["middlebury"] = middlebury(conf)
+        out["middlebury"] = middlebury(
+            conf, a.textures.split(","), [int(v) for v in a.degrade_seeds.split(",")]
+        )
     if a.json:
         Path(a.json).write_text(json.dumps(out, indent=1, default=float))
     return 0

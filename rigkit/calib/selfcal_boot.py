@@ -53,7 +53,7 @@ def bootstrap(x, free, pts, sig, c, rng, size) -> dict:
     for _ in range(c["bootstrap"]):
         pick = rng.integers(0, len(ids), len(ids))
         idx = np.concatenate([members[k] for k in pick])
-        xb = so.refine(x, free, pts.X[idx], pts.uv[idx], sig[idx], max_nfev=30)
+        xb = so.refit(x, free, pts.X[idx], pts.uv[idx], sig[idx])
         Rb, tb = rig_pose(xb)
         rot.append(angle_deg(Rb, R0))
         tr.append(np.linalg.norm(tb - t0) * 1000)

@@ -12,6 +12,14 @@ from ..camera import Camera
 from ..errors import RigkitError
 from . import selfcal_solve as so
 
+# OpenCV's SIFT (firstOctave -1, enable_precise_upscale off) reports every keypoint 0.25 px
+# right of and below the feature, in each image's own pixels: it doubles the image with pixel
+# centres mapped as (u + 0.5) * 2 - 0.5 and halves the coordinates back as u / 2. A Gaussian
+# blob at (100, 80) is found at (100.24, 80.24) (tests/calib/test_selfcal.py). Mono and
+# RealSense pixels differ in size, so the two offsets do not cancel: uncorrected, they turned
+# the synthetic rigs by about 0.003 degrees, as much as the rotation's own standard deviation.
+SIFT_OFFSET_PX = 0.25
+
 
 class SelfCalError(RigkitError):
     """Self-calibration refused: the frames do not determine the rig (one sentence why)."""
@@ -53,10 +61,11 @@ def frame_points(mono, rs_color, rs_depth, rs_cam: Camera, conf: dict):
     for det in (conf["detector"], conf["retry"]):
         n = conf["n_features"] if det == conf["detector"] else 0
         m = match_features(g1, g2, det, n or (2000 if det == "orb" else 0), conf["ratio"])
-        z = sample_depth(rs_depth, m.rs, conf["edge_jump"])
+        off = SIFT_OFFSET_PX if det == "sift" else 0.0
+        z = sample_depth(rs_depth, m.rs - off, conf["edge_jump"])
         ok = np.isfinite(z) & (z > 0)
-        mono_pts.append(m.mono[ok])
-        rs_pts.append(np.column_stack([m.rs[ok], z[ok]]))
+        mono_pts.append(m.mono[ok] - off)
+        rs_pts.append(np.column_stack([m.rs[ok] - off, z[ok]]))
         if det is None or ok.sum() >= conf["retry_below"] or conf["retry"] is None:
             break
     mp, rz = np.concatenate(mono_pts), np.concatenate(rs_pts)
@@ -126,11 +135,13 @@ def check_geometry(X: np.ndarray, conf: dict, known: bool, rng) -> str | None:
 
 
 def collect(frames, rs_cam: Camera, mono_size, conf, mono_cam: Camera | None):
-    """Per-frame correspondences with a per-frame RANSAC; returns (Points, kept per frame)."""
-    W = mono_size[0]
-    parts, per_frame = [], []
-    for i, (mono, rs_color, rs_depth) in enumerate(frames):
-        uv, X = frame_points(mono, rs_color, rs_depth, rs_cam, conf)
+    """Per-frame correspondences with a per-frame RANSAC; returns (Points, kept per frame).
+    Frames are matched side by side on as many threads as OpenCV may use: SIFT's own
+    parallelism keeps only about one of two cores busy."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    def one(i, frame):
+        uv, X = frame_points(*frame, rs_cam, conf)
         keep = np.zeros(len(uv), bool)
         if len(uv) >= 12:
             if mono_cam is not None:
@@ -138,12 +149,19 @@ def collect(frames, rs_cam: Camera, mono_size, conf, mono_cam: Camera | None):
                 if found is not None:
                     keep[found[2]] = True
             else:
-                init = so.dlt_init(X, uv, conf["frame_share"] * W, seed=conf["seed"])
+                init = so.dlt_init(X, uv, conf["frame_share"] * mono_size[0], seed=conf["seed"])
                 # no camera fits this frame alone (coplanar points, say): keep its points for
                 # the global checks, which say why in one sentence
                 keep = init[1] if init is not None else np.ones(len(uv), bool)
-        per_frame.append(int(keep.sum()))
-        parts.append(Points(uv[keep], X[keep], np.full(int(keep.sum()), i)))
+        return Points(uv[keep], X[keep], np.full(int(keep.sum()), i))
+
+    workers = max(1, min(len(frames), cv2.getNumThreads()))
+    if workers == 1:
+        parts = [one(i, f) for i, f in enumerate(frames)]
+    else:
+        with ThreadPoolExecutor(workers) as pool:
+            parts = list(pool.map(one, range(len(frames)), frames))
+    per_frame = [len(p) for p in parts]
     pts = Points(
         np.concatenate([p.uv for p in parts]) if parts else np.zeros((0, 2)),
         np.concatenate([p.X for p in parts]) if parts else np.zeros((0, 3)),

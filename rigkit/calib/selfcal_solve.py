@@ -100,6 +100,36 @@ def refine(x0, free, X, uv, sigma, f_scale: float = 2.0, max_nfev: int = 100):
     return full(r.x)
 
 
+def refit(x0, free, X, uv, sigma, f_scale: float = 2.0, steps: int = 5):
+    """A few Gauss-Newton steps of the same robust problem as :func:`refine`, from x0 (soft L1
+    as iteratively reweighted least squares: weight 1 / sqrt(1 + (r / f_scale)^2) per
+    residual). For the bootstrap, whose replicates start next to their optimum: a tenth of
+    ``least_squares``' cost for the same answer. Returns the full parameter vector."""
+    x = np.asarray(x0, np.float64).copy()
+    w = np.repeat(1.0 / sigma, 2)
+    obs = uv.ravel()
+    for _ in range(steps):
+        uvp, J = project(x, X, jac=True)
+        r = (uvp.ravel() - obs) * w
+        J = J[:, free] * w[:, None]
+        a = 1.0 / np.sqrt(1.0 + (r / f_scale) ** 2)  # the IRLS weight
+        # normal equations, k x k (k <= 15): no SVD, which costs 100x more with BLAS threads
+        # on a busy machine; the columns differ by orders of magnitude (radians, metres,
+        # pixels), so they are scaled to unit length first
+        A = np.einsum("ni,n,nj->ij", J, a, J)
+        g = np.einsum("ni,n->i", J, a * r)
+        d = np.sqrt(np.diag(A))
+        d[d == 0] = 1.0
+        try:
+            dx = -np.linalg.solve(A / np.outer(d, d), g / d) / d
+        except np.linalg.LinAlgError:
+            break
+        x[free] += dx
+        if np.all(np.abs(dx) * d < 1e-6 * np.sqrt(len(r))):
+            break
+    return x
+
+
 def errors(x, X, uv) -> np.ndarray:
     """Reprojection error in pixels (N,)."""
     return np.linalg.norm(project(x, X) - uv, axis=1)

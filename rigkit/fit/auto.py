@@ -14,10 +14,14 @@ the self-calibration's uncertainty.
 
 from __future__ import annotations
 
+import time
+
+import numpy as np
+
 from ..errors import RigkitError
 from ..rig import Rig
 from . import register
-from .base import DepthResult, FitterBase
+from .base import DepthResult, FitterBase, Support
 from .reproject import ReprojectFitter
 
 
@@ -30,9 +34,11 @@ class AutoFitter(FitterBase):
     calibrated rig (cameras mono and realsense), or a rig with only the ``realsense`` camera
     (its intrinsics) to self-calibrate against, or None after :meth:`calibrate`.
 
-    Options: those of ``reproject`` (``fill`` on by default: a complete depth map), ``frames``
-    (how many frames the CLI self-calibrates from, at most) and ``selfcal`` (a dict of options
-    over ``rigkit.calib.selfcal.DEFAULTS``; by default fx may be known to 10% instead of 2%).
+    Options: those of ``reproject`` (``fill`` on by default: a complete depth map),
+    ``fill_outside`` (the fill also reaches the mono pixels outside the RealSense's view, as far
+    as ``fill_reach``), ``frames`` (how many frames the CLI self-calibrates from, at most) and
+    ``selfcal`` (a dict of options over ``rigkit.calib.selfcal.DEFAULTS``; by default fx may be
+    known to 10% instead of 2%).
     """
 
     # fx known to 10% is enough here: the depth it carries depends on fx and t_z together, which
@@ -40,6 +46,9 @@ class AutoFitter(FitterBase):
     default_conf = {
         **ReprojectFitter.default_conf,
         "fill": True,
+        # the strip beside the image that the RealSense cannot see (its baseline's near-range
+        # blind side) is most of what reproject's fill leaves unknown: docs/selfcal.md
+        "fill_outside": True,
         "frames": 10,
         "selfcal": {"max_fx_std": 0.10},
     }
@@ -48,7 +57,9 @@ class AutoFitter(FitterBase):
     def __init__(self, **options):
         super().__init__(**options)
         keys = ReprojectFitter.default_conf
-        self._reproject = ReprojectFitter(**{k: v for k, v in self.conf.items() if k in keys})
+        opts = {k: v for k, v in self.conf.items() if k in keys}
+        # auto fills itself (below), so that the fill may reach outside the RealSense's view
+        self._reproject = ReprojectFitter(**{**opts, "fill": False})
         self.calibration = None  # a rigkit.calib.selfcal.SelfCal once calibrated
 
     def calibrate(self, frames, rs_cam, mono_cam=None):
@@ -90,6 +101,29 @@ class AutoFitter(FitterBase):
             use = cal.rig
             source = {"source": "selfcal", **cal.summary()}
         res = self._reproject.fit(mono, rs_color, rs_depth, use)
+        if self.conf["fill"]:
+            res = self._fill(res, mono)
         res.info["rig_source"] = source
         res.info["conf"] = dict(self.conf)
         return res
+
+    def _fill(self, res: DepthResult, mono) -> DepthResult:
+        """reproject's hole fill (``rigkit.densify.fill_holes``), with OUTSIDE pixels too when
+        ``fill_outside``."""
+        from ..densify import DEFAULT_FILL_CODES, fill_holes
+
+        t1 = time.perf_counter()
+        codes = DEFAULT_FILL_CODES + ((Support.OUTSIDE,) if self.conf["fill_outside"] else ())
+        depth, support = fill_holes(
+            res.depth,
+            mono,
+            res.support,
+            reach=int(self.conf["fill_reach"]),
+            sigma_color=float(self.conf["fill_sigma"]),
+            fill_codes=codes,
+        )
+        info = dict(res.info)
+        info["seconds_fill"] = time.perf_counter() - t1
+        info["seconds"] = info.get("seconds", 0.0) + info["seconds_fill"]
+        info["counts"] = {s.name.lower(): int(np.count_nonzero(support == s)) for s in Support}
+        return DepthResult(depth, support, info)

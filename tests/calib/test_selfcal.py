@@ -79,6 +79,19 @@ def test_unknown_intrinsics_recover_focal_length_and_distortion(rig, frames):
     assert 0 < res.sigma["fx_pct"] < 1
 
 
+def test_sift_offset_that_selfcal_removes_is_what_opencv_sift_adds():
+    """OpenCV's SIFT reports keypoints 0.25 px right of and below the feature (its doubled
+    first octave); the self-calibration subtracts exactly that (SIFT_OFFSET_PX)."""
+    from rigkit.calib.selfcal_points import SIFT_OFFSET_PX
+
+    yy, xx = np.mgrid[0:160, 0:160].astype(np.float64)
+    for cx, cy in ((80.0, 64.0), (50.3, 97.7)):
+        img = np.uint8(128 + 100 * np.exp(-((xx - cx) ** 2 + (yy - cy) ** 2) / 18.0))
+        kps = cv2.SIFT_create().detect(img, None)
+        pt = np.array(min(kps, key=lambda k: np.hypot(k.pt[0] - cx, k.pt[1] - cy)).pt)
+        assert np.all(np.abs(pt - [cx, cy] - SIFT_OFFSET_PX) < 0.03)
+
+
 def test_drift_is_reported_when_the_mount_moved_and_not_on_the_true_rig(rig, frames):
     same = self_calibrate(frames, rig["realsense"], MONO, start=rig).drift
     assert not same["moved"]
@@ -101,6 +114,30 @@ def test_single_frame_auto_fit_reprojects_with_a_self_calibrated_rig(rig, frames
     with_rig = FITTERS["auto"](fill=False).fit(mono, color, depth, rig)
     assert with_rig.info["rig_source"] == {"source": "rig"}
     assert np.array_equal(with_rig.depth, ref.depth, equal_nan=True)
+
+
+def test_auto_fill_reaches_outside_the_realsense_view_and_is_right_there(rig, frames, mono_rays):
+    from rigkit.fit.base import Support
+
+    mono, color, depth = frames[0]
+    R, t = ss.world_poses(3, seed=3)[0]
+    gt = sy.render(ss.room(3, boxes=3), mono_rays, R, t)[1]  # the mono camera's true depth
+    bare = FITTERS["reproject"]().fit(mono, color, depth, rig)
+    inside = FITTERS["auto"](fill_outside=False).fit(mono, color, depth, rig)
+    ref = FITTERS["reproject"](fill=True).fit(mono, color, depth, rig)
+    assert np.array_equal(inside.depth, ref.depth, equal_nan=True)  # = reproject's own fill
+    res = FITTERS["auto"]().fit(mono, color, depth, rig)
+    out = bare.support == Support.OUTSIDE
+    assert out.sum() > 500  # the rig's blind strip is there to be filled
+    got = out & (res.support == Support.FILLED)
+    assert got.sum() > 0.5 * out.sum() and np.array_equal(
+        res.depth[~out], inside.depth[~out], equal_nan=True
+    )
+    # extrapolated, not measured: slanted floor and walls run on beyond the view, so about half
+    # lands within 5 % (robust's superpixel fill of the same pixels: 54-61 %)
+    rel = np.abs(res.depth[got] / gt[got] - 1)
+    assert np.median(rel) < 0.06 and np.mean(rel < 0.05) > 0.4 and np.mean(rel < 0.2) > 0.9
+    assert res.info["counts"]["outside"] == int(np.sum(res.support == Support.OUTSIDE))
 
 
 def test_textureless_frames_are_refused_in_one_sentence(rig):
