@@ -211,7 +211,8 @@ def middlebury(
     over auto's self-calibration ones. ``textures``: the low-texture versions of
     benchmarks/transfer_middlebury.py (original, contrast, blur, patches); ``degrade_seeds``:
     the seeds of the degraded depth (0 is the dev figure, others are unseen variants). auto is
-    calibrated once per frame and then fits with each of its fills; ``auto-fill-view`` fills
+    calibrated once per frame and then fits with each of its fills (a frame that does not
+    self-calibrate falls back to feature robust, as auto's fit does); ``auto-fill-view`` fills
     only inside the RealSense's view, as reproject-fill does (``fill_outside=false``)."""
     from transfer_middlebury import low_texture
 
@@ -255,17 +256,16 @@ def middlebury(
                         s_ = cal.summary()
                         g["auto_selfcal"] = {k: s_[k] for k in ("rms_px", "points", "fixed")}
                         g["auto_selfcal"]["fx_sigma_pct"] = s_["sigma"]["fx_pct"]
-                    except RigkitError as exc:  # a refusal scores 0: nothing was given
-                        print(f"# {name} {texture} {cond} {seed} auto: {exc}")
+                    except RigkitError as exc:  # auto's fit falls back to robust (below)
+                        print(f"# {name} {texture} {cond} {seed} auto's selfcal: {exc}")
                         cal = None
+                    only_rs = Rig({"realsense": f.rig["realsense"]})
                     for label, opts in autos.items():
-                        if cal is None:
-                            g[label] = 0.0
-                            continue
                         fitter = FITTERS["auto"](**opts)
-                        fitter.calibration = cal
-                        res = fitter.fit(mono, color, f.rs_depth)
+                        fitter.calibration = cal  # None: auto falls back to feature robust
+                        res = fitter.fit(mono, color, f.rs_depth, only_rs)
                         g[label] = depth_metrics(res.depth, f.gt, f.mask)["good_rate"]
+                    g["auto_source"] = res.info["rig_source"]["source"]
                     for label, (method, opts) in others.items():
                         try:
                             res = FITTERS[method](**opts).fit(mono, color, f.rs_depth, f.rig)
@@ -288,11 +288,13 @@ def middlebury(
             m = {k: np.mean([r[k] for r in rs]) for k in labels}
             worst = min(r["auto"] / max(r["reproject"], 1e-9) for r in rs)
             above = sum(r["auto-fill"] > r["robust"] for r in rs)
+            as_good = sum(r["auto-fill"] >= r["robust"] - 0.0005 for r in rs)
+            fell = sum(r["auto_source"] != "selfcal" for r in rs)
             print(
                 f"mean ({texture}, {cond}, {len(rs)} frames): "
                 + ", ".join(f"{k} {v:.3f}" for k, v in m.items())
                 + f"; worst auto / reproject {worst:.3f}; auto-fill above robust on {above} "
-                f"of {len(rs)}"
+                f"and at least as good on {as_good} of {len(rs)}; fell back to robust on {fell}"
             )
     return rows
 

@@ -146,6 +146,13 @@ def self_calibrate(
     if not known:
         x, free, inl, sig, more = _select_model(x, free, pts, inl, sig, (W, H), c)
         fixed.update(more)
+    if inl.sum() < c["min_points"]:
+        # the count before the fit is not enough: a few points can agree on a wrong camera
+        # (one blurred frame: 27 of them put fx 13% off with a sigma of 1.8%)
+        raise SelfCalError(
+            f"only {int(inl.sum())} matched points fit one rig (need {c['min_points']}): the "
+            "frames share too little texture; show more frames, or frames with more texture"
+        )
     e = so.errors(x, pts.X, pts.uv)
     rms = float(np.sqrt(np.mean(e[inl] ** 2)))
     if rms > c["max_rms_px"]:

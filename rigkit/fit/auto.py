@@ -8,12 +8,15 @@ reprojects with that rig. The RealSense intrinsics must be known: pass a rig hol
 
 Use :meth:`AutoFitter.calibrate` once on the first frames of a recording, then :meth:`fit` on
 every frame: each costs what ``reproject`` costs. ``fit`` without a prior calibration
-self-calibrates from its one frame. ``info["rig_source"]`` says where the rig came from, with
-the self-calibration's uncertainty.
+self-calibrates from its one frame; when that frame cannot determine the rig (too little
+texture, too few points: the self-calibration refuses), it falls back to ``feature``'s
+``robust`` preset, which transfers depth with fewer matches (``fallback``). ``info["rig_source"]``
+says where the rig came from, with the self-calibration's uncertainty, or why it fell back.
 """
 
 from __future__ import annotations
 
+import logging
 import time
 
 import numpy as np
@@ -23,6 +26,8 @@ from ..rig import Rig
 from . import register
 from .base import DepthResult, FitterBase, Support
 from .reproject import ReprojectFitter
+
+log = logging.getLogger("rigkit.fit.auto")
 
 
 @register("auto")
@@ -36,7 +41,9 @@ class AutoFitter(FitterBase):
 
     Options: those of ``reproject`` (``fill`` on by default: a complete depth map),
     ``fill_outside`` (the fill also reaches the mono pixels outside the RealSense's view, as far
-    as ``fill_reach``), ``frames`` (how many frames the CLI self-calibrates from, at most) and
+    as ``fill_reach``), ``fallback`` ("robust", or None to raise the refusal instead) for a single
+    frame that does not self-calibrate, ``frames`` (how many frames the CLI self-calibrates
+    from, at most) and
     ``selfcal`` (a dict of options over ``rigkit.calib.selfcal.DEFAULTS``; by default fx may be
     known to 10% instead of 2%).
     """
@@ -49,6 +56,7 @@ class AutoFitter(FitterBase):
         # the strip beside the image that the RealSense cannot see (its baseline's near-range
         # blind side) is most of what reproject's fill leaves unknown: docs/selfcal.md
         "fill_outside": True,
+        "fallback": "robust",
         "frames": 10,
         "selfcal": {"max_fx_std": 0.10},
     }
@@ -90,20 +98,38 @@ class AutoFitter(FitterBase):
                     )
                 if rs_color is None:
                     raise RigkitError("method 'auto' needs the RealSense colour image")
-                from ..calib.selfcal import self_calibrate
+                from ..calib.selfcal import SelfCalError, self_calibrate
 
-                cal = self_calibrate(
-                    [(mono, rs_color, rs_depth)],
-                    rig["realsense"],
-                    mono.shape[1::-1],
-                    conf=dict(self.conf["selfcal"]),
-                )
+                try:
+                    cal = self_calibrate(
+                        [(mono, rs_color, rs_depth)],
+                        rig["realsense"],
+                        mono.shape[1::-1],
+                        conf=dict(self.conf["selfcal"]),
+                    )
+                except SelfCalError as exc:
+                    if not self.conf["fallback"]:
+                        raise
+                    return self._fall_back(mono, rs_color, rs_depth, exc)
             use = cal.rig
             source = {"source": "selfcal", **cal.summary()}
         res = self._reproject.fit(mono, rs_color, rs_depth, use)
         if self.conf["fill"]:
             res = self._fill(res, mono)
         res.info["rig_source"] = source
+        res.info["conf"] = dict(self.conf)
+        return res
+
+    def _fall_back(self, mono, rs_color, rs_depth, exc) -> DepthResult:
+        """The frame does not self-calibrate: ``feature`` with the ``fallback`` preset."""
+        from .feature import FeatureFitter
+
+        preset = self.conf["fallback"]
+        if preset not in FeatureFitter.presets:
+            raise RigkitError(f"auto: fallback must be one of {', '.join(FeatureFitter.presets)}")
+        log.warning("auto: %s; falling back to feature %s for this frame", exc, preset)
+        res = FeatureFitter(preset=preset, fill=self.conf["fill"]).fit(mono, rs_color, rs_depth)
+        res.info["rig_source"] = {"source": f"feature {preset} (fallback)", "reason": str(exc)}
         res.info["conf"] = dict(self.conf)
         return res
 

@@ -140,6 +140,25 @@ def test_auto_fill_reaches_outside_the_realsense_view_and_is_right_there(rig, fr
     assert res.info["counts"]["outside"] == int(np.sum(res.support == Support.OUTSIDE))
 
 
+def test_too_few_inliers_after_the_fit_are_refused(rig, frames):
+    n = self_calibrate(frames[:1], rig["realsense"], MONO).n_points
+    with pytest.raises(SelfCalError, match=f"only {n} matched points fit one rig"):
+        self_calibrate(frames[:1], rig["realsense"], MONO, conf={"min_points": n + 1})
+
+
+def test_single_frame_auto_falls_back_to_robust_when_it_cannot_self_calibrate(rig, frames):
+    mono, color, depth = frames[0]
+    only_rs = Rig({"realsense": rig["realsense"]})
+    never = {"selfcal": {"min_points": 10**6}}  # no frame self-calibrates
+    res = FITTERS["auto"](**never).fit(mono, color, depth, only_rs)
+    robust = FITTERS["feature"]().fit(mono, color, depth)
+    assert np.array_equal(res.depth, robust.depth, equal_nan=True)
+    src = res.info["rig_source"]
+    assert src["source"] == "feature robust (fallback)" and "matched points" in src["reason"]
+    with pytest.raises(SelfCalError):
+        FITTERS["auto"](fallback=None, **never).fit(mono, color, depth, only_rs)
+
+
 def test_textureless_frames_are_refused_in_one_sentence(rig):
     flat = (np.full(MONO[::-1] + (3,), 120, np.uint8), np.full(RS[::-1] + (3,), 120, np.uint8))
     depth = np.full(RS[::-1], 2.0, np.float32)
