@@ -39,13 +39,12 @@ class AutoFitter(FitterBase):
     calibrated rig (cameras mono and realsense), or a rig with only the ``realsense`` camera
     (its intrinsics) to self-calibrate against, or None after :meth:`calibrate`.
 
-    Options: those of ``reproject`` (``fill`` on by default: a complete depth map),
+    Options: those of ``reproject`` (``fill`` on by default: a complete depth map);
     ``fill_outside`` (the fill also reaches the mono pixels outside the RealSense's view, as far
-    as ``fill_reach``), ``fallback`` ("robust", or None to raise the refusal instead) for a single
-    frame that does not self-calibrate, ``frames`` (how many frames the CLI self-calibrates
-    from, at most) and
-    ``selfcal`` (a dict of options over ``rigkit.calib.selfcal.DEFAULTS``; by default fx may be
-    known to 10% instead of 2%).
+    as ``fill_reach``); ``fallback`` (the ``feature`` preset for a single frame that does not
+    self-calibrate, or None to raise the refusal instead); ``frames`` (how many frames the CLI
+    self-calibrates from, at most); ``selfcal`` (a dict of options over
+    ``rigkit.calib.selfcal.DEFAULTS``; by default fx may be known to 10% instead of 2%).
     """
 
     # fx known to 10% is enough here: the depth it carries depends on fx and t_z together, which
