@@ -33,7 +33,7 @@ import numpy as np
 
 from rigkit.calib import selfcal_synthetic as ss
 from rigkit.calib.selfcal import self_calibrate
-from rigkit.calib.selfcal_boot import angle_deg
+from rigkit.calib.selfcal_boot import DEPTHS, angle_deg
 from rigkit.rig import Rig
 
 MONO_SIZE = (1920, 1200)
@@ -67,12 +67,21 @@ def seed_frames(seed: int, scene, poses, monos):
     return rig, [(monos[i], c, d) for i, (c, d) in zip(pick, rs, strict=True)]
 
 
+def axis_px(rig: Rig) -> np.ndarray:
+    """Mono pixels (3, 2) of the points 1, 3 and 10 m along the RealSense's optical axis."""
+    T = rig.transform("realsense", "mono")
+    X = np.array([[0, 0, d] for d in DEPTHS], float) @ T[:3, :3].T + T[:3, 3]
+    return rig["mono"].project(X)
+
+
 def errors(true: Rig, est: Rig) -> dict:
     T0, T1 = true.transform("mono", "realsense"), est.transform("mono", "realsense")
+    px = np.linalg.norm(axis_px(est) - axis_px(true), axis=1)
     return {
         "rotation_deg": angle_deg(T1[:3, :3], T0[:3, :3]),
         "translation_mm": float(np.linalg.norm(T1[:3, 3] - T0[:3, 3]) * 1000),
         "fx_pct": float(abs(est["mono"].fx / true["mono"].fx - 1) * 100),
+        **{f"px_at_{d:g}m": float(v) for d, v in zip(DEPTHS, px, strict=True)},
     }
 
 
@@ -115,7 +124,7 @@ def synthetic(seeds, cache: Path, conf: dict | None = None) -> list[dict]:
     for mode in ("known", "unknown"):
         rs = [r for r in rows if r["mode"] == mode]
         print(f"\n{mode} intrinsics over {len(rs)} seeds:")
-        for k in ("rotation_deg", "translation_mm", "fx_pct"):
+        for k in ("rotation_deg", "translation_mm", "fx_pct", *(f"px_at_{d:g}m" for d in DEPTHS)):
             if mode == "known" and k == "fx_pct":
                 continue
             err = np.array([r["err"][k] for r in rs])

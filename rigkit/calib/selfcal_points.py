@@ -15,9 +15,10 @@ from . import selfcal_solve as so
 # OpenCV's SIFT (firstOctave -1, enable_precise_upscale off) reports every keypoint 0.25 px
 # right of and below the feature, in each image's own pixels: it doubles the image with pixel
 # centres mapped as (u + 0.5) * 2 - 0.5 and halves the coordinates back as u / 2. A Gaussian
-# blob at (100, 80) is found at (100.24, 80.24) (tests/calib/test_selfcal.py). Mono and
-# RealSense pixels differ in size, so the two offsets do not cancel: uncorrected, they turned
-# the synthetic rigs by about 0.003 degrees, as much as the rotation's own standard deviation.
+# blob at (100, 80) is found at (100.24, 80.24) (tests/calib/test_selfcal.py). Uncorrected, the
+# RealSense depth is read one pixel off whenever the fraction lies in [0.25, 0.5), a bias on
+# every slanted surface, and mono and RealSense pixels differ in size: together they turned the
+# synthetic rigs by about 0.003 degrees, as much as the rotation's own standard deviation.
 SIFT_OFFSET_PX = 0.25
 
 
