@@ -1,6 +1,6 @@
 """Where rigkit's reprojection spends its time, stage by stage, on one thread (CPU time).
 
-Runs each numba kernel of ``rigkit.fit.reproject.reproject_depth`` on its own, in order, on the
+Runs each numba kernel of ``rigkit.fit.reproject_plan.reproject_depth`` on its own, in order, on the
 inputs of ``benchmarks/reproject_peers.py`` (``--case``: clean, holes50, holes75, strongest,
 real, real2x; or sparse, one measured pixel in 40 x 40) and prints the median CPU time of each
 (``time.thread_time``: on a shared machine, time spent waiting for a core does not count), with
@@ -24,8 +24,9 @@ import numpy as np
 from reproject_peers import MONO, RS, cached, make_rig, real_case, rendered_case
 
 from rigkit import synthetic as syn
-from rigkit.fit import _raster
-from rigkit.fit.reproject import _MAX_SIDE_FOOTPRINTS, max_radius2, source_rays
+from rigkit.fit import _raster, _raster_project
+from rigkit.fit._raster_types import REASON_HOLE, Band, Footprints, Grid, Limits
+from rigkit.fit.reproject import ReprojectPlan
 
 
 def main(argv=None) -> int:
@@ -53,48 +54,43 @@ def main(argv=None) -> int:
             depth = rendered_case(gt_rs, args.case)
     mono = MONO[args.size]
     T = make_rig(mono, 2.0, cam).transform("realsense", "mono")
-    rx, ry, corners = source_rays(cam)
-    P = _raster.pack(mono.K, mono.dist, T[:3, :3], T[:3, 3], max_radius2(mono))
+    plan = ReprojectPlan(cam, mono, T)  # the fitter's defaults: max_jump 0.05
+    rays, P, K, lim = plan.rays, plan.P, plan.K, Limits(*plan.limits)
     h, w, H, W = cam.height, cam.width, mono.height, mono.width
-    fill, U, V, IZ = (np.empty((h, w), np.float32) for _ in range(4))
-    lo, hi, fcount = np.empty(h), np.empty(h), np.empty(h, np.int64)
-    full = np.zeros((h + 1, w + 1), np.bool_)
-    fbox, fiz = np.empty((h, w, 4), np.int32), np.empty((h, w))
+    g = Grid(
+        depth, *(np.empty((h, w), np.float32) for _ in range(4)),
+        np.zeros((h + 1, w + 1), np.bool_), np.empty(h), np.empty(h),
+    )  # fmt: skip
+    fp = Footprints(np.empty(h, np.int64), np.empty((h, w, 4), np.int32), np.empty((h, w)))
+    no_fp = fp._replace(count=np.zeros(h, np.int64))
     buf, reason = np.empty((H, W), np.float32), np.empty((H, W), np.uint8)
-    scale = max(mono.fx / cam.fx, mono.fy / cam.fy)
-    max_side = float(np.ceil(_MAX_SIDE_FOOTPRINTS * max(scale, 1.0)))
-    reach, K, ratio = float(np.ceil(scale)) + 2.0, _raster.cells_per_side(scale), 1.05
-    min_open = 1.5 * (mono.fx / cam.fx) * (mono.fy / cam.fy)
+    band = Band(buf, reason, 0, H - 1)
     codes = np.array([1, 3, 0, 4], np.uint8)
-    fallback = _raster.known_mean(depth[::8, ::8])
-    no_fp = np.zeros(h, np.int64)
+    fallback = _raster_project.known_mean(depth[::8, ::8])
 
     def zero_and_polygon():
         buf[:] = 0
         reason[:] = 0
-        pts = np.round(_raster.fov_polygon(U, V) * 16).astype(np.int32)
-        cv2.fillPoly(reason, [pts], int(_raster.REASON_HOLE), cv2.LINE_8, 4)
-
-    def raster(counts):
-        _raster.rasterise(
-            depth, fill, U, V, IZ, full, counts, fbox, fiz, lo, hi, ratio, max_side, min_open,
-            reach, K, buf, reason, 0, H - 1,
-        )  # fmt: skip
+        pts = np.round(_raster.fov_polygon(g.U, g.V) * 16).astype(np.int32)
+        cv2.fillPoly(reason, [pts], int(REASON_HOLE), cv2.LINE_8, 4)
 
     stages = {
-        "stand-in depths (row_fill)": lambda: _raster.row_fill(depth, fallback, fill, 0, h),
-        "projection (project_grid)": lambda: _raster.project_grid(
-            depth, rx, ry, fill, P, U, V, IZ, 0, h
+        "stand-in depths (row_fill)": lambda: _raster_project.row_fill(
+            depth, fallback, g.fill, 0, h
         ),
-        "row spans (row_span)": lambda: _raster.row_span(V, lo, hi, 0, h),
-        "full cells (full_cells)": lambda: _raster.full_cells(depth, IZ, ratio, full, 0, h),
+        "projection (project_grid)": lambda: _raster_project.project_grid(g, rays, P, 0, h),
+        "row spans (row_span)": lambda: _raster.row_span(g.V, g.lo, g.hi, 0, h),
+        "full cells (full_cells)": lambda: _raster.full_cells(g, lim.ratio, 0, h),
         "border footprints (boxes)": lambda: _raster.border_footprints(
-            depth, corners, P, U, V, IZ, full, ratio, H, W, fcount, fbox, fiz, 0, h
+            g, rays.corners, P, (H, W), lim.ratio, fp, 0, h
         ),
         "zeroing + field of view": zero_and_polygon,
-        "cells (rasterise, no footprints)": lambda: raster(no_fp),
-        "cells + footprints (rasterise)": lambda: (zero_and_polygon(), raster(fcount)),
-        "support codes (finish)": lambda: _raster.finish(buf, reason, codes, ratio, 0, H),
+        "cells (rasterise, no footprints)": lambda: _raster.rasterise(g, no_fp, lim, K, band),
+        "cells + footprints (rasterise)": lambda: (
+            zero_and_polygon(),
+            _raster.rasterise(g, fp, lim, K, band),
+        ),
+        "support codes (finish)": lambda: _raster.finish(band, codes, lim.ratio),
     }
     times = {name: [] for name in stages}
     for _ in range(args.runs + 1):  # the first round compiles or loads the kernels
@@ -107,11 +103,11 @@ def main(argv=None) -> int:
     )
     for name, ts in times.items():
         print(f"  {name:34s} {statistics.median(ts[1:]) * 1e3:7.2f} ms")
-    k = IZ > 0
+    k = g.IZ > 0
     nk = k[:-1, :-1].astype(int) + k[:-1, 1:] + k[1:, :-1] + k[1:, 1:]
     print(
-        f"  cells: {nk.size}, full {full[1:h, 1:w].mean():.1%}, with 1-3 measured corners "
-        f"{((nk > 0) & (nk < 4)).mean():.1%}, border footprints {int(fcount.sum())}"
+        f"  cells: {nk.size}, full {g.full[1:h, 1:w].mean():.1%}, with 1-3 measured corners "
+        f"{((nk > 0) & (nk < 4)).mean():.1%}, border footprints {int(fp.count.sum())}"
     )
     return 0
 

@@ -5,7 +5,7 @@ Loads a second copy of rigkit from ``--baseline`` (a folder holding a ``rigkit``
 times both on one thread (``--threads`` for more) with rs.align, call by call in a shuffled
 order, on the inputs of ``benchmarks/reproject_peers.py`` (``--cases``). Prints wall-clock and
 CPU medians (``time.thread_time``, which a busy shared machine inflates less) and their ratios
-to rs.align, and checks that both versions give the same depth.
+to rs.align, and checks that both versions give the same depth and support codes.
 
 usage: .venv/bin/python benchmarks/reproject_versions.py --baseline DIR [--cases clean holes75]
                                                         [--sizes 1080p 4k] [--runs 15]
@@ -67,19 +67,20 @@ def time_case(case, size, cam, src, baseline, args) -> str:
     res = rounds(
         {
             "rs.align": lambda: align.run(frames),
-            "baseline": lambda: old.fit(image, None, src, rig).depth,
-            "this checkout": lambda: new.fit(image, None, src, rig).depth,
+            "baseline": lambda: old.fit(image, None, src, rig),
+            "this checkout": lambda: new.fit(image, None, src, rig),
         },
         args.runs,
     )
     a_wall, a_cpu, _ = res["rs.align"]
     a, b = res["baseline"][2], res["this checkout"][2]
-    same = np.array_equal(a, b, equal_nan=True)
+    same = np.array_equal(a.depth, b.depth, equal_nan=True)
+    same_support = np.array_equal(a.support, b.support)
     line = f"{case:9s} {size:5s} rs.align {a_wall * 1e3:6.1f} ms (CPU {a_cpu * 1e3:6.1f})"
     for name in ("baseline", "this checkout"):
         w, c, _ = res[name]
         line += f" | {name} {w * 1e3:6.1f} ({w / a_wall:4.2f}x) CPU {c / a_cpu:4.2f}x"
-    return line + f" | same depth: {same}"
+    return line + f" | same depth: {same}, same support: {same_support}"
 
 
 def main(argv=None) -> int:

@@ -1,8 +1,9 @@
 """Numba kernels of ``rigkit.fit.reproject``, part 1: the projection (private module).
 
 A target camera and the source-to-target transform travel as one float64 vector ``P`` (see
-``pack``). ``project_grid`` places every source pixel in the target with the full OpenCV lens
-model; ``row_fill`` gives unknown pixels a stand-in depth so that holes can be placed too.
+``pack``; the kernels read it by the named offsets below). ``project_grid`` places every source
+pixel in the target with the full OpenCV lens model; ``row_fill`` gives unknown pixels a
+stand-in depth so that holes can be placed too.
 """
 
 from __future__ import annotations
@@ -10,12 +11,14 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-# Layout of the parameter vector P.
+# Layout of the parameter vector P (numba reads these module constants as literals).
 _FX, _FY, _CX, _CY, _SKEW = 0, 1, 2, 3, 4
-_DIST = 5  # 12 coefficients: k1 k2 p1 p2 k3 k4 k5 k6 s1 s2 s3 s4
+_DIST = 5  # 12 coefficients, OpenCV's order:
+_K1, _K2, _P1, _P2, _K3, _K4, _K5, _K6, _S1, _S2, _S3, _S4 = range(_DIST, _DIST + 12)
 _TILT = 17  # 9 entries, row-major 3 x 3
 _R2MAX, _HAS_DIST, _HAS_TILT = 26, 27, 28
-_RT = 29  # 12 entries: R row-major then t
+_R = 29  # 9 entries: the source-to-target rotation, row-major
+_T = 38  # 3 entries: the translation (metres)
 _P_LEN = 41
 
 # fastmath without "nnan"/"ninf": NaN marks unknown depth and must keep its meaning; and without
@@ -47,20 +50,22 @@ def pack(K, dist, R, t, r2max: float) -> np.ndarray:
     P[_R2MAX] = r2max
     P[_HAS_DIST] = float(np.any(d != 0))
     P[_HAS_TILT] = float(np.any(d[12:] != 0))
-    P[_RT : _RT + 9] = np.asarray(R, np.float64).ravel()
-    P[_RT + 9 : _RT + 12] = np.asarray(t, np.float64).ravel()
+    P[_R : _R + 9] = np.asarray(R, np.float64).ravel()
+    P[_T : _T + 3] = np.asarray(t, np.float64).ravel()
     return P
 
 
 @njit(cache=True, nogil=True, fastmath=_FAST)
-def project_grid(depth, rx, ry, fill, P, U, V, IZ, i0, i1):
-    """Project every source pixel. depth h x w float32 (NaN/<=0 unknown); rx, ry float32
-    normalised source rays (x/z, y/z), h x w each, or for a source without distortion, whose x/z
-    depends on the column only and y/z on the row only, 1 x w and h x 1 (7 MB less to read at
-    1280x720); fill h x w float32 stand-in depth for unknown pixels (used only to place them,
-    for the hole / field-of-view mask). Writes rows [i0, i1) of u, v, iz (h x w float32): u, v
-    NaN where a point cannot be projected, iz = 0 where the pixel has no usable depth. One
-    branch-free loop per lens model, on 1-D rows, so LLVM vectorises it."""
+def project_grid(g, rays, P, i0, i1):
+    """Project every source pixel of rows [i0, i1) of grid ``g`` (a ``Grid``: reads
+    ``depth``, h x w float32, NaN/<=0 unknown, and ``fill``, the stand-in depth of unknown
+    pixels, used only to place them, for the hole / field-of-view mask; writes ``U``, ``V``,
+    ``IZ``, h x w float32: u, v NaN where a point cannot be projected, iz = 0 where the pixel has
+    no usable depth). rays: a ``Rays``, whose ``rx``, ``ry`` are the normalised source rays
+    (x/z, y/z), h x w float32 each, or for a source without distortion, whose x/z depends on
+    the column only and y/z on the row only, 1 x w and h x 1 (7 MB less to read at 1280x720).
+    P: ``pack``. One branch-free loop per lens model, on 1-D rows, so LLVM vectorises it."""
+    depth, fill, U, V, IZ, rx, ry = g.depth, g.fill, g.U, g.V, g.IZ, rays.rx, rays.ry
     c = P.copy()  # scalars below come from a private copy: no aliasing with the outputs
     row = np.empty(depth.shape[1], np.float32)  # a pinhole source's y/z, repeated along a row
     for i in range(i0, i1):
@@ -80,7 +85,7 @@ def _project_row(d, rx, ry, fl, P, U, V, IZ):
         _row_loop(d, rx, ry, fl, P, U, V, IZ, False, False, False)
     elif P[_HAS_TILT] != 0.0:
         _row_loop(d, rx, ry, fl, P, U, V, IZ, True, True, True)
-    elif P[10] != 0.0 or P[11] != 0.0 or P[12] != 0.0:  # k4 k5 k6: the rational model
+    elif P[_K4] != 0.0 or P[_K5] != 0.0 or P[_K6] != 0.0:  # the rational model
         _row_loop(d, rx, ry, fl, P, U, V, IZ, True, True, False)
     else:
         _row_loop(d, rx, ry, fl, P, U, V, IZ, True, False, False)
@@ -90,12 +95,14 @@ def _project_row(d, rx, ry, fl, P, U, V, IZ):
 def _row_loop(d, rx, ry, fl, P, U, V, IZ, distorted, rational, tilted):
     """The loop of ``_project_row``; the three flags are literals at each call, so every
     call compiles to its own loop without those branches."""
-    r00, r01, r02, r10, r11, r12 = P[29], P[30], P[31], P[32], P[33], P[34]
-    r20, r21, r22, t0, t1, t2 = P[35], P[36], P[37], P[38], P[39], P[40]
+    r00, r01, r02 = P[_R], P[_R + 1], P[_R + 2]
+    r10, r11, r12 = P[_R + 3], P[_R + 4], P[_R + 5]
+    r20, r21, r22 = P[_R + 6], P[_R + 7], P[_R + 8]
+    t0, t1, t2 = P[_T], P[_T + 1], P[_T + 2]
     fx, fy, cx, cy, sk = P[_FX], P[_FY], P[_CX], P[_CY], P[_SKEW]
-    k1, k2, p1, p2, k3, k4, k5, k6 = P[5], P[6], P[7], P[8], P[9], P[10], P[11], P[12]
-    s1, s2, s3, s4 = P[13], P[14], P[15], P[16]
-    m0, m1, m2, m3, m4, m5, m6, m7, m8 = P[17:26]
+    k1, k2, k3, k4, k5, k6 = P[_K1], P[_K2], P[_K3], P[_K4], P[_K5], P[_K6]
+    p1, p2, s1, s2, s3, s4 = P[_P1], P[_P2], P[_S1], P[_S2], P[_S3], P[_S4]
+    m0, m1, m2, m3, m4, m5, m6, m7, m8 = P[_TILT : _TILT + 9]
     r2max = P[_R2MAX]
     nan = np.float32(np.nan)
     for j in range(d.shape[0]):
@@ -152,7 +159,7 @@ def row_fill(depth, fallback, out, i0, i1):
     """A stand-in for unknown pixels: the farther of the nearest known values to the left and
     to the right in the same row (the one there is at a row's ends), or ``fallback`` for an
     empty row. It only places holes (for the field-of-view polygon and the occlusion test of
-    ``_raster._cell``) and never becomes output depth. The farther one because a RealSense
+    ``_raster_scalar.cell``) and never becomes output depth. The farther one because a RealSense
     hole beside a depth edge is the far surface that one imager could not see: the nearer
     surface then hides, from the RealSense, only what lies between its own last pixel and the
     hole. Writes rows [i0, i1) of out."""

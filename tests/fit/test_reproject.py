@@ -12,14 +12,26 @@ from rigkit import synthetic as syn
 from rigkit.camera import Camera
 from rigkit.errors import InputError, RigkitError
 from rigkit.evaluate import depth_metrics
-from rigkit.fit import FITTERS, _raster
+from rigkit.fit import FITTERS, _raster, _raster_cells, _raster_project
+from rigkit.fit._raster_types import Grid, Rays
 from rigkit.fit.base import Support, rig_for_fit
-from rigkit.fit.reproject import reproject_depth
+from rigkit.fit.reproject import ReprojectPlan, reproject_depth
 from rigkit.rig import Rig
 
 
 def _cam(w, h, f, dist=()):
     return Camera(w, h, [[f, 0, (w - 1) / 2], [0, f, (h - 1) / 2], [0, 0, 1]], list(dist))
+
+
+def _project(depth, rx, ry, fill, params):
+    """``project_grid`` on one row of points: (U, V, IZ), 1 x n float32 each."""
+    n = depth.shape[1]
+    U, V, IZ = (np.empty((1, n), np.float32) for _ in range(3))
+    grid = Grid(depth, fill, U, V, IZ, np.zeros((2, n + 1), bool), np.empty(1), np.empty(1))
+    _raster_project.project_grid(
+        grid, Rays(rx, ry, np.zeros((2, n + 1, 2), np.float32)), params, 0, 1
+    )
+    return U, V, IZ
 
 
 def _fit(mono_cam, rs_cam, R, t, rs_depth, **options):
@@ -120,12 +132,11 @@ def test_full_opencv_distortion_model_matches_projectpoints():
     ref, _ = cv2.projectPoints(P3, cv2.Rodrigues(R)[0], t, K, dist)
     ref = ref.reshape(-1, 2)
     ref[:, 0] += K[0, 1] * (ref[:, 1] - K[1, 2]) / K[1, 1]  # OpenCV ignores skew; we do not
-    params = _raster.pack(K, dist, R, t, np.inf)
+    params = _raster_project.pack(K, dist, R, t, np.inf)
     rx = np.ascontiguousarray((P3[:, 0] / P3[:, 2]).reshape(1, -1), dtype=np.float32)
     ry = np.ascontiguousarray((P3[:, 1] / P3[:, 2]).reshape(1, -1), dtype=np.float32)
     depth = P3[:, 2].reshape(1, -1).astype(np.float32)
-    U, V, IZ = (np.empty((1, 50), np.float32) for _ in range(3))
-    _raster.project_grid(depth, rx, ry, depth, params, U, V, IZ, 0, 1)
+    U, V, IZ = _project(depth, rx, ry, depth, params)
     np.testing.assert_allclose(np.column_stack([U[0], V[0]]), ref, atol=2e-3)
     np.testing.assert_allclose(1 / IZ[0], (P3 @ R.T + t)[:, 2], rtol=1e-5)
 
@@ -187,14 +198,16 @@ def test_free_function_agrees_with_the_fitter_and_threads_do_not_change_the_resu
     scene = syn.default_scene()
     _, rs_depth = syn.render(scene, rig["realsense"], *rig.poses["realsense"])
     T = rig.transform("realsense", "mono")
-    d1, s1, c1 = reproject_depth(rs_depth, rig["realsense"], rig["mono"], T, threads=1)
-    d3, s3, _ = reproject_depth(rs_depth, rig["realsense"], rig["mono"], T, threads=3)
+    d1, s1, c1 = reproject_depth(rs_depth, ReprojectPlan(rig["realsense"], rig["mono"], T))
+    d3, s3, _ = reproject_depth(
+        rs_depth, ReprojectPlan(rig["realsense"], rig["mono"], T, threads=3)
+    )
     np.testing.assert_array_equal(d1, d3)
     np.testing.assert_array_equal(s1, s3)
     assert c1["observed"] == np.count_nonzero(s1 == Support.OBSERVED)
     assert sum(c1.values()) == d1.size
     with pytest.raises(InputError, match="depth"):
-        reproject_depth(rs_depth[:-1], rig["realsense"], rig["mono"], T)
+        reproject_depth(rs_depth[:-1], ReprojectPlan(rig["realsense"], rig["mono"], T))
 
 
 def test_middlebury_motorcycle_view1_depth_transfers_into_view0(data_root):
@@ -240,9 +253,8 @@ def test_each_lens_loop_of_the_grid_projection_matches_projectpoints(dist):
     stand_in = P3[:, 2].reshape(1, -1).astype(np.float32)
     depth = stand_in.copy()
     depth[0, ::3] = np.nan  # unknown: placed through the stand-in, 1/z = 0
-    U, V, IZ = (np.empty((1, 37), np.float32) for _ in range(3))
-    params = _raster.pack(K, np.array(dist, float), R, t, np.inf)
-    _raster.project_grid(depth, rx, ry, stand_in, params, U, V, IZ, 0, 1)
+    params = _raster_project.pack(K, np.array(dist, float), R, t, np.inf)
+    U, V, IZ = _project(depth, rx, ry, stand_in, params)
     np.testing.assert_allclose(np.column_stack([U[0], V[0]]), ref.reshape(-1, 2), atol=2e-3)
     known = np.isfinite(depth[0])
     np.testing.assert_allclose(1 / IZ[0, known], (P3[known] @ R.T + t)[:, 2], rtol=1e-5)
@@ -255,7 +267,7 @@ def test_row_stand_in_and_row_span_follow_their_definitions():
         [[nan, nan, 2.0, nan, 3.0, nan], [nan] * 6, [1.0, nan, nan, nan, nan, 4.0]], np.float32
     )
     out = np.empty_like(depth)
-    _raster.row_fill(depth, np.float32(7.0), out, 0, 3)
+    _raster_project.row_fill(depth, np.float32(7.0), out, 0, 3)
     expect = [[2, 2, 2, 3, 3, 3], [7] * 6, [1, 4, 4, 4, 4, 4]]  # the farther of left and right
     np.testing.assert_array_equal(out, np.array(expect, np.float32))
     V = np.array([[nan, 5.0, -1.5, 2.0, nan, 9.25], [nan] * 6, [3.0] * 6], np.float32)
@@ -276,12 +288,12 @@ def test_vectorised_cell_rows_match_the_scalar_float64_path(mono_size, K):
         mono_dist=[-0.12, 0.08, 0.0008, -0.0006, -0.02], rs_dist=[0.05, -0.02, 0, 0],
     )  # fmt: skip
     rs, mono = rig["realsense"], rig["mono"]
-    assert _raster.cells_per_side(mono.fx / rs.fx) == K
+    assert _raster_cells.cells_per_side(mono.fx / rs.fx) == K
     _, rs_depth = syn.render(syn.default_scene(), rs, *rig.poses["realsense"])
     rs_depth = syn.degrade_depth(rs_depth, seed=3, sigma_at_1m=0.002, quantum=1e-3)
     T = rig.transform("realsense", "mono")
-    fast, s_fast, _ = reproject_depth(rs_depth, rs, mono, T, threads=2)
-    ref, s_ref, _ = reproject_depth(rs_depth, rs, mono, T, threads=2, scalar_only=True)
+    fast, s_fast, _ = reproject_depth(rs_depth, ReprojectPlan(rs, mono, T, threads=2))
+    ref, s_ref, _ = reproject_depth(rs_depth, ReprojectPlan(rs, mono, T, threads=2, reference=True))
     same = np.isfinite(fast) == np.isfinite(ref)
     assert np.count_nonzero(~same) <= 2  # a pixel exactly on a surface's outline may flip
     both = np.isfinite(fast) & np.isfinite(ref)
@@ -319,7 +331,7 @@ def test_real_sparse_depth_into_the_colour_camera_marks_no_occlusion_streaks(dat
     assert np.isnan(sparse).mean() > 0.7
     bound = dst.fx * np.linalg.norm(T[:3, 3]) / np.nanmin(depth) + dst.fx / src.fx + 1
     for d in (depth, sparse):
-        z, support, counts = reproject_depth(d, src, dst, T, threads=2)
+        z, support, counts = reproject_depth(d, ReprojectPlan(src, dst, T, threads=2))
         assert _longest_run(support == Support.OCCLUDED) <= bound
         assert counts["outside"] == 0
         assert counts["occluded"] < 0.02 * z.size
@@ -343,7 +355,7 @@ def test_occlusion_behind_a_realsense_edge_hole_is_flagged_and_only_there(baseli
     assert np.isnan(src).sum() > np.isnan(clean).sum() + 200  # the hole band is there
     _, gt = syn.render(scene, mono)
     T = rig.transform("realsense", "mono")
-    z, support, _ = reproject_depth(src, rs, mono, T)
+    z, support, _ = reproject_depth(src, ReprojectPlan(rs, mono, T))
     P = np.column_stack([mono.pixel_rays().reshape(-1, 2) * gt.reshape(-1, 1), gt.reshape(-1)])
     Ti = np.linalg.inv(T)
     Q = P @ Ti[:3, :3].T + Ti[:3, 3]

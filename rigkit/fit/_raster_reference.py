@@ -1,0 +1,30 @@
+"""The reference z-buffer: every cell through the scalar float64 path (private module).
+
+``rasterise0`` is ``_raster.rasterise`` with K = 0: no vector cell rows, every cell drawn one at
+a time by ``_raster_scalar.cell`` in float64. It is the reference the tests compare the vector
+path with (``ReprojectPlan(..., reference=True)``, 4-5x slower), and the fallback for a band or
+image too small for a K x K block. Its own module, so a process that never needs it never loads
+its compiled code (start-up, issue 17).
+"""
+
+from __future__ import annotations
+
+from numba import njit
+
+from ._raster import _scatter_row, rasterise_body
+
+
+@njit(cache=True, nogil=True)
+def _no_cells(g, band, max_side, i, j0, j1, row):
+    """The ``cell_rowK`` of K = 0: every cell goes through ``_raster_scalar.cell``."""
+
+
+@njit(cache=True, nogil=True)
+def _scatter0(band, g, lim, i, j0, j1, row):
+    _scatter_row(band, g, lim, i, j0, j1, row, 0)
+
+
+@njit(cache=True, nogil=True)
+def rasterise0(g, fp, lim, band):
+    """``_raster.rasterise`` with every cell on the scalar float64 path."""
+    rasterise_body(g, fp, lim, band, _no_cells, _scatter0, 0)
