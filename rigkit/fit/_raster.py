@@ -178,7 +178,8 @@ def _scatter_row(band, g, lim, i, j0, j1, row, K):
     pixels per cell, nearest wins) and draw the cells it left one by one
     (``_raster_scalar.cell``). ``K`` = 0: every cell one by one. A literal in each compiled
     kernel (``rasterise``), so the K x K loop unrolls."""
-    buf = band.buf
+    buf, reason, ylo, yhi = band.buf, band.reason, band.ylo, band.yhi
+    depth, fill, U, V, IZ, full = g.depth, g.fill, g.U, g.V, g.IZ, g.full
     for j in range(j0, j1):
         state = row.state[j] if K > 0 else np.uint8(CELL_SCALAR)
         if state == CELL_IDLE:
@@ -191,7 +192,7 @@ def _scatter_row(band, g, lim, i, j0, j1, row, K):
                     # mispredict
                     buf[y0 + dy, x0 + dx] = max(buf[y0 + dy, x0 + dx], row.val[dy * K + dx, j])
         else:
-            cell(band, g, lim, i, j)
+            cell(buf, reason, ylo, yhi, depth, fill, U, V, IZ, full, lim, i, j)
 
 
 def rasterise(g, fp, lim, K, band):
@@ -227,9 +228,8 @@ def rasterise(g, fp, lim, K, band):
 
 
 @njit(cache=True, inline="always")
-def rasterise_body(g, fp, lim, band, cell_row, scatter_row, K):
-    """The body of ``rasterise`` for one K (a literal), with its ``cell_rowK`` and
-    ``scatter_rowK``."""
+def rasterise_body(g, fp, lim, band, cell_row, K):
+    """The body of ``rasterise`` for one K (a literal), with its ``cell_rowK``."""
     buf, ylo, yhi, lo, hi = band.buf, band.ylo, band.yhi, g.lo, g.hi
     h, w = g.depth.shape
     row = CellRow(
@@ -252,7 +252,7 @@ def rasterise_body(g, fp, lim, band, cell_row, scatter_row, K):
             if K > 0:
                 cell_row(g, band, lim.max_side, i, j0, j1, row)
                 idle_cells(g, i, j0, j1, lim.ratio, row.state)
-            scatter_row(band, g, lim, i, j0, j1, row)
+            _scatter_row(band, g, lim, i, j0, j1, row, K)
     reach = lim.reach
     for i in range(h):  # footprints (``border_footprints``)
         if lo[i] - reach > yhi or hi[i] + reach < ylo:
@@ -310,33 +310,18 @@ def _active_runs(iz0, iz1, known, act, starts, stops):
 # jitted functions afresh in every process, so a closure was recompiled on every run (about
 # 10 s of a single-frame ``rigkit fit``); these load from the cache.
 @njit(cache=True, nogil=True)
-def _scatter2(band, g, lim, i, j0, j1, row):
-    _scatter_row(band, g, lim, i, j0, j1, row, 2)
-
-
-@njit(cache=True, nogil=True)
-def _scatter3(band, g, lim, i, j0, j1, row):
-    _scatter_row(band, g, lim, i, j0, j1, row, 3)
-
-
-@njit(cache=True, nogil=True)
-def _scatter4(band, g, lim, i, j0, j1, row):
-    _scatter_row(band, g, lim, i, j0, j1, row, 4)
-
-
-@njit(cache=True, nogil=True)
 def _rasterise2(g, fp, lim, band):
-    rasterise_body(g, fp, lim, band, cell_row2, _scatter2, 2)
+    rasterise_body(g, fp, lim, band, cell_row2, 2)
 
 
 @njit(cache=True, nogil=True)
 def _rasterise3(g, fp, lim, band):
-    rasterise_body(g, fp, lim, band, cell_row3, _scatter3, 3)
+    rasterise_body(g, fp, lim, band, cell_row3, 3)
 
 
 @njit(cache=True, nogil=True)
 def _rasterise4(g, fp, lim, band):
-    rasterise_body(g, fp, lim, band, cell_row4, _scatter4, 4)
+    rasterise_body(g, fp, lim, band, cell_row4, 4)
 
 
 _RASTERISE = {2: _rasterise2, 3: _rasterise3, 4: _rasterise4}

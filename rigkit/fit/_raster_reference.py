@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from numba import njit
 
-from ._raster import _scatter_row, rasterise_body
+from ._raster import rasterise_body
 
 
 @njit(cache=True, nogil=True)
@@ -20,11 +20,6 @@ def _no_cells(g, band, max_side, i, j0, j1, row):
 
 
 @njit(cache=True, nogil=True)
-def _scatter0(band, g, lim, i, j0, j1, row):
-    _scatter_row(band, g, lim, i, j0, j1, row, 0)
-
-
-@njit(cache=True, nogil=True)
 def rasterise0(g, fp, lim, band):
     """``_raster.rasterise`` with every cell on the scalar float64 path."""
-    rasterise_body(g, fp, lim, band, _no_cells, _scatter0, 0)
+    rasterise_body(g, fp, lim, band, _no_cells, 0)

@@ -50,13 +50,16 @@ def _weights(xa, ya, e1x, e1y, e2x, e2y, ia, eps):
     return (l1 >= eps) & (l2 >= eps) & (1.0 - l1 - l2 >= eps), l1, l2
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, inline="always")
 def _tri(buf, ylo, yhi, a, b, c, max_side):
     """Rasterise triangle (a, b, c) into rows [ylo, yhi] of the 1/z buffer; the largest 1/z
-    wins."""
-    x0, y0, w0 = a
-    x1, y1, w1 = b
-    x2, y2, w2 = c
+    wins. (Unpacks the vertices for ``_tri_at``, which numba calls rather than inlines.)"""
+    _tri_at(buf, ylo, yhi, a[0], a[1], a[2], b[0], b[1], b[2], c[0], c[1], c[2], max_side)
+
+
+@njit(cache=True, nogil=True)
+def _tri_at(buf, ylo, yhi, x0, y0, w0, x1, y1, w1, x2, y2, w2, max_side):
+    """``_tri`` on the vertices' coordinates (u, v, 1/z each)."""
     xmin, xmax, ymin, ymax = _box(
         (x0, x1, x2, x2), (y0, y1, y2, y2), buf.shape[1], ylo, yhi, max_side
     )
@@ -114,7 +117,7 @@ def _quad(buf, ylo, yhi, a, b, c, d, max_side):
 
 
 @njit(cache=True, inline="always")
-def _occlude(band, a, b, c, lim):
+def _occlude(reason, ylo, yhi, a, b, c, lim):
     """Mark a triangle that spans a depth jump OCCLUDED, if it opens in the target: its
     doubled signed area (the source grid's orientation, counter-clockwise in image axes, is
     positive) exceeds ``lim.min_open`` (1.5 times a source triangle's at the nominal scale). A
@@ -125,13 +128,13 @@ def _occlude(band, a, b, c, lim):
     band one source pixel wide along every such edge."""
     x0, y0, x1, y1, x2, y2 = a[0], a[1], b[0], b[1], c[0], c[1]
     if (x1 - x0) * (y2 - y0) - (y1 - y0) * (x2 - x0) > lim.min_open:
-        _mark(band.reason, band.ylo, band.yhi, REASON_OCCLUDED, a, b, c, lim.max_side)
+        _mark(reason, ylo, yhi, REASON_OCCLUDED, x0, y0, x1, y1, x2, y2, lim.max_side)
 
 
 @njit(cache=True, nogil=True)
-def _mark(reason, ylo, yhi, code, a, b, c, max_side):
-    """Raise ``reason`` to ``code`` over triangle (a, b, c) (no depth test)."""
-    x0, y0, x1, y1, x2, y2 = a[0], a[1], b[0], b[1], c[0], c[1]
+def _mark(reason, ylo, yhi, code, x0, y0, x1, y1, x2, y2, max_side):
+    """Raise ``reason`` to ``code`` over triangle (x0, y0), (x1, y1), (x2, y2) (no depth
+    test)."""
     W = reason.shape[1]
     xmin, xmax, ymin, ymax = _box((x0, x1, x2, x2), (y0, y1, y2, y2), W, ylo, yhi, max_side)
     if xmin > xmax or ymin > ymax:
@@ -170,16 +173,20 @@ def _hides(fa, fb, fc, wa, wb, wc, ratio):
 
 
 @njit(cache=True, inline="always")
-def cell(band, g, lim, i, j):
-    """Draw cell (i, j) of grid ``g`` into ``band``: its smooth triangles, or mark what it
-    covers as OCCLUDED."""
-    buf, ylo, yhi, ratio, max_side = band.buf, band.ylo, band.yhi, lim.ratio, lim.max_side
-    U, V, IZ, depth, fill = g.U, g.V, g.IZ, g.depth, g.fill
+def cell(buf, reason, ylo, yhi, depth, fill, U, V, IZ, full, lim, i, j):
+    """Draw cell (i, j) of the grid (``_raster_types.Grid``'s arrays) into rows [ylo, yhi] of
+    ``buf`` and ``reason``: its smooth triangles, or mark what it covers as OCCLUDED.
+
+    The one kernel that takes the arrays one by one rather than as a ``Grid`` and a ``Band``:
+    it runs once per cell, and each field read from a named tuple of arrays costs a reference
+    count increment and decrement there that numba does not prune across the calls below
+    (8.5 % more time for the scalar path on the real 4K case, measured)."""
+    ratio, max_side = lim.ratio, lim.max_side
     ua, ub, uc, ud = U[i, j], U[i, j + 1], U[i + 1, j], U[i + 1, j + 1]
     va, vb, vc, vd = V[i, j], V[i, j + 1], V[i + 1, j], V[i + 1, j + 1]
     wa, wb, wc, wd = IZ[i, j], IZ[i, j + 1], IZ[i + 1, j], IZ[i + 1, j + 1]
     a, b, c, d = (ua, va, wa), (ub, vb, wb), (uc, vc, wc), (ud, vd, wd)
-    if g.full[i + 1, j + 1]:
+    if full[i + 1, j + 1]:
         _quad(buf, ylo, yhi, a, b, c, d, max_side)
         return
     za, zb, zc, zd = depth[i, j], depth[i, j + 1], depth[i + 1, j], depth[i + 1, j + 1]
@@ -190,11 +197,11 @@ def cell(band, g, lim, i, j):
         if _smooth(za, zb, zc, ratio):
             _tri(buf, ylo, yhi, a, b, c, max_side)
         else:
-            _occlude(band, a, b, c, lim)
+            _occlude(reason, ylo, yhi, a, b, c, lim)
         if _smooth(zb, zd, zc, ratio):
             _tri(buf, ylo, yhi, b, d, c, max_side)
         else:
-            _occlude(band, b, d, c, lim)
+            _occlude(reason, ylo, yhi, b, d, c, lim)
         if _smooth(za, zb, zd, ratio):
             _tri(buf, ylo, yhi, a, b, d, max_side)
         if _smooth(za, zd, zc, ratio):
@@ -219,6 +226,6 @@ def cell(band, g, lim, i, j):
         # of a hole is already HOLE: the field-of-view polygon, see ``_raster.fov_polygon``.
         fa, fb, fc, fd = fill[i, j], fill[i, j + 1], fill[i + 1, j], fill[i + 1, j + 1]
         if _hides(fa, fb, fc, wa, wb, wc, ratio):
-            _occlude(band, a, b, c, lim)
+            _occlude(reason, ylo, yhi, a, b, c, lim)
         if _hides(fb, fd, fc, wb, wd, wc, ratio):
-            _occlude(band, b, d, c, lim)
+            _occlude(reason, ylo, yhi, b, d, c, lim)
