@@ -1,31 +1,60 @@
 """numba's start-up for rigkit's kernels, without the part they never use.
 
-Private module. numba's first compile or cache load in a process imports every implementation
-module it has (``BaseContext.refresh``). One of them, ``numba.np.arraymath``, checks for a BLAS
-by importing ``scipy.linalg``: 0.2-0.5 s of a single-frame ``rigkit fit`` (measured by
-benchmarks/startup.py). rigkit's kernels call no BLAS (no ``np.dot`` or ``np.linalg`` inside
-``@njit``), so :func:`load_registries` runs that refresh with ``scipy.linalg`` hidden: numba
-records "no BLAS" and the kernels load from the cache as before. ``scipy.linalg`` stays
-importable afterwards. A kernel that needs BLAS would fail to compile with numba's "scipy 0.16+
-is required for linear algebra"; the tests compile every kernel, so that cannot go unnoticed.
+Private module. Before numba loads a compiled kernel from its on-disk cache, it refreshes its
+registries (``Cache.load_overload`` calls ``BaseContext.refresh``), which imports every
+implementation module it has: typed containers, jitclass, np.random, polynomials, cffi, and
+``numba.np.arraymath``, which checks for a BLAS by importing ``scipy.linalg``. A kernel loaded
+from the cache needs none of that: its machine code is in the cache file, and rebuilding it
+imports the few implementation modules its code refers to. It needs numba's runtime (NRT),
+which the refresh starts first. :func:`light_caches` gives rigkit's kernels a cache that starts
+the runtime and loads, without the refresh: 0.18 s of CPU less in a single-frame ``rigkit fit
+--method reproject`` (benchmarks/startup.py; docs/startup.md). Compiling a kernel (a cache
+miss) still refreshes everything first, in numba's compiler, as it must.
+
+numba's cache classes are not public API; where they differ from what this expects (another
+numba version), the kernels keep numba's own cache and behaviour.
 """
 
 from __future__ import annotations
 
-import sys
 
+def light_caches(namespace: dict) -> None:
+    """Give every cached numba kernel in ``namespace`` (a module's ``globals()``) the cache
+    described above."""
+    from numba.core import caching
+    from numba.core.dispatcher import Dispatcher
 
-def load_registries() -> None:
-    """Run numba's one-off registry refresh now, skipping its BLAS check (see above)."""
-    if "numba.np.arraymath" in sys.modules:  # refreshed already (or someone compiled first)
+    light = _light_cache_class(caching)
+    if light is None:
         return
-    hide = "scipy.linalg" not in sys.modules
-    if hide:
-        sys.modules["scipy.linalg"] = None  # import scipy.linalg now raises ImportError
-    try:
-        from numba.core.registry import cpu_target
+    for obj in list(namespace.values()):
+        if isinstance(obj, Dispatcher) and type(getattr(obj, "_cache", None)) is light.__base__:
+            obj._cache.__class__ = light
 
-        cpu_target.target_context.refresh()
-    finally:
-        if hide and sys.modules.get("scipy.linalg", False) is None:
-            del sys.modules["scipy.linalg"]
+
+_LIGHT = []
+
+
+def _light_cache_class(caching):
+    if _LIGHT:
+        return _LIGHT[0]
+    base = getattr(caching, "FunctionCache", None)
+    ok = base is not None and all(
+        hasattr(base, name) for name in ("_guard_against_spurious_io_errors", "_load_overload")
+    )
+    if not ok:
+        _LIGHT.append(None)
+        return None
+
+    class LightFunctionCache(base):
+        """``FunctionCache`` whose loads start the runtime instead of a full refresh."""
+
+        def load_overload(self, sig, target_context):
+            from numba.core.runtime import rtsys
+
+            rtsys.initialize(target_context)  # what the loaded code calls into (NRT)
+            with self._guard_against_spurious_io_errors():
+                return self._load_overload(sig, target_context)
+
+    _LIGHT.append(LightFunctionCache)
+    return LightFunctionCache

@@ -22,7 +22,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from ._jit import load_registries
+from ._jit import light_caches
 from ._raster_cells import cell_row2, cell_row3, cell_row4, idle_cells
 from ._raster_project import _project_row
 from ._raster_scalar import cell
@@ -34,8 +34,6 @@ from ._raster_types import (
     REASON_OCCLUDED,
     CellRow,
 )
-
-load_registries()  # numba's one-off start-up, without the BLAS check (0.2-0.5 s; see _jit)
 
 
 @njit(cache=True, nogil=True)
@@ -365,3 +363,6 @@ def fov_polygon(U, V) -> np.ndarray:
     v = np.concatenate([V[0, :], V[1:, -1], V[-1, -2::-1], V[-2:0:-1, 0]])
     ok = np.isfinite(u) & np.isfinite(v)
     return np.clip(np.stack([u[ok], v[ok]], axis=1).astype(np.float64), -1e6, 1e6)
+
+
+light_caches(globals())  # cache loads without numba's registry refresh (start-up; see _jit)

@@ -13,6 +13,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from ._jit import light_caches
 from ._raster_scalar import _BARY_EPS, edges
 from ._raster_types import CELL_DONE, CELL_IDLE, CELL_SCALAR
 
@@ -152,3 +153,6 @@ def cells_per_side(scale: float) -> int:
     pixels, some more on slanted surfaces, hence the 20 % margin). Larger cells take the scalar
     path."""
     return int(min(4, max(2, int(1.2 * scale) + 1)))
+
+
+light_caches(globals())  # cache loads without numba's registry refresh (see _jit)

@@ -11,6 +11,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from ._jit import light_caches
+
 # Layout of the parameter vector P (numba reads these module constants as literals).
 _FX, _FY, _CX, _CY, _SKEW = 0, 1, 2, 3, 4
 _DIST = 5  # 12 coefficients, OpenCV's order:
@@ -180,3 +182,6 @@ def row_fill(depth, fallback, out, i0, i1):
         if last == zero:  # no known pixel in this row
             for j in range(n):
                 o[j] = fallback
+
+
+light_caches(globals())  # cache loads without numba's registry refresh (see _jit)

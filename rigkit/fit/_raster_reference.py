@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from numba import njit
 
+from ._jit import light_caches
 from ._raster import rasterise_body
 
 
@@ -23,3 +24,6 @@ def _no_cells(g, band, max_side, i, j0, j1, row):
 def rasterise0(g, fp, lim, band):
     """``_raster.rasterise`` with every cell on the scalar float64 path."""
     rasterise_body(g, fp, lim, band, _no_cells, 0)
+
+
+light_caches(globals())  # cache loads without numba's registry refresh (see _jit)
