@@ -8,17 +8,26 @@ reprojects with that rig. The RealSense intrinsics must be known: pass a rig hol
 
 Use :meth:`AutoFitter.calibrate` once on the first frames of a recording, then :meth:`fit` on
 every frame: each costs what ``reproject`` costs. ``fit`` without a prior calibration
-self-calibrates from its one frame. ``info["rig_source"]`` says where the rig came from, with
-the self-calibration's uncertainty.
+self-calibrates from its one frame; when that frame cannot determine the rig (too little
+texture, too few points: the self-calibration refuses), it falls back to ``feature``'s
+``robust`` preset, which transfers depth with fewer matches (``fallback``). ``info["rig_source"]``
+says where the rig came from, with the self-calibration's uncertainty, or why it fell back.
 """
 
 from __future__ import annotations
 
+import logging
+import time
+
+import numpy as np
+
 from ..errors import RigkitError
 from ..rig import Rig
 from . import register
-from .base import DepthResult, FitterBase
+from .base import DepthResult, FitterBase, Support
 from .reproject import ReprojectFitter
+
+log = logging.getLogger("rigkit.fit.auto")
 
 
 @register("auto")
@@ -30,9 +39,12 @@ class AutoFitter(FitterBase):
     calibrated rig (cameras mono and realsense), or a rig with only the ``realsense`` camera
     (its intrinsics) to self-calibrate against, or None after :meth:`calibrate`.
 
-    Options: those of ``reproject`` (``fill`` on by default: a complete depth map), ``frames``
-    (how many frames the CLI self-calibrates from, at most) and ``selfcal`` (a dict of options
-    over ``rigkit.calib.selfcal.DEFAULTS``; by default fx may be known to 10% instead of 2%).
+    Options: those of ``reproject`` (``fill`` on by default: a complete depth map);
+    ``fill_outside`` (the fill also reaches the mono pixels outside the RealSense's view, as far
+    as ``fill_reach``); ``fallback`` (the ``feature`` preset for a single frame that does not
+    self-calibrate, or None to raise the refusal instead); ``frames`` (how many frames the CLI
+    self-calibrates from, at most); ``selfcal`` (a dict of options over
+    ``rigkit.calib.selfcal.DEFAULTS``; by default fx may be known to 10% instead of 2%).
     """
 
     # fx known to 10% is enough here: the depth it carries depends on fx and t_z together, which
@@ -40,6 +52,10 @@ class AutoFitter(FitterBase):
     default_conf = {
         **ReprojectFitter.default_conf,
         "fill": True,
+        # the strip beside the image that the RealSense cannot see (its baseline's near-range
+        # blind side) is most of what reproject's fill leaves unknown: docs/selfcal.md
+        "fill_outside": True,
+        "fallback": "robust",
         "frames": 10,
         "selfcal": {"max_fx_std": 0.10},
     }
@@ -48,7 +64,9 @@ class AutoFitter(FitterBase):
     def __init__(self, **options):
         super().__init__(**options)
         keys = ReprojectFitter.default_conf
-        self._reproject = ReprojectFitter(**{k: v for k, v in self.conf.items() if k in keys})
+        opts = {k: v for k, v in self.conf.items() if k in keys}
+        # auto fills itself (below), so that the fill may reach outside the RealSense's view
+        self._reproject = ReprojectFitter(**{**opts, "fill": False})
         self.calibration = None  # a rigkit.calib.selfcal.SelfCal once calibrated
 
     def calibrate(self, frames, rs_cam, mono_cam=None):
@@ -79,17 +97,58 @@ class AutoFitter(FitterBase):
                     )
                 if rs_color is None:
                     raise RigkitError("method 'auto' needs the RealSense colour image")
-                from ..calib.selfcal import self_calibrate
+                from ..calib.selfcal import SelfCalError, self_calibrate
 
-                cal = self_calibrate(
-                    [(mono, rs_color, rs_depth)],
-                    rig["realsense"],
-                    mono.shape[1::-1],
-                    conf=dict(self.conf["selfcal"]),
-                )
+                try:
+                    cal = self_calibrate(
+                        [(mono, rs_color, rs_depth)],
+                        rig["realsense"],
+                        mono.shape[1::-1],
+                        conf=dict(self.conf["selfcal"]),
+                    )
+                except SelfCalError as exc:
+                    if not self.conf["fallback"]:
+                        raise
+                    return self._fall_back(mono, rs_color, rs_depth, exc)
             use = cal.rig
             source = {"source": "selfcal", **cal.summary()}
         res = self._reproject.fit(mono, rs_color, rs_depth, use)
+        if self.conf["fill"]:
+            res = self._fill(res, mono)
         res.info["rig_source"] = source
         res.info["conf"] = dict(self.conf)
         return res
+
+    def _fall_back(self, mono, rs_color, rs_depth, exc) -> DepthResult:
+        """The frame does not self-calibrate: ``feature`` with the ``fallback`` preset."""
+        from .feature import FeatureFitter
+
+        preset = self.conf["fallback"]
+        if preset not in FeatureFitter.presets:
+            raise RigkitError(f"auto: fallback must be one of {', '.join(FeatureFitter.presets)}")
+        log.warning("auto: %s; falling back to feature %s for this frame", exc, preset)
+        res = FeatureFitter(preset=preset, fill=self.conf["fill"]).fit(mono, rs_color, rs_depth)
+        res.info["rig_source"] = {"source": f"feature {preset} (fallback)", "reason": str(exc)}
+        res.info["conf"] = dict(self.conf)
+        return res
+
+    def _fill(self, res: DepthResult, mono) -> DepthResult:
+        """reproject's hole fill (``rigkit.densify.fill_holes``), with OUTSIDE pixels too when
+        ``fill_outside``."""
+        from ..densify import DEFAULT_FILL_CODES, fill_holes
+
+        t1 = time.perf_counter()
+        codes = DEFAULT_FILL_CODES + ((Support.OUTSIDE,) if self.conf["fill_outside"] else ())
+        depth, support = fill_holes(
+            res.depth,
+            mono,
+            res.support,
+            reach=int(self.conf["fill_reach"]),
+            sigma_color=float(self.conf["fill_sigma"]),
+            fill_codes=codes,
+        )
+        info = dict(res.info)
+        info["seconds_fill"] = time.perf_counter() - t1
+        info["seconds"] = info.get("seconds", 0.0) + info["seconds_fill"]
+        info["counts"] = {s.name.lower(): int(np.count_nonzero(support == s)) for s in Support}
+        return DepthResult(depth, support, info)
