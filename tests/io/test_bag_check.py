@@ -52,7 +52,9 @@ def test_a_damaged_topic_name_is_reported_as_corrupt(tmp_path):
     data = p.read_bytes()
     at = data.index(b"sensor_msgs/msg/Image")
     p.write_bytes(data[: at + 12] + b"\x92" + data[at + 13 :])  # 'msg' -> '\x92sg'
-    with pytest.raises(RigkitError, match=r"is corrupt: topic [12] has a damaged name or type .*\\x92sg"):
+    with pytest.raises(
+        RigkitError, match=r"is corrupt: topic [12] has a damaged name or type .*\\x92sg"
+    ):
         check_sqlite(p)
 
 
