@@ -40,7 +40,7 @@ from .feature_fill import (
     nearest_in_superpixel,
 )
 from .feature_match import matches_with_depth, resize_to
-from .feature_options import FALLBACKS, OPTIONS, PAPER, ROBUST
+from .feature_options import FALLBACKS, OPTIONS, PRESETS, ROBUST
 from .feature_transfer import photo_cost, plane_transfer, resect_candidates, transfer_depth
 from .feature_upsample import upsample_edges
 
@@ -59,7 +59,7 @@ class FeatureFitter(FitterBase):
 
     options = OPTIONS  # every key, its type, range and help: feature_options.py
     default_conf = {**ROBUST, "preset": "robust"}
-    presets = {"paper": PAPER, "robust": ROBUST}
+    presets = PRESETS
     needs_color = True
 
     def fit(self, mono, rs_color, rs_depth, rig=None) -> DepthResult:

@@ -131,6 +131,8 @@ ROBUST = {
     "fallback": "paper",
 }
 
+PRESETS = {"paper": PAPER, "robust": ROBUST}
+
 # What the superpixel fill of the matches uses when no transfer worked (``fallback``).
 FALLBACKS = {
     "paper": {
