@@ -3,7 +3,7 @@ is checked by running this before and after and comparing the lines (``diff``).
 
 For each Middlebury dev scene, clean and degraded (``rigkit.compare.realsense_view``, seed 0),
 it runs every method of ``rigkit.compare.METHODS`` (reproject, reproject-fill, feature-paper,
-feature-robust, auto) and stereo (balanced, the data set's disparity range), and prints one
+feature-robust, auto) and stereo (each preset, the data set's disparity range), and prints one
 line per (scene, input, method): the first 16 hex digits of the SHA-256 of the depth map's
 float32 bytes (NaN included) and of the support codes, and the share of pixels with depth.
 No timing: the lines are the same on any machine load.
@@ -40,12 +40,13 @@ def main() -> None:
         for degrade in (False, True):
             frame = realsense_view(scene, degrade=degrade, seed=0)
             results = run_fitters(frame, warm_up=False)
-            results["stereo"] = {"depth": stereo_depth(scene)[0], "support": None}
+            for preset in ("fast", "balanced", "quality"):
+                results[f"stereo-{preset}"] = {"depth": stereo_depth(scene, preset)[0]}
             for label, r in results.items():
                 d = r["depth"]
                 print(
                     f"{name:11s} {'degraded' if degrade else 'clean':9s} {label:15s} "
-                    f"{digest(d)} {digest(r['support'])} {np.isfinite(d).mean():.6f}"
+                    f"{digest(d)} {digest(r.get('support'))} {np.isfinite(d).mean():.6f}"
                 )
 
 
