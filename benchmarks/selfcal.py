@@ -17,7 +17,7 @@ The mono renders (1920x1200, the slow part) are cached in --cache; the RealSense
 rendered for each seed (its pose differs).
 
 usage: .venv/bin/python benchmarks/selfcal.py [--parts synthetic,drift,speed,middlebury]
-           [--seeds 20] [--cache /tmp/rigkit-selfcal-cache] [--json out.json]
+           [--seeds 20] [--jobs 2] [--cache /tmp/rigkit-selfcal-cache] [--json out.json]
            [--textures original,contrast,blur,patches] [--degrade-seeds 0,1,2]
 """
 
@@ -85,42 +85,59 @@ def errors(true: Rig, est: Rig) -> dict:
     }
 
 
-def synthetic(seeds, cache: Path, conf: dict | None = None) -> list[dict]:
+def seed_rows(seed: int, cache: Path, conf: dict | None = None) -> list[dict]:
+    """Self-calibrate one seed's frames with known and with unknown mono intrinsics."""
     scene, poses, monos = mono_pool(cache)
+    rig, frames = seed_frames(seed, scene, poses, monos)
+    rows = []
+    for mode in ("known", "unknown"):
+        t0 = time.perf_counter()
+        res = self_calibrate(
+            frames, rig["realsense"], MONO_SIZE, rig["mono"] if mode == "known" else None, conf=conf
+        )
+        rows.append(
+            {
+                "seed": seed,
+                "mode": mode,
+                "err": errors(rig, res.rig),
+                "sigma": res.sigma,
+                "rms": res.rms_px,
+                "points": res.n_points,
+                "seconds": time.perf_counter() - t0,
+                "fixed": res.fixed,
+            }
+        )
+    return rows
+
+
+def synthetic(seeds, cache: Path, conf: dict | None = None, jobs: int = 1) -> list[dict]:
+    """``jobs`` > 1 runs that many seeds side by side in worker processes (the per-seed
+    seconds then include their competition for the cores)."""
+    from concurrent.futures import ProcessPoolExecutor
+
+    mono_pool(cache)  # render the cache once, before any worker needs it
     rows = []
     print("| seed | mode | rot err ° | σ | trans err mm | σ | fx err % | σ | RMS px | points | s |")
     print("| ---: | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |")
-    for seed in seeds:
-        rig, frames = seed_frames(seed, scene, poses, monos)
-        for mode in ("known", "unknown"):
-            t0 = time.perf_counter()
-            res = self_calibrate(
-                frames,
-                rig["realsense"],
-                MONO_SIZE,
-                rig["mono"] if mode == "known" else None,
-                conf=conf,
-            )
-            dt = time.perf_counter() - t0
-            e, s = errors(rig, res.rig), res.sigma
-            rows.append(
-                {
-                    "seed": seed,
-                    "mode": mode,
-                    "err": e,
-                    "sigma": s,
-                    "rms": res.rms_px,
-                    "points": res.n_points,
-                    "seconds": dt,
-                    "fixed": res.fixed,
-                }
-            )
+    seeds = list(seeds)
+    if jobs > 1:
+        pool = ProcessPoolExecutor(jobs)
+        results = pool.map(seed_rows, seeds, [cache] * len(seeds), [conf] * len(seeds))
+    else:
+        pool, results = None, (seed_rows(seed, cache, conf) for seed in seeds)
+    for got in results:
+        for r in got:
+            e, s = r["err"], r["sigma"]
+            rows.append(r)
             print(
-                f"| {seed} | {mode} | {e['rotation_deg']:.4f} | {s['rotation_deg']:.4f} | "
-                f"{e['translation_mm']:.3f} | {s['translation_mm']:.3f} | {e['fx_pct']:.4f} | "
-                f"{s['fx_pct']:.4f} | {res.rms_px:.3f} | {res.n_points} | {dt:.1f} |",
+                f"| {r['seed']} | {r['mode']} | {e['rotation_deg']:.4f} | "
+                f"{s['rotation_deg']:.4f} | {e['translation_mm']:.3f} | "
+                f"{s['translation_mm']:.3f} | {e['fx_pct']:.4f} | "
+                f"{s['fx_pct']:.4f} | {r['rms']:.3f} | {r['points']} | {r['seconds']:.1f} |",
                 flush=True,
             )
+    if pool is not None:
+        pool.shutdown()
     for mode in ("known", "unknown"):
         rs = [r for r in rows if r["mode"] == mode]
         print(f"\n{mode} intrinsics over {len(rs)} seeds:")
@@ -313,6 +330,7 @@ def main(argv=None) -> int:
     p.add_argument("--parts", default="synthetic,drift,speed,middlebury")
     p.add_argument("--seeds", type=int, default=20)
     p.add_argument("--repeats", type=int, default=5)
+    p.add_argument("--jobs", type=int, default=1, help="synthetic: seeds run side by side")
     p.add_argument("--cache", type=Path, default=Path("/tmp/rigkit-selfcal-cache"))
     p.add_argument("--json", help="also write every row as JSON here")
     p.add_argument(
@@ -339,7 +357,7 @@ def main(argv=None) -> int:
     conf = {k: yaml.safe_load(v) for k, v in (x.split("=", 1) for x in a.set)}
     out = {}
     if "synthetic" in parts:
-        out["synthetic"] = synthetic(range(a.seeds), a.cache, conf)
+        out["synthetic"] = synthetic(range(a.seeds), a.cache, conf, a.jobs)
     if "drift" in parts:
         out["drift"] = drift(a.cache)
     if "speed" in parts:
