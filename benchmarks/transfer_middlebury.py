@@ -13,10 +13,16 @@ alone: ``contrast`` cuts the contrast to a quarter around the mean, ``blur`` is 
 blur (sigma 1% of the image width), ``patches`` pastes three large plain rectangles (each about
 an eighth of the image, in its mean colour) at the same places in both views.
 
+Outlier conditions (``--outliers``: clean and both, for paper / robust / auto, with the ratio to
+clean) start from the clean depth and replace 2% of its known pixels, chosen at random (seed
+0), by uniform random depths (``rigkit.synthetic.add_outliers``): ``outliers2pct_in_range``
+0.3-10 m, inside a D4xx's range (flying pixels at edges); ``outliers2pct_far`` 20-80 m.
+
 usage: .venv/bin/python benchmarks/transfer_middlebury.py [--scenes cones,teddy]
            [--methods feature:paper,feature:robust,reproject] [--set KEY=VALUE ...] [--json out]
-           [--textures original,contrast,blur,patches]
+           [--textures original,contrast,blur,patches] [--conditions clean,degraded,...]
        .venv/bin/python benchmarks/transfer_middlebury.py --ablation   (docs/feature.md table)
+       .venv/bin/python benchmarks/transfer_middlebury.py --outliers   (docs/feature.md table)
 """
 
 from __future__ import annotations
@@ -33,8 +39,14 @@ from rigkit.compare import realsense_view
 from rigkit.datasets import DEV_SCENES, load_scene
 from rigkit.evaluate import depth_metrics
 from rigkit.fit import FITTERS
+from rigkit.io.realsense_frames import MAX_DEPTH_M, limit_depth
+from rigkit.synthetic import add_outliers
 
 CONDITIONS = ("clean", "degraded")
+# share of the known depth pixels replaced, and the range (m) their random depths come from
+OUTLIERS = {"outliers2pct_in_range": (0.02, 0.3, 10.0), "outliers2pct_far": (0.02, 20.0, 80.0)}
+ALL_CONDITIONS = CONDITIONS + tuple(OUTLIERS)
+DEFAULT_METHODS = "feature:paper,feature:robust,reproject"
 TEXTURES = ("original", "contrast", "blur", "patches")
 
 
@@ -64,12 +76,18 @@ def low_texture(img: np.ndarray, kind: str, seed: int = 0) -> np.ndarray:
 
 def realsense_inputs(scene, condition: str = "clean", seed: int = 0, texture: str = "original"):
     """(mono BGR full size, RealSense colour half size, RealSense depth half size, rig with
-    cameras mono + realsense) for one scene; ``condition`` is "clean" or "degraded", ``texture``
+    cameras mono + realsense) for one scene; ``condition`` one of ALL_CONDITIONS, ``texture``
     one of TEXTURES. The frame is ``rigkit.compare.realsense_view``, as in the demo and
-    docs/comparison.md."""
+    docs/comparison.md. Depth beyond 20 m is unknown, as ``rigkit fit`` reads it
+    (``limit_depth`` at its default ``--max-depth``)."""
+    if condition not in ALL_CONDITIONS:
+        raise ValueError(f"unknown condition {condition!r}; choose {', '.join(ALL_CONDITIONS)}")
     f = realsense_view(scene, scale=0.5, degrade=condition == "degraded", seed=seed)
     mono, color = low_texture(f.mono, texture), low_texture(f.rs_color, texture)
-    return mono, color, f.rs_depth, f.rig
+    depth = f.rs_depth
+    if condition in OUTLIERS:
+        depth = add_outliers(depth, *OUTLIERS[condition], seed=seed)
+    return mono, color, limit_depth(depth, MAX_DEPTH_M), f.rig
 
 
 def method_specs(text: str) -> list[tuple[str, str | None]]:
@@ -114,6 +132,7 @@ def evaluate(
                         "coverage": m["coverage"],
                         "abs_rel": m["abs_rel"],
                         "good_rate": m["good_rate"],
+                        "rmse": m["rmse"],
                         "seconds": dt,
                     }
                 )
@@ -129,13 +148,14 @@ def print_table(rows) -> None:
             f"{r['abs_rel']:.4f} | {r['good_rate']:.3f} |"
         )
     methods = list(dict.fromkeys(r["method"] for r in rows))
-    print("\nmean good rate (clean / degraded):")
+    conds = list(dict.fromkeys(r["condition"] for r in rows))
+    print(f"\nmean good rate ({' / '.join(conds)}):")
     for meth in methods:
         vals = [
             np.mean([r["good_rate"] for r in rows if r["method"] == meth and r["condition"] == c])
-            for c in CONDITIONS
+            for c in conds
         ]
-        print(f"  {meth:20s} {vals[0]:.3f} / {vals[1]:.3f}")
+        print(f"  {meth:20s} " + " / ".join(f"{v:.3f}" for v in vals))
     if len(methods) >= 2:
         base = methods[0]
         print(f"\ngood-rate ratio to {base} per scene (clean | degraded):")
@@ -223,12 +243,48 @@ def ablation(scenes, variants=ABLATION) -> None:
         print(f"| {label} | {means[0]:.3f} | {means[1]:.3f} | {worst:.2f} |", flush=True)
 
 
+def outlier_table(rows, tolerance: float = 0.10) -> dict:
+    """Print, per method, the six-scene means of clean and each outlier condition (coverage,
+    AbsRel, good rate, RMSE) with the ratio to clean, and the worst scene's ratios; True when
+    every outlier condition keeps the mean AbsRel and good rate within ``tolerance`` of clean
+    (AbsRel may not rise, good rate may not fall, by more), per method: {method: bool}."""
+    print(
+        "| method | condition | coverage | AbsRel | good rate | RMSE m | AbsRel ÷ clean | "
+        "good rate ÷ clean | worst scene AbsRel ÷ / good ÷ |"
+    )
+    print("| --- | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: |")
+    ok = {}
+    for meth in dict.fromkeys(r["method"] for r in rows):
+        ok[meth] = True
+        mine = [r for r in rows if r["method"] == meth]
+        clean = {r["scene"]: r for r in mine if r["condition"] == "clean"}
+        for cond in dict.fromkeys(r["condition"] for r in mine):
+            sel = [r for r in mine if r["condition"] == cond]
+            mean = {
+                k: float(np.mean([r[k] for r in sel]))
+                for k in sel[0]
+                if k not in ("scene", "condition", "method")
+            }
+            c0 = {k: float(np.mean([r[k] for r in clean.values()])) for k in mean}
+            ra, rg = mean["abs_rel"] / c0["abs_rel"], mean["good_rate"] / c0["good_rate"]
+            wa = max(r["abs_rel"] / clean[r["scene"]]["abs_rel"] for r in sel)
+            wg = min(r["good_rate"] / clean[r["scene"]]["good_rate"] for r in sel)
+            if cond != "clean":
+                ok[meth] &= ra <= 1 + tolerance and rg >= 1 - tolerance
+            print(
+                f"| {meth} | {cond} | {mean['coverage']:.3f} | {mean['abs_rel']:.4f} | "
+                f"{mean['good_rate']:.3f} | {mean['rmse']:.3f} | {ra:.2f} | {rg:.3f} | "
+                f"{wa:.2f} / {wg:.3f} |"
+            )
+    return ok
+
+
 def main(argv=None) -> int:
     import yaml
 
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     p.add_argument("--scenes", default=",".join(DEV_SCENES))
-    p.add_argument("--methods", default="feature:paper,feature:robust,reproject")
+    p.add_argument("--methods", default=DEFAULT_METHODS)
     p.add_argument("--conditions", default=",".join(CONDITIONS))
     p.add_argument(
         "--textures",
@@ -238,11 +294,29 @@ def main(argv=None) -> int:
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     p.add_argument("--json", help="also write the rows as JSON here")
     p.add_argument("--ablation", action="store_true", help="the feature ablation table instead")
+    p.add_argument(
+        "--outliers",
+        action="store_true",
+        help="clean against each outlier condition, with ratios (--methods default: "
+        "feature:paper,feature:robust,auto)",
+    )
     a = p.parse_args(argv)
     if a.ablation:
         ablation(a.scenes.split(","))
         return 0
     extra = {k: yaml.safe_load(v) for k, v in (s.split("=", 1) for s in a.set)}
+    if a.outliers:
+        methods = a.methods if a.methods != DEFAULT_METHODS else "feature:paper,feature:robust,auto"
+        rows = evaluate(method_specs(methods), a.scenes.split(","), ("clean", *OUTLIERS), extra)
+        print_table(rows)
+        print()
+        ok = outlier_table(rows)
+        for meth, good in ok.items():
+            print(f"{meth}: mean AbsRel and good rate within 10% of clean on both: {good}")
+        if a.json:
+            with open(a.json, "w") as f:
+                json.dump(rows, f, indent=1)
+        return 0
     rows = evaluate(
         method_specs(a.methods),
         a.scenes.split(","),

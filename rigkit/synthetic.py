@@ -244,6 +244,24 @@ def degrade_depth(
     return z
 
 
+def add_outliers(
+    depth: np.ndarray, share: float, near: float, far: float, seed: int = 0
+) -> np.ndarray:
+    """``depth`` (H x W float32 metres, NaN unknown) with ``share`` (0-1) of its known pixels,
+    chosen at random, replaced by depths drawn uniformly from [``near``, ``far``] metres: flying
+    pixels at edges (inside the sensor's range) or wild far readings. Returns a new array."""
+    if not 0 <= share <= 1:
+        raise ValueError(f"share must be within 0..1, got {share!r}")
+    if not 0 < near <= far:
+        raise ValueError(f"near and far must satisfy 0 < near <= far, got {near!r}, {far!r}")
+    rng = np.random.default_rng(seed)
+    z = depth.astype(np.float32).copy()
+    known = np.flatnonzero(np.isfinite(z))
+    pick = rng.choice(known, round(share * len(known)), replace=False)
+    z.ravel()[pick] = rng.uniform(near, far, len(pick)).astype(np.float32)
+    return z
+
+
 def default_scene(seed: int = 0) -> list:
     """A room-like scene in front of the origin: back wall (4 m), floor, three boxes, a sphere."""
     rot = np.eye(3)

@@ -144,6 +144,8 @@ def run(args) -> int:
         options["preset"] = args.preset
     if args.fill:
         options["fill"] = True
+    if "max_depth" in getattr(FITTERS.get(args.method), "default_conf", {}):  # its range test
+        options.setdefault("max_depth", args.max_depth)
     full_rig = Rig.load(args.rig) if args.rig else None
     rig = rig_for_fit(full_rig, args.mono, args.realsense) if full_rig else None
     if args.bag:

@@ -28,6 +28,7 @@ import numpy as np
 
 from .. import _check
 from ..errors import RigkitError
+from ..io.realsense_frames import MAX_DEPTH_M
 from ..viz import colorize_depth, depth_colorbar, depth_range, figure_grid, with_key
 from . import _superpixel as sp
 from . import register
@@ -39,7 +40,7 @@ from .feature_fill import (
     median_denoise,
     nearest_in_superpixel,
 )
-from .feature_match import matches_with_depth, resize_to
+from .feature_match import corroborated_depth, matches_with_depth, resize_to
 from .feature_transfer import photo_cost, plane_transfer, resect_candidates, transfer_depth
 from .feature_upsample import upsample_edges
 
@@ -76,6 +77,11 @@ PAPER = {
     "upsample": "nearest",  # eq. (6); "edge": colour-guided at depth edges (feature_upsample)
     "max_gap": 0.1,  # (robust only) widest hole "background" fills, as a share of the image
     "fill": True,  # false: keep only OBSERVED pixels (the CLI's --fill is the default here)
+    "max_depth": MAX_DEPTH_M,  # RealSense depth beyond this (m) is no measurement: unknown
+    # not in the paper: RealSense depth its neighbours do not corroborate is never carried
+    "outlier_test": "neighbours",  # 2% random depths: AbsRel x1.00, not up to x65 (docs)
+    "outlier_tol": 0.05,  # neighbours within this relative depth corroborate a pixel
+    "outlier_agree": 2,  # how many of the 8 neighbours must
 }
 
 # Each change from PAPER measured on benchmarks/transfer_middlebury.py (docs/feature.md).
@@ -135,6 +141,14 @@ class FeatureFitter(FitterBase):
         H, W = mono.shape[:2]
         t = {}
         t0 = time.perf_counter()
+        # a depth its neighbours do not corroborate goes before it is matched or carried: the
+        # z-buffer, the background fill and a superpixel mean would each spread it
+        n_known = int(np.count_nonzero(np.isfinite(rs_depth)))
+        rs_depth, n_fixed = corroborated_depth(
+            rs_depth, c["outlier_test"], c["outlier_tol"], c["outlier_agree"], c["max_depth"]
+        )
+        t["outliers"] = time.perf_counter() - t0
+        t0 = time.perf_counter()
         ww, wh = working_size((W, H), rs_color.shape[1::-1], c["work_scale"], c["keep_aspect"])
         interp = {"linear": cv2.INTER_LINEAR, "area": cv2.INTER_AREA}.get(c["resize"])
         small = resize_to(mono, (ww, wh), fast=c["resize"] == "fast", interp=interp)
@@ -146,7 +160,17 @@ class FeatureFitter(FitterBase):
         m, z, info = matches_with_depth(g1, g2, rs_depth, c)
         good = np.isfinite(z) & (z > 0)
         t["match"] = time.perf_counter() - t0
-        info.update(conf=dict(c), working_size=(ww, wh), timings=t)
+        info.update(conf=dict(c), working_size=(ww, wh), timings=t, depth_outliers=n_fixed)
+        if n_fixed > 0.05 * max(n_known, 1):
+            log.warning(
+                "feature: %d of %d RealSense depth pixels (%.0f%%) were beyond max_depth (%s m) "
+                "or not corroborated by their neighbours (outlier_test %s): not carried",
+                n_fixed,
+                n_known,
+                100 * n_fixed / n_known,
+                c["max_depth"],
+                c["outlier_test"],
+            )
         if good.sum() < c["fill_min_matches"]:
             log.warning(
                 "feature: only %d usable matches (need %d): the images share too little texture; "

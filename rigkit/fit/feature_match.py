@@ -7,6 +7,7 @@ match. Free functions on arrays; the fitter in ``feature.py`` chains them.
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 
 import cv2
@@ -132,6 +133,76 @@ def sample_depth(
         bad = ~(hi[yi, xi] <= lo[yi, xi] * (1 + edge_jump))
         z[bad] = np.nan
     return z
+
+
+OUTLIER_TESTS = ("neighbours", "drop", "median3", "median5", "none")
+# the 8 neighbours of a pixel, as offsets into the depth padded by one pixel
+_RING = ((0, 0), (0, 1), (0, 2), (1, 0), (1, 2), (2, 0), (2, 1), (2, 2))
+
+
+def corroborated_depth(
+    depth: np.ndarray,
+    test: str = "neighbours",
+    tol: float = 0.05,
+    agree: int = 2,
+    max_depth: float | None = None,
+) -> tuple[np.ndarray, int]:
+    """The RealSense depth with no pixel left that its neighbours do not corroborate, before
+    any of it is matched or carried: a flying pixel at an edge or a wild far reading must not
+    spread.
+
+    depth: h x w float32 metres, NaN unknown. A reading beyond ``max_depth`` metres (None: no
+    limit) is no measurement. Then ``test``:
+
+    - "neighbours": a pixel is corroborated when at least ``agree`` of its 8 neighbours lie
+      within ``tol`` (relative) of it (a surface continues, an isolated outlier does not; an
+      object's corner has 3 neighbours on it, a one-pixel line 2). Corroborated pixels are
+      kept exactly. Any other, and any unknown pixel (a reading beyond ``max_depth`` among
+      them), takes the median of its known neighbours when at least 6 of the 8 are known (it
+      lies inside a surface), else is unknown: nothing grows at a hole's or a far region's
+      border. A hole left where the outlier was costs more: the hole fill after the transfer
+      would take the far side at every edge (docs/feature.md).
+    - "drop": the same test; an uncorroborated pixel becomes unknown.
+    - "median3" / "median5": the library baseline, ``cv2.medianBlur`` of the depth in
+      millimetres (holes as 0) replacing every known pixel (unknown where the median is 0).
+    - "none": only the range test.
+
+    Returns (new h x w float32 depth, how many known pixels were beyond ``max_depth`` or
+    failed the test: for the medians, those moved by over ``tol`` or made unknown).
+    """
+    if test not in OUTLIER_TESTS:
+        raise ValueError(f"unknown outlier_test {test!r}; choose {', '.join(OUTLIER_TESTS)}")
+    z = depth.astype(np.float32, copy=True)
+    known0 = np.isfinite(z)
+    if max_depth is not None:
+        z[z > np.float32(max_depth)] = np.nan
+    if test in ("neighbours", "drop"):
+        h, w = z.shape
+        pad = np.pad(z, 1, constant_values=np.nan)
+        lim = np.float32(tol) * z
+        count = np.zeros((h, w), np.uint8)
+        with np.errstate(invalid="ignore"):
+            for dy, dx in _RING:
+                count += np.abs(pad[dy : dy + h, dx : dx + w] - z) <= lim  # NaN: False
+        known = np.isfinite(z)
+        if test == "drop":
+            z[known & (count < agree)] = np.nan
+        else:
+            ring = cv2.boxFilter(known.astype(np.uint8), -1, (3, 3), normalize=False) - known
+            ys, xs = np.nonzero(known & (count < agree) | ~known & (ring >= 6))
+            win = np.stack([pad[ys + dy, xs + dx] for dy, dx in _RING], axis=1)
+            with warnings.catch_warnings():  # an all-NaN window: its median is NaN, as wanted
+                warnings.simplefilter("ignore", RuntimeWarning)
+                med = np.nanmedian(win, axis=1)
+            z[ys, xs] = np.where(ring[ys, xs] >= 6, med, np.float32(np.nan))
+    elif test in ("median3", "median5"):
+        known = np.isfinite(z)
+        mm = np.round(np.where(known, z, 0) * 1000).clip(0, 65535).astype(np.uint16)
+        med = cv2.medianBlur(mm, int(test[-1])).astype(np.float32) / np.float32(1000)
+        z = np.where(known & (med > 0), med, np.float32(np.nan)).astype(np.float32)
+    with np.errstate(invalid="ignore"):
+        kept = np.abs(z - depth) <= np.float32(tol) * depth  # NaN: False
+    return z, int(np.count_nonzero(known0 & ~kept))
 
 
 def matches_with_depth(g1: np.ndarray, g2: np.ndarray, rs_depth: np.ndarray, c: dict):

@@ -24,17 +24,6 @@ from rigkit.fit.feature_transfer import resect, transfer_depth
 REPO = Path(__file__).resolve().parents[2]
 
 
-@pytest.fixture(scope="module")
-def frame():
-    """mono 400x300 + RealSense 320x240 (2° rotation, 5 cm baseline, other focal length)."""
-    rig = sy.example_rig(mono_size=(400, 300), rs_size=(320, 240))
-    scene = sy.default_scene()
-    mono, mono_z = sy.render(scene, rig["mono"])
-    T = rig.pose("realsense")
-    color, depth = sy.render(scene, rig["realsense"], T[:3, :3], T[:3, 3])
-    return mono, color, depth, mono_z
-
-
 def test_feature_is_registered_with_presets_and_robust_default():
     cls = FITTERS["feature"]
     assert cls.needs_color and set(cls.presets) >= {"paper", "robust"}
