@@ -74,12 +74,14 @@ def low_texture(img: np.ndarray, kind: str, seed: int = 0) -> np.ndarray:
     raise ValueError(f"unknown texture variant {kind!r}; choose {', '.join(TEXTURES)}")
 
 
-def realsense_inputs(scene, condition: str = "clean", seed: int = 0, texture: str = "original"):
+def realsense_inputs(
+    scene, condition="clean", seed=0, texture="original", max_depth: float | None = MAX_DEPTH_M
+):
     """(mono BGR full size, RealSense colour half size, RealSense depth half size, rig with
     cameras mono + realsense) for one scene; ``condition`` one of ALL_CONDITIONS, ``texture``
     one of TEXTURES. The frame is ``rigkit.compare.realsense_view``, as in the demo and
-    docs/comparison.md. Depth beyond 20 m is unknown, as ``rigkit fit`` reads it
-    (``limit_depth`` at its default ``--max-depth``)."""
+    docs/comparison.md. Depth beyond ``max_depth`` (m; None: none) is unknown, as ``rigkit
+    fit`` reads it (``limit_depth``; 20 m is its default ``--max-depth``)."""
     if condition not in ALL_CONDITIONS:
         raise ValueError(f"unknown condition {condition!r}; choose {', '.join(ALL_CONDITIONS)}")
     f = realsense_view(scene, scale=0.5, degrade=condition == "degraded", seed=seed)
@@ -87,7 +89,7 @@ def realsense_inputs(scene, condition: str = "clean", seed: int = 0, texture: st
     depth = f.rs_depth
     if condition in OUTLIERS:
         depth = add_outliers(depth, *OUTLIERS[condition], seed=seed)
-    return mono, color, limit_depth(depth, MAX_DEPTH_M), f.rig
+    return mono, color, limit_depth(depth, max_depth), f.rig
 
 
 def method_specs(text: str) -> list[tuple[str, str | None]]:
@@ -106,15 +108,21 @@ def method_specs(text: str) -> list[tuple[str, str | None]]:
 
 
 def evaluate(
-    specs, scenes, conditions=CONDITIONS, extra: dict | None = None, textures=("original",)
+    specs,
+    scenes,
+    conditions=CONDITIONS,
+    extra: dict | None = None,
+    textures=("original",),
+    max_depth: float | None = MAX_DEPTH_M,
 ) -> list[dict]:
-    """Run every (method, preset) on every scene, condition and texture variant; one dict of
-    metrics per run (the scene named "scene" or "scene/variant")."""
+    """Run every (method, preset) on every scene, condition and texture variant, the depth read
+    as ``rigkit fit --max-depth max_depth`` reads it; one dict of metrics per run (the scene
+    named "scene" or "scene/variant")."""
     rows = []
     for name, tex in ((n, t) for n in scenes for t in textures):
         scene = load_scene(name)
         for cond in conditions:
-            mono, color, depth, rig = realsense_inputs(scene, cond, texture=tex)
+            mono, color, depth, rig = realsense_inputs(scene, cond, 0, tex, max_depth)
             for method, preset in specs:
                 opts = dict(extra or {}) if method == "feature" else {}
                 if preset:
@@ -158,7 +166,7 @@ def print_table(rows) -> None:
         print(f"  {meth:20s} " + " / ".join(f"{v:.3f}" for v in vals))
     if len(methods) >= 2:
         base = methods[0]
-        print(f"\ngood-rate ratio to {base} per scene (clean | degraded):")
+        print(f"\ngood-rate ratio to {base} per scene and condition:")
         for meth in methods[1:]:
             parts = []
             for r in rows:
@@ -172,7 +180,7 @@ def print_table(rows) -> None:
                     and x["condition"] == r["condition"]
                 )
                 ratio = r["good_rate"] / b["good_rate"] if b["good_rate"] > 0 else float("inf")
-                parts.append(f"{r['scene']}/{r['condition'][0]} {ratio:.2f}")
+                parts.append(f"{r['scene']}/{r['condition']} {ratio:.2f}")
             print(f"  {meth}: " + ", ".join(parts))
             diffs = [
                 (r["good_rate"] - _base_rate(rows, base, r), f"{r['scene']}/{r['condition']}")
@@ -300,6 +308,14 @@ def main(argv=None) -> int:
         help="clean against each outlier condition, with ratios (--methods default: "
         "feature:paper,feature:robust,auto)",
     )
+    p.add_argument(
+        "--max-depth",
+        type=lambda v: None if v == "none" else float(v),
+        default=MAX_DEPTH_M,
+        metavar="M",
+        help="RealSense depth beyond this is unknown before any method sees it, as `rigkit fit "
+        f"--max-depth` reads it (default {MAX_DEPTH_M:g}; none: the library on raw depth)",
+    )
     a = p.parse_args(argv)
     if a.ablation:
         ablation(a.scenes.split(","))
@@ -307,7 +323,10 @@ def main(argv=None) -> int:
     extra = {k: yaml.safe_load(v) for k, v in (s.split("=", 1) for s in a.set)}
     if a.outliers:
         methods = a.methods if a.methods != DEFAULT_METHODS else "feature:paper,feature:robust,auto"
-        rows = evaluate(method_specs(methods), a.scenes.split(","), ("clean", *OUTLIERS), extra)
+        rows = evaluate(
+            method_specs(methods), a.scenes.split(","), ("clean", *OUTLIERS), extra, ("original",),
+            a.max_depth,
+        )  # fmt: skip
         print_table(rows)
         print()
         ok = outlier_table(rows)
@@ -323,6 +342,7 @@ def main(argv=None) -> int:
         a.conditions.split(","),
         extra,
         a.textures.split(","),
+        a.max_depth,
     )
     print_table(rows)
     if a.json:

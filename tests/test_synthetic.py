@@ -87,3 +87,18 @@ def test_degradation_punches_holes_beside_occluding_edges_and_blobs():
     assert np.isfinite(d[50, 20])
     blobs = syn.degrade_depth(np.full((200, 200), 2.0, np.float32), blob_fraction=0.05)
     assert 0.05 <= np.isnan(blobs).mean() < 0.12
+
+
+def test_add_outliers_replaces_the_share_of_known_pixels_within_the_range():
+    depth = np.full((40, 50), 2.0, np.float32)
+    depth[:10] = np.nan
+    got = syn.add_outliers(depth, 0.02, 20.0, 80.0, seed=1)
+    changed = got != 2.0
+    assert np.isnan(got[:10]).all() and depth[10, 0] == 2.0  # holes stay, input untouched
+    assert changed[10:].sum() == round(0.02 * 40 * 50 * 3 / 4)
+    assert (got[10:][changed[10:]] >= 20.0).all() and (got[10:][changed[10:]] <= 80.0).all()
+    assert np.array_equal(got, syn.add_outliers(depth, 0.02, 20.0, 80.0, seed=1), equal_nan=True)
+    with pytest.raises(ValueError, match="share"):
+        syn.add_outliers(depth, 2.0, 1.0, 2.0)
+    with pytest.raises(ValueError, match="near"):
+        syn.add_outliers(depth, 0.02, 0.0, 2.0)

@@ -7,7 +7,6 @@ match. Free functions on arrays; the fitter in ``feature.py`` chains them.
 
 from __future__ import annotations
 
-import warnings
 from dataclasses import dataclass
 
 import cv2
@@ -158,51 +157,71 @@ def corroborated_depth(
       within ``tol`` (relative) of it (a surface continues, an isolated outlier does not; an
       object's corner has 3 neighbours on it, a one-pixel line 2). Corroborated pixels are
       kept exactly. Any other, and any unknown pixel (a reading beyond ``max_depth`` among
-      them), takes the median of its known neighbours when at least 6 of the 8 are known (it
-      lies inside a surface), else is unknown: nothing grows at a hole's or a far region's
-      border. A hole left where the outlier was costs more: the hole fill after the transfer
-      would take the far side at every edge (docs/feature.md).
+      them), takes the median of its known neighbours when at least 5 of the 8 lie within
+      ``tol`` of that median (it sits inside one surface), else is unknown: nothing is made
+      up at an edge, nor grows at a hole's or a far region's border. A hole left inside a
+      surface would cost more: the hole fill after the transfer takes the far side at every
+      edge (docs/feature.md).
     - "drop": the same test; an uncorroborated pixel becomes unknown.
     - "median3" / "median5": the library baseline, ``cv2.medianBlur`` of the depth in
       millimetres (holes as 0) replacing every known pixel (unknown where the median is 0).
     - "none": only the range test.
 
     Returns (new h x w float32 depth, how many known pixels were beyond ``max_depth`` or
-    failed the test: for the medians, those moved by over ``tol`` or made unknown).
+    failed the test: replaced or made unknown; for the medians, moved by over ``tol`` or made
+    unknown).
     """
     if test not in OUTLIER_TESTS:
         raise ValueError(f"unknown outlier_test {test!r}; choose {', '.join(OUTLIER_TESTS)}")
     z = depth.astype(np.float32, copy=True)
-    known0 = np.isfinite(z)
+    n_out = 0  # readings beyond max_depth, then those the test rejects
     if max_depth is not None:
-        z[z > np.float32(max_depth)] = np.nan
+        with np.errstate(invalid="ignore"):
+            far = z > np.float32(max_depth)
+        n_out = int(np.count_nonzero(far))
+        z[far] = np.nan
     if test in ("neighbours", "drop"):
-        h, w = z.shape
+        known = np.isfinite(z)
         pad = np.pad(z, 1, constant_values=np.nan)
         lim = np.float32(tol) * z
-        count = np.zeros((h, w), np.uint8)
+        # first the cheap case, for nearly every pixel: both row neighbours agree
+        d = np.abs(np.diff(z, axis=1))
+        easy = np.zeros(z.shape, bool)
+        with np.errstate(invalid="ignore"):  # NaN: no agreement
+            easy[:, 1:-1] = (d[:, 1:] <= lim[:, 1:-1]) & (d[:, :-1] <= lim[:, 1:-1])
+        ys, xs = _where(known & ~easy)
+        ring = np.stack([pad[ys + dy, xs + dx] for dy, dx in _RING], axis=1)
         with np.errstate(invalid="ignore"):
-            for dy, dx in _RING:
-                count += np.abs(pad[dy : dy + h, dx : dx + w] - z) <= lim  # NaN: False
-        known = np.isfinite(z)
+            count = np.sum(np.abs(ring - z[ys, xs, None]) <= lim[ys, xs, None], axis=1)
+        bad_y, bad_x = ys[count < agree], xs[count < agree]
+        n_out += len(bad_y)
         if test == "drop":
-            z[known & (count < agree)] = np.nan
+            z[bad_y, bad_x] = np.nan
         else:
-            ring = cv2.boxFilter(known.astype(np.uint8), -1, (3, 3), normalize=False) - known
-            ys, xs = np.nonzero(known & (count < agree) | ~known & (ring >= 6))
-            win = np.stack([pad[ys + dy, xs + dx] for dy, dx in _RING], axis=1)
-            with warnings.catch_warnings():  # an all-NaN window: its median is NaN, as wanted
-                warnings.simplefilter("ignore", RuntimeWarning)
-                med = np.nanmedian(win, axis=1)
-            z[ys, xs] = np.where(ring[ys, xs] >= 6, med, np.float32(np.nan))
+            near = cv2.boxFilter(known.astype(np.uint8), -1, (3, 3), normalize=False) - known
+            hy, hx = _where(~known & (near >= 5))
+            ys, xs = np.concatenate([bad_y, hy]), np.concatenate([bad_x, hx])
+            win = np.sort(np.stack([pad[ys + dy, xs + dx] for dy, dx in _RING], axis=1), 1)
+            # the lower median of the known ones (NaN sorts last): a depth one neighbour has,
+            # never the mean of two across an edge
+            k = np.count_nonzero(np.isfinite(win), axis=1)
+            med = np.take_along_axis(win, np.maximum(k - 1, 0)[:, None] // 2, 1)[:, 0]
+            with np.errstate(invalid="ignore"):
+                one_surface = np.sum(np.abs(win - med[:, None]) <= tol * med[:, None], 1) >= 5
+            z[ys, xs] = np.where(one_surface, med, np.float32(np.nan))
     elif test in ("median3", "median5"):
         known = np.isfinite(z)
         mm = np.round(np.where(known, z, 0) * 1000).clip(0, 65535).astype(np.uint16)
         med = cv2.medianBlur(mm, int(test[-1])).astype(np.float32) / np.float32(1000)
+        with np.errstate(invalid="ignore"):
+            n_out += int(np.count_nonzero(known & ~(np.abs(med - z) <= np.float32(tol) * z)))
         z = np.where(known & (med > 0), med, np.float32(np.nan)).astype(np.float32)
-    with np.errstate(invalid="ignore"):
-        kept = np.abs(z - depth) <= np.float32(tol) * depth  # NaN: False
-    return z, int(np.count_nonzero(known0 & ~kept))
+    return z, n_out
+
+
+def _where(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(rows, columns) of a 2-D mask's true pixels; flatnonzero is faster than nonzero."""
+    return np.divmod(np.flatnonzero(mask), mask.shape[1])
 
 
 def matches_with_depth(g1: np.ndarray, g2: np.ndarray, rs_depth: np.ndarray, c: dict):

@@ -49,10 +49,12 @@ def _noisy_step():
 def test_isolated_outliers_are_replaced_by_their_neighbours_and_the_rest_kept_exactly():
     z, noisy, bad, near = _noisy_step()
     got, n = corroborated_depth(noisy, "neighbours", 0.05, 2, max_depth=None)
-    assert np.isfinite(got).all()  # every pixel has 3+ known neighbours here
-    # each outlier now holds a depth of its own neighbourhood, within the noise of none (1%)
+    # an outlier inside a surface now holds that surface's depth; one at an edge, where the
+    # neighbours disagree, is unknown: nothing in between is made up
     err = np.min([np.abs(got - m) / m for m in near], axis=0)
-    assert err[bad].max() < 0.01
+    assert np.all((err[bad] < 0.01) | np.isnan(got[bad]))
+    assert np.isfinite(got[bad]).mean() > 0.8
+    assert np.isfinite(got).mean() > 0.99
     clean = noisy == z
     assert np.mean(got[clean] == z[clean]) > 0.98  # measurements are kept, never smoothed
     assert got[20, 30] == 1.0 and got[39, 49] == 1.0 and got[30, 10] == np.float32(1.2)
@@ -134,3 +136,22 @@ def test_cli_max_depth_reaches_the_feature_fitter(frame, tmp_path):
     assert np.nanmax(np.load(tmp_path / "b.npy")) > 35.0
     conf = yaml.safe_load((tmp_path / "b.conf.yaml").read_text())
     assert conf["conf"]["max_depth"] == 50.0 and conf["max_depth_m"] == 50.0
+
+
+def test_real_d435_frame_is_kept_nearly_exactly_unlike_the_median_baseline(data_root):
+    """On the real recording the neighbour test touches 0.01% of the measured pixels (and fills
+    one-pixel holes inside surfaces); the 3x3 median moves over 5% of them (docs/feature.md)."""
+    from rigkit.io.realsense import Recording
+
+    rec = Recording(data_root / "realsense" / "single_depth_color_640x480.bag")
+    d = next(iter(rec.frames(color=False))).depth
+    known = np.isfinite(d)
+    z, n = corroborated_depth(d, "neighbours", 0.05, 2, 20.0)
+    assert n < 0.001 * known.sum()
+    assert np.mean(z[known] == d[known]) > 0.999
+    new = np.isfinite(z) & ~known
+    assert 0 < new.sum() < 0.01 * d.size  # isolated holes only, nothing grown at borders
+    med, _ = corroborated_depth(d, "median3", 0.05, 2, 20.0)
+    with np.errstate(invalid="ignore"):
+        moved = known & ~(np.abs(med - d) <= 0.001 * d)
+    assert moved.mean() > 0.03
