@@ -12,6 +12,8 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from ..errors import InputError
+
 
 @dataclass
 class Matches:
@@ -157,8 +159,8 @@ def corroborated_depth(
       within ``tol`` (relative) of it (a surface continues, an isolated outlier does not; an
       object's corner has 3 neighbours on it, a one-pixel line 2). Corroborated pixels are
       kept exactly. Any other, and any unknown pixel (a reading beyond ``max_depth`` among
-      them), takes the median of its known neighbours when at least 5 of the 8 lie within
-      ``tol`` of that median (it sits inside one surface), else is unknown: nothing is made
+      them), takes the lower median of its known neighbours when at least 5 of the 8 lie
+      within ``tol`` of it (it sits inside one surface), else is unknown: nothing is made
       up at an edge, nor grows at a hole's or a far region's border. A hole left inside a
       surface would cost more: the hole fill after the transfer takes the far side at every
       edge (docs/feature.md).
@@ -172,7 +174,15 @@ def corroborated_depth(
     unknown).
     """
     if test not in OUTLIER_TESTS:
-        raise ValueError(f"unknown outlier_test {test!r}; choose {', '.join(OUTLIER_TESTS)}")
+        raise InputError(f"unknown outlier_test {test!r}; choose {', '.join(OUTLIER_TESTS)}")
+    if not (isinstance(depth, np.ndarray) and depth.ndim == 2):
+        raise InputError(f"depth must be an h x w array, got {getattr(depth, 'shape', depth)!r}")
+    if not 0 < tol < 1:
+        raise InputError(f"outlier_tol must lie between 0 and 1 (relative), got {tol!r}")
+    if agree not in range(9):
+        raise InputError(f"outlier_agree must be a whole number from 0 to 8, got {agree!r}")
+    if max_depth is not None and not max_depth > 0:
+        raise InputError(f"max_depth must be a positive number of metres, got {max_depth!r}")
     z = depth.astype(np.float32, copy=True)
     n_out = 0  # readings beyond max_depth, then those the test rejects
     if max_depth is not None:

@@ -82,6 +82,13 @@ def test_range_test_only_and_the_median_baseline():
     assert med[5, 5] == pytest.approx(z[4, 5], rel=0.02)
     with pytest.raises(ValueError, match="outlier_test"):
         corroborated_depth(z, "mean")
+    for kw, name in [({"tol": 0}, "outlier_tol"), ({"agree": 9}, "outlier_agree")]:
+        with pytest.raises(ValueError, match=name):
+            corroborated_depth(z, **kw)
+    with pytest.raises(ValueError, match="max_depth"):
+        corroborated_depth(z, max_depth=-1.0)
+    with pytest.raises(ValueError, match="depth"):
+        corroborated_depth(z[0])
 
 
 @pytest.mark.parametrize("near, far", [(20.0, 80.0), (0.3, 10.0)], ids=["far", "in_range"])
