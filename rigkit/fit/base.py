@@ -9,6 +9,7 @@ from typing import Any, ClassVar, Protocol, runtime_checkable
 import numpy as np
 
 from ..errors import InputError
+from ..options import Option, check
 from ..rig import Rig
 from ..viz import (
     colorize_depth,
@@ -31,13 +32,38 @@ class Support(IntEnum):
     OUTSIDE = 4  # outside the RealSense field of view (no depth)
 
 
+# The shared timing stage names (seconds under info["timings"]); a method uses those it has.
+STAGES = (
+    "selfcal",  # auto: self-calibrating the rig from the frame
+    "rectify",  # stereo: remapping the pair
+    "resize",  # feature: the mono image to the working size
+    "match",  # feature matching (feature), disparity search (stereo)
+    "transfer",  # feature: carrying the depth across
+    "reproject",  # reproject: the z-buffered reprojection
+    "superpixels",  # feature: SLIC
+    "fill",  # hole filling (feature, reproject)
+    "filter",  # stereo: the fill or WLS filter of the disparity
+    "upsample",  # feature: enlarging to full size
+    "total",  # every method: the whole call
+)
+
+
+def support_counts(support: np.ndarray) -> dict[str, int]:
+    """Pixels per :class:`Support` code, keyed by its lower-case name (``info["counts"]``)."""
+    return {s.name.lower(): int(np.count_nonzero(support == s)) for s in Support}
+
+
 @dataclass
 class DepthResult:
     """Depth for the mono camera.
 
     depth: H x W float32 metres at the mono camera's full resolution, NaN unknown.
     support: H x W uint8 :class:`Support` codes.
-    info: counts, timings (seconds) and the resolved configuration under ``"conf"``.
+    info: the schema every method shares (stereo's ``StereoResult`` too):
+      ``info["timings"]``: stage -> seconds, with the stage names of :data:`STAGES` and always
+      ``"total"``; ``info["counts"]``: name -> number (for fitters, pixels per Support code,
+      lower-case: ``"observed"``, ``"filled"``, ...); ``info["conf"]``: the resolved
+      configuration. Method-specific entries (``"diagnostics"``, ``"rig_source"``) sit beside.
     """
 
     depth: np.ndarray
@@ -89,12 +115,15 @@ def merge_conf(default: dict, options: dict[str, Any], method: str) -> dict:
 class FitterBase:
     """Shared plumbing for fitters: option merging over ``default_conf``, presets, a preview.
 
-    A subclass sets ``default_conf`` (and optionally ``presets``: name -> partial conf, applied
-    under the user's options), then implements ``fit``. ``needs_rig`` / ``needs_color`` let the
-    CLI say what is missing before any work starts.
+    A subclass declares its ``options`` (name -> :class:`rigkit.options.Option`: type, range,
+    help) and sets ``default_conf`` (and optionally ``presets``: name -> partial conf, applied
+    under the user's options), then implements ``fit``. Every value is checked against its
+    declaration when the fitter is built, so a bad one is refused before any work.
+    ``needs_rig`` / ``needs_color`` let the CLI say what is missing before any work starts.
     """
 
     name: ClassVar[str] = "?"
+    options: ClassVar[dict[str, Option]] = {}
     default_conf: ClassVar[dict] = {}
     presets: ClassVar[dict[str, dict]] = {}
     needs_rig: ClassVar[bool] = False
@@ -111,6 +140,7 @@ class FitterBase:
                 )
             base.update(self.presets[preset])
         self.conf = merge_conf(base, options, self.name)
+        check(self.options, options, f"method {self.name!r}")
         if preset is not None:
             self.conf["preset"] = preset
 

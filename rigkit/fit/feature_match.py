@@ -13,6 +13,7 @@ import cv2
 import numpy as np
 
 from ..errors import InputError
+from .feature_options import OUTLIER_TESTS
 
 
 @dataclass
@@ -136,7 +137,6 @@ def sample_depth(
     return z
 
 
-OUTLIER_TESTS = ("neighbours", "drop", "median3", "median5", "none")
 # the 8 neighbours of a pixel, as offsets into the depth padded by one pixel
 _RING = ((0, 0), (0, 1), (0, 2), (1, 0), (1, 2), (2, 0), (2, 1), (2, 2))
 

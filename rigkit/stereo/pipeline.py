@@ -9,8 +9,9 @@ The pipeline, for rig cameras ``left`` (the view that gets depth) and ``right``:
    Disparity is float32 pixels, ``x_left - x_right`` on the (rectified) left grid, NaN unknown.
 3. :func:`disparity_to_depth` and :func:`point_cloud` through Q (``cv2.reprojectImageTo3D``).
 
-Named presets (``PRESETS``) merge over ``DEFAULT_CONF``; the disparity range comes from the rig
-(focal length, baseline, doffs) and a near/far range in metres unless given in pixels.
+Named presets (``PRESETS``) merge over ``DEFAULT_CONF`` (``options.py`` declares every option);
+the disparity range comes from the rig (focal length, baseline, doffs) and a near/far range in
+metres unless given in pixels.
 """
 
 from __future__ import annotations
@@ -26,6 +27,7 @@ from .. import _check
 from ..errors import InputError, RigkitError
 from ..rig import Rig
 from .match import drop_outside, fill_invalid, raw_disparity, right_view_check, wls_filter
+from .options import DEFAULT_CONF, PRESETS, resolve_conf
 from .rectify import Rectification, RectificationCache
 
 __all__ = [
@@ -42,50 +44,6 @@ __all__ = [
     "resolve_conf",
 ]
 
-DEFAULT_CONF: dict = {
-    "matcher": "sgbm",  # sgbm | bm
-    "mode": "sgbm_3way",  # sgbm_3way | sgbm | hh | hh4
-    "block_size": 3,
-    "p1": 8,  # P1 = p1 * channels * block_size^2 (OpenCV's sample scaling)
-    "p2": 32,  # P2 = p2 * channels * block_size^2
-    "prefilter_cap": 63,
-    "uniqueness": 10,
-    "speckle_window": 100,
-    "speckle_range": 2,  # in pixels of disparity (OpenCV multiplies by 16 internally)
-    "lr_check": "internal",  # internal (SGBM disp12MaxDiff) | right (right matcher) | none
-    "lr_max_diff": 1.0,  # px
-    "filter": "fill",  # fill | wls | none
-    "fill_scale": 0.5,  # resolution of the fill smoother (1.0 = full)
-    "fill_lambda": 8000.0,
-    "fill_sigma": 1.5,
-    "wls_lambda": 8000.0,
-    "wls_sigma": 1.5,
-    "pad": True,  # pad on the left so the first columns get the whole search range
-    "downscale": 1,  # match at 1/downscale resolution, then upsample
-    "near": 0.3,  # metres: sets the largest disparity searched
-    "far": 10.0,  # metres: sets the smallest
-    "min_disparity": None,  # px; None = from near/far and the rig
-    "num_disparities": None,  # px, multiple of 16; None = from near/far and the rig
-    "rectify_alpha": 0.0,  # stereoRectify alpha: 0 only valid pixels, 1 all source pixels
-    "min_confidence": 0.0,  # NaN where confidence is lower (1.0 keeps only measured pixels)
-}
-
-PRESETS: dict[str, dict] = {
-    # a quarter of the pixels and half the disparities: ~4x cheaper, coarser edges
-    "fast": {"downscale": 2, "speckle_window": 50, "fill_scale": 1.0},
-    # SGBM 3-way, internal LR check, fill at half resolution (the defaults)
-    "balanced": {},
-    # a second (right) matcher for the LR check and a full-resolution fill
-    "quality": {"lr_check": "right", "fill_scale": 1.0},
-}
-
-_CHOICES = {
-    "matcher": ("sgbm", "bm"),
-    "mode": ("sgbm_3way", "sgbm", "hh", "hh4"),
-    "lr_check": ("internal", "right", "none"),
-    "filter": ("fill", "wls", "none"),
-}
-
 
 @dataclass
 class StereoResult:
@@ -93,7 +51,10 @@ class StereoResult:
 
     disparity: H x W float32 pixels (``x_left - x_right`` on the left grid), NaN unknown.
     confidence: H x W float32 in [0, 1]: 1 measured and checked, below 1 filled, 0 unknown.
-    info: timings (seconds) and the resolved configuration under ``"conf"``.
+    info: the schema of ``rigkit.fit.base.DepthResult``: ``"timings"`` (seconds: ``"match"``,
+    ``"filter"``, ``"total"``; ``StereoPipeline`` adds ``"rectify"``), ``"counts"`` (pixels:
+    ``"pixels"``, ``"measured"`` with confidence 1, ``"valid"`` with a disparity) and ``"conf"``
+    (the resolved configuration).
     """
 
     disparity: np.ndarray
@@ -101,31 +62,12 @@ class StereoResult:
     info: dict = field(default_factory=dict)
 
 
-def resolve_conf(preset: str = "balanced", options: dict | None = None) -> dict:
-    """``DEFAULT_CONF`` with preset ``preset`` and then ``options`` merged over it.
-
-    Raises InputError naming an unknown preset, key or choice.
-    """
-    if preset not in PRESETS:
-        raise InputError(f"unknown stereo preset {preset!r}; known: {', '.join(PRESETS)}")
-    options = dict(options or {})
-    unknown = sorted(set(options) - set(DEFAULT_CONF))
-    if unknown:
-        raise InputError(
-            f"unknown stereo option(s) {', '.join(unknown)}; known: {', '.join(DEFAULT_CONF)}"
-        )
-    conf = {**DEFAULT_CONF, **PRESETS[preset], **options, "preset": preset}
-    for key, choices in _CHOICES.items():
-        if conf[key] not in choices:
-            raise InputError(f"stereo option {key} must be one of {', '.join(choices)}")
-    bs = conf["block_size"]
-    if not isinstance(bs, int) or bs < 1 or bs % 2 == 0 or (conf["matcher"] == "bm" and bs < 5):
-        raise InputError(f"block_size must be an odd integer (>= 5 for bm), got {bs!r}")
-    if conf["matcher"] == "bm" and (conf["filter"] == "wls" or conf["lr_check"] == "right"):
-        raise InputError("filter 'wls' and lr_check 'right' need matcher 'sgbm' (a right matcher)")
-    if not (isinstance(conf["downscale"], int) and conf["downscale"] >= 1):
-        raise InputError(f"downscale must be a positive integer, got {conf['downscale']!r}")
-    return conf
+def _counts(disp: np.ndarray, confidence: np.ndarray) -> dict[str, int]:
+    return {
+        "pixels": int(disp.size),
+        "measured": int(np.count_nonzero(confidence >= 1)),
+        "valid": int(np.count_nonzero(np.isfinite(disp))),
+    }
 
 
 def disparity_range(
@@ -174,29 +116,29 @@ def match(
     if s > 1:
         return _match_downscaled(left, right, conf, s, matchers)
     t0 = time.perf_counter()
-    info: dict = {"conf": dict(conf)}
+    timings: dict = {}
     if conf["filter"] == "wls":
         disp, confidence = wls_filter(left, right, conf, matchers)
-        info["match_s"] = time.perf_counter() - t0
+        timings["match"] = time.perf_counter() - t0  # the WLS filter needs the two matchers'
     else:
         disp, state = raw_disparity(left, right, conf, matchers)
         if conf["lr_check"] == "right":
             disp = right_view_check(disp, state, conf)
         t1 = time.perf_counter()
-        info["match_s"] = t1 - t0
-        info["measured"] = float(np.isfinite(disp).mean())
+        timings["match"] = t1 - t0
         if conf["filter"] == "fill":
             disp, confidence = fill_invalid(
                 disp, left, conf["fill_lambda"], conf["fill_sigma"], conf["fill_scale"]
             )
         else:
             confidence = np.isfinite(disp).astype(np.float32)
-        info["filter_s"] = time.perf_counter() - t1
+        timings["filter"] = time.perf_counter() - t1
     # a fill far from measured pixels is a ratio of two tiny numbers: keep it inside the range
     lo, hi = _search_range(conf)
     drop_outside(disp, confidence, lo, hi)
     _apply_min_confidence(disp, confidence, conf["min_confidence"])
-    info["valid"] = float(np.isfinite(disp).mean())
+    timings["total"] = time.perf_counter() - t0
+    info = {"timings": timings, "counts": _counts(disp, confidence), "conf": dict(conf)}
     return StereoResult(disp, confidence, info)
 
 
@@ -216,6 +158,7 @@ def _apply_min_confidence(disp: np.ndarray, confidence: np.ndarray, threshold: f
 
 def _match_downscaled(left, right, conf: dict, s: int, matchers: dict | None) -> StereoResult:
     """Match at 1/s resolution (range scaled to match) and bring the result back up."""
+    t0 = time.perf_counter()
     h, w = left.shape[:2]
     ws, hs = max(1, round(w / s)), max(1, round(h / s))
     ls = cv2.resize(left, (ws, hs), interpolation=cv2.INTER_AREA)
@@ -231,7 +174,8 @@ def _match_downscaled(left, right, conf: dict, s: int, matchers: dict | None) ->
     confidence = cv2.resize(small.confidence, (w, h), interpolation=cv2.INTER_NEAREST)
     drop_outside(disp, confidence, *_search_range(conf))
     _apply_min_confidence(disp, confidence, conf["min_confidence"])
-    info = dict(small.info, conf=dict(conf), valid=float(np.isfinite(disp).mean()))
+    timings = {**small.info["timings"], "total": time.perf_counter() - t0}
+    info = {"timings": timings, "counts": _counts(disp, confidence), "conf": dict(conf)}
     return StereoResult(disp, confidence, info)
 
 
@@ -368,5 +312,6 @@ class StereoPipeline:
         t1 = time.perf_counter()
         res = match(lr, rr, self.conf, self._matchers)
         depth = disparity_to_depth(res.disparity, rect.Q)
-        info = dict(res.info, rectify_s=t1 - t0, total_s=time.perf_counter() - t0)
+        timings = {"rectify": t1 - t0, **res.info["timings"], "total": time.perf_counter() - t0}
+        info = dict(res.info, timings=timings)
         return StereoFrame(res.disparity, res.confidence, depth, lr, rect, info)

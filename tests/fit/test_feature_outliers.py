@@ -162,3 +162,13 @@ def test_real_d435_frame_is_kept_nearly_exactly_unlike_the_median_baseline(data_
     with np.errstate(invalid="ignore"):
         moved = known & ~(np.abs(med - d) <= 0.001 * d)
     assert moved.mean() > 0.03
+
+
+def test_max_depth_default_is_the_readers():
+    """feature_options copies the constant (it imports only the standard library)."""
+    from rigkit.fit import feature_options
+    from rigkit.io.realsense_frames import MAX_DEPTH_M
+
+    assert feature_options.MAX_DEPTH_M == MAX_DEPTH_M
+    assert FITTERS["feature"]().conf["max_depth"] == MAX_DEPTH_M
+    assert FITTERS["feature"](preset="paper").conf["outlier_test"] == "neighbours"
