@@ -18,13 +18,14 @@ from __future__ import annotations
 
 import logging
 import time
-
-import numpy as np
+from dataclasses import replace
 
 from ..errors import RigkitError
+from ..options import Option, choice, defaults
 from ..rig import Rig
 from . import register
-from .base import DepthResult, FitterBase, Support
+from .base import DepthResult, FitterBase, Support, support_counts
+from .feature_options import PRESETS as FEATURE_PRESETS
 from .reproject import ReprojectFitter
 
 log = logging.getLogger("rigkit.fit.auto")
@@ -47,18 +48,28 @@ class AutoFitter(FitterBase):
     ``rigkit.calib.selfcal.DEFAULTS``; by default fx may be known to 10% instead of 2%).
     """
 
-    # fx known to 10% is enough here: the depth it carries depends on fx and t_z together, which
-    # the frames do determine (a rig file for other scenes wants selfcal's 2%)
-    default_conf = {
-        **ReprojectFitter.default_conf,
-        "fill": True,
+    options = {
+        **ReprojectFitter.options,
+        "fill": replace(ReprojectFitter.options["fill"], default=True),
         # the strip beside the image that the RealSense cannot see (its baseline's near-range
         # blind side) is most of what reproject's fill leaves unknown: docs/selfcal.md
-        "fill_outside": True,
-        "fallback": "robust",
-        "frames": 10,
-        "selfcal": {"max_fx_std": 0.10},
+        "fill_outside": Option(
+            True, "the fill also reaches mono pixels outside the RealSense's view", bool
+        ),
+        "fallback": choice(
+            "robust",
+            tuple(FEATURE_PRESETS),
+            "feature preset for a single frame that does not self-calibrate (none: refuse)",
+            none=True,
+        ),
+        "frames": Option(10, "how many frames the CLI self-calibrates from, at most", int, low=1),
+        # fx known to 10% is enough here: the depth it carries depends on fx and t_z together,
+        # which the frames do determine (a rig file for other scenes wants selfcal's 2%)
+        "selfcal": Option(
+            {"max_fx_std": 0.10}, "options over rigkit.calib.selfcal.DEFAULTS (a mapping)", dict
+        ),
     }
+    default_conf = defaults(options)
     needs_color = True
 
     def __init__(self, **options):
@@ -85,6 +96,8 @@ class AutoFitter(FitterBase):
         return self.calibration
 
     def fit(self, mono, rs_color, rs_depth, rig: Rig | None = None) -> DepthResult:
+        t0 = time.perf_counter()
+        selfcal_s = None
         if rig is not None and {"mono", "realsense"} <= set(rig.cameras):
             use, source = rig, {"source": "rig"}
         else:
@@ -109,7 +122,8 @@ class AutoFitter(FitterBase):
                 except SelfCalError as exc:
                     if not self.conf["fallback"]:
                         raise
-                    return self._fall_back(mono, rs_color, rs_depth, exc)
+                    return self._fall_back(mono, rs_color, rs_depth, exc, t0)
+                selfcal_s = time.perf_counter() - t0
             use = cal.rig
             source = {"source": "selfcal", **cal.summary()}
         res = self._reproject.fit(mono, rs_color, rs_depth, use)
@@ -117,19 +131,25 @@ class AutoFitter(FitterBase):
             res = self._fill(res, mono)
         res.info["rig_source"] = source
         res.info["conf"] = dict(self.conf)
+        if selfcal_s is not None:  # the stages of reproject, after the self-calibration
+            res.info["timings"] = {"selfcal": selfcal_s, **res.info["timings"]}
+            res.info["timings"]["total"] = time.perf_counter() - t0
         return res
 
-    def _fall_back(self, mono, rs_color, rs_depth, exc) -> DepthResult:
-        """The frame does not self-calibrate: ``feature`` with the ``fallback`` preset."""
+    def _fall_back(self, mono, rs_color, rs_depth, exc, t0: float) -> DepthResult:
+        """The frame does not self-calibrate: ``feature`` with the ``fallback`` preset (checked
+        against the feature presets when the fitter was built)."""
         from .feature import FeatureFitter
 
         preset = self.conf["fallback"]
-        if preset not in FeatureFitter.presets:
-            raise RigkitError(f"auto: fallback must be one of {', '.join(FeatureFitter.presets)}")
+        selfcal_s = time.perf_counter() - t0
         log.warning("auto: %s; falling back to feature %s for this frame", exc, preset)
         res = FeatureFitter(preset=preset, fill=self.conf["fill"]).fit(mono, rs_color, rs_depth)
         res.info["rig_source"] = {"source": f"feature {preset} (fallback)", "reason": str(exc)}
         res.info["conf"] = dict(self.conf)
+        # the failed self-calibration is a stage of this result too
+        res.info["timings"] = {"selfcal": selfcal_s, **res.info["timings"]}
+        res.info["timings"]["total"] = time.perf_counter() - t0
         return res
 
     def _fill(self, res: DepthResult, mono) -> DepthResult:
@@ -148,7 +168,9 @@ class AutoFitter(FitterBase):
             fill_codes=codes,
         )
         info = dict(res.info)
-        info["seconds_fill"] = time.perf_counter() - t1
-        info["seconds"] = info.get("seconds", 0.0) + info["seconds_fill"]
-        info["counts"] = {s.name.lower(): int(np.count_nonzero(support == s)) for s in Support}
+        fill_s = time.perf_counter() - t1
+        t = dict(info["timings"])
+        total = t.pop("total") + fill_s
+        info["timings"] = {**t, "fill": fill_s, "total": total}
+        info["counts"] = support_counts(support)
         return DepthResult(depth, support, info)
