@@ -79,7 +79,10 @@ def main(argv=None) -> int:
             depth, fallback, g.fill, 0, h
         ),
         "projection (project_grid)": lambda: _raster_project.project_grid(g, rays, P, 0, h),
-        "row spans (row_span)": lambda: _raster.row_span(g.V, g.lo, g.hi, 0, h),
+        "row spans (row_span)": lambda: _raster_project.row_span(g.V, g.lo, g.hi, 0, h),
+        "the three in one pass (place_rows)": lambda: _raster_project.place_rows(
+            g, rays, P, fallback, 0, h
+        ),
         "full cells (full_cells)": lambda: _raster.full_cells(g, lim.ratio, 0, h),
         "border footprints (boxes)": lambda: _raster.border_footprints(
             g, rays.corners, P, (H, W), lim.ratio, fp, 0, h

@@ -5,8 +5,9 @@ numpy can only do with ``np.minimum.at`` (slow, and it leaves salt holes) and Op
 as ``registerDepth`` (4-8x slower than rs.align at 4K).
 
 The stages, in the order ``reproject_plan.reproject_depth`` runs them:
-- ``_raster_project``: stand-in depths and the projection of every source pixel (a ``Grid``);
-- here, per source row: ``row_span``, ``full_cells``, ``border_footprints``;
+- ``_raster_project``: stand-in depths, the projection of every source pixel and the span of
+  target rows of each source row (a ``Grid``; ``place_rows`` does all three in one pass);
+- here, per source row: ``full_cells``, ``border_footprints``;
 - here, per band of target rows: ``rasterise`` (the vector cell rows of ``_raster_cells``, the
   scalar cells of ``_raster_scalar``, the footprints) and ``finish`` (the support codes).
 
@@ -143,31 +144,6 @@ def _footprint_box(centre, c1, c2, H, W):
     xmin, xmax = max(int(np.ceil(uc - du)), 0), min(int(np.floor(uc + du)), W - 1)
     ymin, ymax = max(int(np.ceil(vc - dv)), 0), min(int(np.floor(vc + dv)), H - 1)
     return True, xmin, xmax, ymin, ymax
-
-
-@njit(cache=True, nogil=True)
-def row_span(V, lo, hi, i0, i1):
-    """Rows [i0, i1): the smallest and largest target row each source row's placed pixels
-    reach, into ``lo`` and ``hi`` (float64, +inf / -inf for a row with none)."""
-    inf = np.float32(np.inf)
-    for i in range(i0, i1):
-        row = V[i]
-        # float32 selects that skip NaN (every comparison with NaN is False): no branches;
-        # four partial minima and maxima, so the additions do not wait on each other
-        a0 = a1 = a2 = a3 = inf
-        b0 = b1 = b2 = b3 = -inf
-        w4 = row.shape[0] // 4 * 4
-        for j in range(0, w4, 4):
-            v0, v1, v2, v3 = row[j], row[j + 1], row[j + 2], row[j + 3]
-            a0, a1 = (v0 if v0 < a0 else a0), (v1 if v1 < a1 else a1)
-            a2, a3 = (v2 if v2 < a2 else a2), (v3 if v3 < a3 else a3)
-            b0, b1 = (v0 if v0 > b0 else b0), (v1 if v1 > b1 else b1)
-            b2, b3 = (v2 if v2 > b2 else b2), (v3 if v3 > b3 else b3)
-        for j in range(w4, row.shape[0]):
-            v = row[j]
-            a0 = v if v < a0 else a0
-            b0 = v if v > b0 else b0
-        lo[i], hi[i] = min(a0, a1, a2, a3), max(b0, b1, b2, b3)
 
 
 @njit(cache=True, inline="always")

@@ -157,6 +157,27 @@ def known_mean(depth):
 
 
 @njit(cache=True, nogil=True)
+def place_rows(g, rays, P, fallback, i0, i1):
+    """Rows [i0, i1) of grid ``g``, one row at a time while it is in the cache: the stand-in
+    depths (``row_fill``, ``fallback`` for an empty row), the projection (``project_grid``) and
+    the row span (``row_span``, into ``g.lo`` and ``g.hi``). The same results as those three
+    kernels one after the other (each part keeps its own loop, ``_project_row`` its fastmath
+    flags), in one pass over the rows instead of three."""
+    depth, fill, U, V, IZ, rx, ry = g.depth, g.fill, g.U, g.V, g.IZ, rays.rx, rays.ry
+    c = P.copy()  # scalars below come from a private copy: no aliasing with the outputs
+    row = np.empty(depth.shape[1], np.float32)  # a pinhole source's y/z, repeated along a row
+    for i in range(i0, i1):
+        _fill_row(depth[i], fallback, fill[i])
+        if ry.shape[1] == 1:
+            row[:] = ry[i, 0]
+            ryi = row
+        else:
+            ryi = ry[i]
+        _project_row(depth[i], rx[min(i, rx.shape[0] - 1)], ryi, fill[i], c, U[i], V[i], IZ[i])
+        g.lo[i], g.hi[i] = _span(V[i])
+
+
+@njit(cache=True, nogil=True)
 def row_fill(depth, fallback, out, i0, i1):
     """A stand-in for unknown pixels: the farther of the nearest known values to the left and
     to the right in the same row (the one there is at a row's ends), or ``fallback`` for an
@@ -165,23 +186,58 @@ def row_fill(depth, fallback, out, i0, i1):
     hole beside a depth edge is the far surface that one imager could not see: the nearer
     surface then hides, from the RealSense, only what lies between its own last pixel and the
     hole. Writes rows [i0, i1) of out."""
-    zero = np.float32(0.0)
     for i in range(i0, i1):
-        d, o = depth[i], out[i]
-        n = d.shape[0]
-        last = zero
-        for j in range(n):  # last known to the left: a select, not a branch, per pixel
-            z = d[j]
-            last = z if z > zero else last
-            o[j] = last
-        nxt = zero
-        for j in range(n - 1, -1, -1):  # next known to the right; keep the farther
-            z = d[j]
-            nxt = z if z > zero else nxt
-            o[j] = max(o[j], nxt)
-        if last == zero:  # no known pixel in this row
-            for j in range(n):
-                o[j] = fallback
+        _fill_row(depth[i], fallback, out[i])
+
+
+@njit(cache=True, inline="always")
+def _fill_row(d, fallback, o):
+    """One row of ``row_fill``."""
+    zero = np.float32(0.0)
+    n = d.shape[0]
+    last = zero
+    for j in range(n):  # last known to the left: a select, not a branch, per pixel
+        z = d[j]
+        last = z if z > zero else last
+        o[j] = last
+    nxt = zero
+    for j in range(n - 1, -1, -1):  # next known to the right; keep the farther
+        z = d[j]
+        nxt = z if z > zero else nxt
+        o[j] = max(o[j], nxt)
+    if last == zero:  # no known pixel in this row
+        for j in range(n):
+            o[j] = fallback
+
+
+@njit(cache=True, nogil=True)
+def row_span(V, lo, hi, i0, i1):
+    """Rows [i0, i1): the smallest and largest target row each source row's placed pixels
+    reach, into ``lo`` and ``hi`` (float64, +inf / -inf for a row with none)."""
+    for i in range(i0, i1):
+        lo[i], hi[i] = _span(V[i])
+
+
+@njit(cache=True, inline="always")
+def _span(row):
+    """The smallest and largest non-NaN value of a float32 row (+inf, -inf: none)."""
+    inf = np.float32(np.inf)
+    # float32 selects that skip NaN (every comparison with NaN is False): no branches;
+    # four partial minima and maxima, so the additions do not wait on each other
+    a0 = a1 = a2 = a3 = inf
+    b0 = b1 = b2 = b3 = -inf
+    w4 = row.shape[0] // 4 * 4
+    for j in range(0, w4, 4):
+        v0, v1, v2, v3 = row[j], row[j + 1], row[j + 2], row[j + 3]
+        a0, a1 = (v0 if v0 < a0 else a0), (v1 if v1 < a1 else a1)
+        a2, a3 = (v2 if v2 < a2 else a2), (v3 if v3 < a3 else a3)
+        b0, b1 = (v0 if v0 > b0 else b0), (v1 if v1 > b1 else b1)
+        b2, b3 = (v2 if v2 > b2 else b2), (v3 if v3 > b3 else b3)
+    for j in range(w4, row.shape[0]):
+        v = row[j]
+        a0 = v if v < a0 else a0
+        b0 = v if v > b0 else b0
+    return min(a0, a1, a2, a3), max(b0, b1, b2, b3)
 
 
 light_caches(globals())  # cache loads without numba's registry refresh (see _jit)

@@ -209,12 +209,7 @@ def _run(depth: np.ndarray, plan: ReprojectPlan, scratch: _Scratch):
     rows = _splits(h, plan.threads)
     bands = _splits(H, 1 if plan.threads == 1 else 4 * plan.threads)  # more bands: balance
 
-    def per_rows(a, b):
-        _raster_project.row_fill(depth, fallback, g.fill, a, b)
-        _raster_project.project_grid(g, rays, P, a, b)
-        _raster.row_span(g.V, g.lo, g.hi, a, b)
-
-    _each(pool, per_rows, rows)
+    _each(pool, lambda a, b: _raster_project.place_rows(g, rays, P, fallback, a, b), rows)
     _each(pool, lambda a, b: _raster.full_cells(g, lim.ratio, a, b), rows)
     _each(
         pool,

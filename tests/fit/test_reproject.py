@@ -12,7 +12,7 @@ from rigkit import synthetic as syn
 from rigkit.camera import Camera
 from rigkit.errors import InputError, RigkitError
 from rigkit.evaluate import depth_metrics
-from rigkit.fit import FITTERS, _raster, _raster_cells, _raster_project
+from rigkit.fit import FITTERS, _raster_cells, _raster_project
 from rigkit.fit._raster_types import Grid, Rays
 from rigkit.fit.base import Support, rig_for_fit
 from rigkit.fit.reproject import ReprojectPlan, reproject_depth
@@ -272,7 +272,7 @@ def test_row_stand_in_and_row_span_follow_their_definitions():
     np.testing.assert_array_equal(out, np.array(expect, np.float32))
     V = np.array([[nan, 5.0, -1.5, 2.0, nan, 9.25], [nan] * 6, [3.0] * 6], np.float32)
     lo, hi = np.empty(3), np.empty(3)
-    _raster.row_span(V, lo, hi, 0, 3)
+    _raster_project.row_span(V, lo, hi, 0, 3)
     np.testing.assert_array_equal(lo, [-1.5, np.inf, 3.0])
     np.testing.assert_array_equal(hi, [9.25, -np.inf, 3.0])
 
