@@ -67,16 +67,24 @@ def project_grid(g, rays, P, i0, i1):
     (x/z, y/z), h x w float32 each, or for a source without distortion, whose x/z depends on
     the column only and y/z on the row only, 1 x w and h x 1 (7 MB less to read at 1280x720).
     P: ``pack``. One branch-free loop per lens model, on 1-D rows, so LLVM vectorises it."""
-    depth, fill, U, V, IZ, rx, ry = g.depth, g.fill, g.U, g.V, g.IZ, rays.rx, rays.ry
+    depth, fill, U, V, IZ = g.depth, g.fill, g.U, g.V, g.IZ
     c = P.copy()  # scalars below come from a private copy: no aliasing with the outputs
     row = np.empty(depth.shape[1], np.float32)  # a pinhole source's y/z, repeated along a row
     for i in range(i0, i1):
-        if ry.shape[1] == 1:
-            row[:] = ry[i, 0]
-            ryi = row
-        else:
-            ryi = ry[i]
-        _project_row(depth[i], rx[min(i, rx.shape[0] - 1)], ryi, fill[i], c, U[i], V[i], IZ[i])
+        rxi, ryi = _rays_of_row(rays, i, row)
+        _project_row(depth[i], rxi, ryi, fill[i], c, U[i], V[i], IZ[i])
+
+
+@njit(cache=True, inline="always")
+def _rays_of_row(rays, i, row):
+    """Source row i's x/z and y/z rays (1-D float32); a pinhole source's y/z, one value per
+    row, repeated into ``row``."""
+    rx, ry = rays.rx, rays.ry
+    rxi = rx[min(i, rx.shape[0] - 1)]
+    if ry.shape[1] == 1:
+        row[:] = ry[i, 0]
+        return rxi, row
+    return rxi, ry[i]
 
 
 @njit(cache=True, nogil=True, fastmath=_FAST)
@@ -163,17 +171,13 @@ def place_rows(g, rays, P, fallback, i0, i1):
     the row span (``row_span``, into ``g.lo`` and ``g.hi``). The same results as those three
     kernels one after the other (each part keeps its own loop, ``_project_row`` its fastmath
     flags), in one pass over the rows instead of three."""
-    depth, fill, U, V, IZ, rx, ry = g.depth, g.fill, g.U, g.V, g.IZ, rays.rx, rays.ry
+    depth, fill, U, V, IZ = g.depth, g.fill, g.U, g.V, g.IZ
     c = P.copy()  # scalars below come from a private copy: no aliasing with the outputs
     row = np.empty(depth.shape[1], np.float32)  # a pinhole source's y/z, repeated along a row
     for i in range(i0, i1):
         _fill_row(depth[i], fallback, fill[i])
-        if ry.shape[1] == 1:
-            row[:] = ry[i, 0]
-            ryi = row
-        else:
-            ryi = ry[i]
-        _project_row(depth[i], rx[min(i, rx.shape[0] - 1)], ryi, fill[i], c, U[i], V[i], IZ[i])
+        rxi, ryi = _rays_of_row(rays, i, row)
+        _project_row(depth[i], rxi, ryi, fill[i], c, U[i], V[i], IZ[i])
         g.lo[i], g.hi[i] = _span(V[i])
 
 
