@@ -14,12 +14,14 @@ then ``--runs`` times. Prints the median, min and max wall time of each, its rat
 floor, and whether the targets of issue 17 are met (reproject < 1.0 s, feature < 1.5 s),
 as a markdown table for docs/startup.md.
 
-usage: .venv/bin/python benchmarks/startup.py [--runs 12]
+usage: .venv/bin/python benchmarks/startup.py [--runs 12] [--baseline DIR]
 """
 
 from __future__ import annotations
 
 import argparse
+import os
+import resource
 import statistics
 import subprocess
 import sys
@@ -56,34 +58,50 @@ def commands(d: Path) -> dict[str, list[str]]:
     }
 
 
-def wall(cmd: list[str]) -> float:
+def wall(cmd: list[str], env: dict | None = None) -> tuple[float, float]:
+    """(wall seconds, CPU seconds: user + system of the process and its threads)."""
+    c0 = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
-    r = subprocess.run(cmd, capture_output=True, text=True)
+    r = subprocess.run(cmd, capture_output=True, text=True, env=env)
     dt = time.perf_counter() - t0
+    c1 = resource.getrusage(resource.RUSAGE_CHILDREN)
     if r.returncode != 0:
         raise SystemExit(f"{' '.join(cmd)} failed:\n{r.stderr}")
-    return dt
+    return dt, (c1.ru_utime - c0.ru_utime) + (c1.ru_stime - c0.ru_stime)
 
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--runs", type=int, default=12, help="timed runs per command (default 12)")
+    ap.add_argument(
+        "--baseline",
+        type=Path,
+        help="also run `fit reproject` with another rigkit (a folder holding a `rigkit` "
+        "package, e.g. `git archive COMMIT rigkit | tar -x -C DIR`) first on PYTHONPATH, "
+        "interleaved with the others",
+    )
     args = ap.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
         d = Path(tmp)
         write_frame(d)
-        cmds = commands(d)
-        for cmd in cmds.values():  # warm: numba cache written, files read once
-            wall(cmd)
-        times: dict[str, list[float]] = {k: [] for k in cmds}
+        cmds = {name: (cmd, None) for name, cmd in commands(d).items()}
+        if args.baseline is not None:
+            env = {**os.environ, "PYTHONPATH": str(args.baseline.resolve())}
+            cmds["fit reproject (baseline)"] = (cmds["fit reproject"][0], env)
+        for cmd, env in cmds.values():  # warm: numba cache written, files read once
+            wall(cmd, env)
+        times: dict[str, list[tuple[float, float]]] = {k: [] for k in cmds}
         for _ in range(args.runs):  # interleaved: machine load hits every command alike
-            for name, cmd in cmds.items():
-                times[name].append(wall(cmd))
-    floor = statistics.median(next(iter(times.values())))
-    print(f"{args.runs} runs each, interleaved, after one warm-up run; wall time in seconds\n")
-    print("| command | median | min | max | / floor | target |")
-    print("| --- | ---: | ---: | ---: | ---: | --- |")
-    for name, ts in times.items():
+            for name, (cmd, env) in cmds.items():
+                times[name].append(wall(cmd, env))
+    floor = statistics.median(t for t, _ in next(iter(times.values())))
+    print(f"{args.runs} runs each, interleaved, after one warm-up run; wall time in seconds")
+    load = os.getloadavg()[0]
+    print(f"(CPU: user + system seconds of the whole process; load average {load:.1f})\n")
+    print("| command | median | min | max | / floor | CPU median | target |")
+    print("| --- | ---: | ---: | ---: | ---: | ---: | --- |")
+    for name, runs in times.items():
+        ts = [t for t, _ in runs]
         med = statistics.median(ts)
         target = TARGETS.get(name)
         verdict = (
@@ -91,7 +109,7 @@ def main() -> int:
         )
         print(
             f"| `{name}` | {med:.3f} | {min(ts):.3f} | {max(ts):.3f} | {med / floor:.2f}x "
-            f"| {verdict} |"
+            f"| {statistics.median(c for _, c in runs):.3f} | {verdict} |"
         )
     return 0
 
