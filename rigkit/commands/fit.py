@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import argparse
 
-from ._common import ListOptions, add_depth_scale, add_max_depth  # stdlib only: keeps --help fast
+# stdlib only: keeps --help fast
+from ._common import ListOptions, Registry, add_depth_scale, add_max_depth
 from .fit_bag import add_bag_arguments
 
 DESCRIPTION = """\
@@ -24,12 +25,13 @@ Depth PNGs are 16-bit in units of --depth-scale metres (RealSense: 0.001); .npy 
 --bag REC replaces --color and --depth: a RealSense recording (librealsense's .db3/.bag, or a
 ROS bag of the realsense2_camera node: .bag, .db3, .mcap or a rosbag2 folder) is played once,
 and each mono image (--image, a folder with timestamps.csv as 'rigkit capture' writes it, or
-files named by their time in ms) gets the recorded frame nearest in time (--max-skew), whose
-colour frame has the depth frame nearest to it (--depth-skew). The depth is aligned to the
-recording's colour camera by rs.align (a ROS bag's aligned_depth_to_color topic), or by
-rigkit's reprojection when the rig has a 'realsense_depth' camera (from 'rigkit realsense-info')
-or --bag-align rigkit is given; the reproject method skips that step and reprojects the depth
-camera straight into the mono camera. Depth of 65535 or past --max-depth is unknown.
+files named by their time in ms: 1702563456123.5.png, not a frame number like 000001.png) gets
+the recorded frame nearest in time (--max-skew), whose colour frame has the depth frame nearest
+to it (--depth-skew). The depth is aligned to the recording's colour camera by rs.align (a ROS
+bag's aligned_depth_to_color topic), or by rigkit's reprojection when the rig has a
+'realsense_depth' camera (from 'rigkit realsense-info') or --bag-align rigkit is given; the
+reproject method skips that step and reprojects the depth camera straight into the mono camera.
+Depth of 65535 or past --max-depth is unknown.
 
 example:
   rigkit fit --method reproject --rig rig.yaml --image mono.png --depth rs_depth.png \\
@@ -37,11 +39,32 @@ example:
   rigkit fit --method reproject --rig rig.yaml --bag rec.db3 --image capture/mono --out depth/
 """
 
-METHODS = ("feature", "reproject", "auto")  # listed statically so --help needs no heavy import
+
+def _methods():
+    from ..fit import FITTERS
+
+    return sorted(FITTERS)
+
+
+def _presets():
+    from ..fit import FITTERS
+
+    return sorted({name for cls in FITTERS.values() for name in cls.presets})
+
+
+# read from the registries when argparse needs them: no copy of the names here
+METHODS = Registry(_methods, "rigkit.fit.FITTERS")
+PRESETS = Registry(_presets, "rigkit.fit.FITTERS[*].presets")
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--method", required=True, choices=METHODS, help="depth-fitting method")
+    p.add_argument(
+        "--method",
+        required=True,
+        choices=METHODS,
+        metavar="METHOD",
+        help="depth-fitting method: %(choices)s",
+    )
     p.add_argument(
         "--rig",
         help="rig file (YAML): required by reproject; feature ignores it; auto reprojects with it",
@@ -82,8 +105,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument(
         "--preset",
-        help="named configuration of the method: feature paper | robust (default: robust); "
-        "reproject has none",
+        choices=PRESETS,
+        metavar="NAME",
+        help="named configuration of the method (%(choices)s; --list-options lists each "
+        "method's): feature (default: robust)",
     )
     p.add_argument(
         "--fill",
@@ -115,10 +140,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def list_options(method: str | None) -> str:
-    """The ``--set`` keys of one method (or of every method), for ``--list-options``."""
+    """The ``--set`` keys of one method (or of every method), for ``--list-options``, from
+    each fitter's declarations (``rigkit.options``)."""
     from ..errors import RigkitError
     from ..fit import FITTERS
-    from ._common import options_table
+    from ..options import describe
 
     if method is not None and method not in FITTERS:
         raise RigkitError(f"unknown method {method!r}; choose one of {', '.join(sorted(FITTERS))}")
@@ -126,7 +152,7 @@ def list_options(method: str | None) -> str:
     for name in [method] if method else sorted(FITTERS):
         cls = FITTERS[name]
         preset = cls.default_conf.get("preset")
-        tables.append(options_table(f"fit --method {name}", cls.default_conf, cls.presets, preset))
+        tables.append(describe(f"fit --method {name}", cls.options, cls.presets, preset))
     return "\n\n".join(tables)
 
 
@@ -144,6 +170,8 @@ def run(args) -> int:
         options["preset"] = args.preset
     if args.fill:
         options["fill"] = True
+    if "max_depth" in getattr(FITTERS.get(args.method), "default_conf", {}):  # its range test
+        options.setdefault("max_depth", args.max_depth)
     full_rig = Rig.load(args.rig) if args.rig else None
     rig = rig_for_fit(full_rig, args.mono, args.realsense) if full_rig else None
     if args.bag:

@@ -22,9 +22,10 @@ import numpy as np
 
 from .. import _check
 from ..errors import InputError, RigkitError
+from ..options import Option, defaults
 from ..rig import Rig
 from . import register
-from .base import DepthResult, FitterBase, Support
+from .base import DepthResult, FitterBase, support_counts
 from .reproject_plan import (  # noqa: F401  (the engine's public names, re-exported)
     ReprojectPlan,
     default_threads,
@@ -32,6 +33,21 @@ from .reproject_plan import (  # noqa: F401  (the engine's public names, re-expo
     reproject_depth,
     source_rays,
 )
+
+OPTIONS: dict[str, Option] = {
+    "max_jump": Option(
+        0.05,
+        "relative depth step between neighbouring RealSense pixels that cuts a surface",
+        low=0,
+        low_open=True,
+    ),
+    "threads": Option(0, "CPU threads (0: all this process may use, at most 8)", int, low=0),
+    "fill": Option(False, "edge-aware hole filling guided by the mono image", bool),
+    "fill_reach": Option(24, "how far (mono pixels) filling may reach", int, low=1),
+    "fill_sigma": Option(
+        16.0, "colour sensitivity of the filling (grey levels)", low=0, low_open=True
+    ),
+}
 
 
 @register("reproject")
@@ -46,21 +62,13 @@ class ReprojectFitter(FitterBase):
     ``fill_sigma`` its colour sensitivity (grey levels).
     """
 
-    default_conf = {
-        "max_jump": 0.05,
-        "threads": 0,
-        "fill": False,
-        "fill_reach": 24,
-        "fill_sigma": 16.0,
-    }
+    options = OPTIONS
+    default_conf = defaults(OPTIONS)
     needs_rig = True
     needs_color = False
 
     def __init__(self, **options):
-        super().__init__(**options)
-        jump = self.conf["max_jump"]
-        if not isinstance(jump, (int, float)) or not jump > 0:
-            raise InputError(f"max_jump must be a positive number, got {jump!r}")
+        super().__init__(**options)  # checks every value against OPTIONS
         self._plan: ReprojectPlan | None = None  # kept: rays, scratch and threads cost each call
 
     def fit(self, mono, rs_color, rs_depth, rig: Rig | None = None) -> DepthResult:
@@ -84,7 +92,8 @@ class ReprojectFitter(FitterBase):
             )
         rs_depth = _check.depth(rs_depth, "rs_depth", rs_cam.size)
         depth, support, counts = reproject_depth(rs_depth, self._plan_for(rig))
-        info = {"conf": dict(self.conf), "seconds_reproject": time.perf_counter() - t0}
+        timings = {"reproject": time.perf_counter() - t0}
+        info = {"conf": dict(self.conf), "timings": timings}
         if self.conf["fill"]:
             from ..densify import fill_holes
 
@@ -96,10 +105,10 @@ class ReprojectFitter(FitterBase):
                 reach=int(self.conf["fill_reach"]),
                 sigma_color=float(self.conf["fill_sigma"]),
             )
-            info["seconds_fill"] = time.perf_counter() - t1
-            counts = {s.name.lower(): int(np.count_nonzero(support == s)) for s in Support}
+            timings["fill"] = time.perf_counter() - t1
+            counts = support_counts(support)
         info["counts"] = counts
-        info["seconds"] = time.perf_counter() - t0
+        timings["total"] = time.perf_counter() - t0
         return DepthResult(depth, support, info)
 
     def _plan_for(self, rig: Rig) -> ReprojectPlan:

@@ -48,6 +48,7 @@ from .realsense_frames import (
     color_to_bgr,
     depth_to_metres,
     enum_name,
+    frame_depth_units,
     pair_nearest,
 )
 
@@ -110,9 +111,18 @@ class Recording(RecordingBase):
                     self._rig = rig_from_profiles(profiles, extra, self.lacks)
             except RigkitError as exc:
                 self._rig_error = str(exc)
-        finally:
-            del profiles
-            ctx.unload_device(str(self.path))
+        except BaseException as exc:
+            # an error while reading wins: unloading must not replace it with its own
+            profiles.clear()
+            try:
+                ctx.unload_device(str(self.path))
+            except RuntimeError:
+                pass
+            if isinstance(exc, RuntimeError):  # pyrealsense2's own: say which file, in one line
+                raise RigkitError(f"pyrealsense2 cannot read {self.path}: {exc}") from None
+            raise
+        profiles.clear()  # the profiles die with the device
+        ctx.unload_device(str(self.path))
         self.stats: dict = {}
 
     @property
@@ -177,7 +187,7 @@ class Recording(RecordingBase):
         self.stats["window_ms"] = float(max_skew_ms)
         for c, d, skew in pair_nearest(self._events(), max_skew_ms, self._note_drop):
             depth = aligner(c, d)
-            units = d[0].get_units() if hasattr(d[0], "get_units") else self.depth_units
+            units = frame_depth_units(d[0], self.depth_units)
             self.stats["pairs"] += 1
             self.stats["max_skew_ms"] = max(self.stats["max_skew_ms"], abs(skew))
             yield RealSenseFrame(
@@ -213,7 +223,7 @@ class Recording(RecordingBase):
                 frame_number=int(f.get_frame_number()),
                 depth_timestamp=t,
                 depth_frame_number=int(f.get_frame_number()),
-                depth_units=float(f.as_depth_frame().get_units() or self.depth_units),
+                depth_units=float(frame_depth_units(f, self.depth_units)),
                 domain=enum_name(f.get_frame_timestamp_domain()),
                 aligned=registered,
             )
@@ -307,7 +317,7 @@ class Recording(RecordingBase):
                 if kind == "color":
                     payload = (f, color_to_bgr(f))
                 else:
-                    du = f.as_depth_frame().get_units() or units
+                    du = frame_depth_units(f, units)
                     payload = (f, depth_to_metres(f, du, getattr(self, "_max_depth", MAX_DEPTH_M)))
                 yield kind, f.get_timestamp(), payload
         finally:
@@ -315,16 +325,27 @@ class Recording(RecordingBase):
                 state["running"] = False
                 buf.clear()
                 cond.notify_all()
-            for sensor in started:
-                try:
-                    sensor.stop()
-                    sensor.close()
-                except RuntimeError:
-                    pass
+            release_sensors(started)
             try:
                 ctx.unload_device(str(self.path))
             except RuntimeError:
                 pass
+
+
+def release_sensors(sensors) -> None:
+    """Stop, then close, each started sensor. Each call has its own guard: a sensor whose
+    ``stop`` fails (the playback already ended) must still be closed, and one failing sensor
+    must not leave the others open."""
+    for sensor in sensors:
+        for step in (sensor.stop, sensor.close):
+            try:
+                step()
+            except RuntimeError:
+                pass
+
+
+def _db3s(p: Path):
+    return p.glob("*.db3") if p.is_dir() else ()
 
 
 def open_recording(path, topics: dict | None = None):
@@ -335,9 +356,12 @@ def open_recording(path, topics: dict | None = None):
     .mcap, a rosbag2 folder) through rosbags as a ``ros_bag.RosRecording``. topics: {kind:
     topic} overrides for ROS bags (kind: color, depth, color_info, depth_info).
     """
+    from .bag_check import check_sqlite
     from .ros_bag import RosRecording, bag_flavour, is_ros_path
 
     p = Path(path)
+    for db in [p] if p.suffix.lower() == ".db3" and p.is_file() else sorted(_db3s(p)):
+        check_sqlite(db)  # damage is reported as damage, not as frames that do not pair
     if is_ros_path(p):
         return RosRecording(p, topics)
     p = check_bag_path(p)
