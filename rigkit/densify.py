@@ -28,7 +28,7 @@ from numba import njit
 
 from . import _check
 from .errors import InputError
-from .fit.base import Support
+from .support import Support
 
 DEFAULT_FILL_CODES = (Support.UNKNOWN, Support.OCCLUDED)
 _MIN_WEIGHT = 0.01  # a pixel whose filtered source weight is below this has no source in reach

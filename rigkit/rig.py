@@ -36,6 +36,8 @@ class Rig:
     cameras: name -> Camera. poses: name -> (R 3x3 float64, t (3,) float64 metres), mapping
     reference-frame points into that camera. extra: other top-level keys of the rig file;
     camera_extra: other keys of each camera entry. Both are written back unchanged.
+    roles: which camera plays which part for a depth fitter ({"mono": name, "realsense":
+    name}), set by :meth:`pair`; not part of the rig file.
     """
 
     cameras: dict[str, Camera]
@@ -43,6 +45,7 @@ class Rig:
     reference: str | None = None
     extra: dict = field(default_factory=dict)
     camera_extra: dict[str, dict] = field(default_factory=dict)
+    roles: dict[str, str] = field(default_factory=dict, compare=False, repr=False)
 
     def __post_init__(self):
         if not self.cameras:
@@ -83,6 +86,37 @@ class Rig:
             )
         return name
 
+    def pair(self, mono: str = "mono", realsense: str = "realsense") -> Rig:
+        """The two cameras a depth fitter uses, by their names in this rig.
+
+        Returns a two-camera rig: ``mono`` is its reference (pose identity), ``realsense`` (the
+        RealSense camera the depth lies on: its colour camera, or its depth camera) keeps its
+        pose relative to ``mono``; both keep their names, and ``roles`` says which is which,
+        so every fitter works whatever the cameras are called.
+        """
+        if mono == realsense:
+            raise InputError(
+                f"mono and realsense must name two different cameras, got {mono!r} twice"
+            )
+        T = self.transform(mono, realsense)
+        return Rig(
+            {mono: self[mono], realsense: self[realsense]},
+            {realsense: (T[:3, :3], T[:3, 3])},
+            reference=mono,
+            roles={"mono": mono, "realsense": realsense},
+        )
+
+    def role(self, role: str) -> str:
+        """The name of the camera playing ``role`` ("mono" or "realsense"): the one :meth:`pair`
+        named, else the camera called ``role`` itself (rigs built with those names)."""
+        name = self.roles.get(role, role)
+        if name not in self.cameras:
+            raise InputError(
+                f"the rig has no {role} camera (cameras: {', '.join(self.cameras)}); pass "
+                f"rig.pair(mono=NAME, realsense=NAME) to say which camera is which"
+            )
+        return name
+
     def with_camera(self, name: str, camera: Camera, R=None, t=None) -> Rig:
         """A copy with camera ``name`` added or replaced (pose identity unless given)."""
         cams = dict(self.cameras)
@@ -106,7 +140,7 @@ class Rig:
 
     def save(self, path) -> Path:
         """Write the rig file (YAML, version 1) atomically. Returns the path."""
-        from .io.atomic import atomic_write_text
+        from ._atomic import atomic_write_text
 
         text = yaml.safe_dump(self.to_dict(), sort_keys=False, default_flow_style=None)
         return atomic_write_text(path, text)
@@ -172,7 +206,7 @@ class Rig:
             raise RigkitError(f"rig file {path} does not exist")
         text = path.read_text(errors="replace")
         if text.lstrip().startswith("%YAML"):
-            from .io.calibfile import read_opencv_camera
+            from .calibfile import read_opencv_camera
 
             return cls({path.stem: read_opencv_camera(path)})
         try:

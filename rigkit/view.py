@@ -48,7 +48,7 @@ def write_view(
     depth: H x W float32 metres (NaN unknown) on camera ``depth_camera`` (default: the rig's
     reference). max_points: the point cloud is thinned evenly to at most this many points.
     """
-    from .io.atomic import atomic_write
+    from ._atomic import atomic_write
 
     rr = _rerun()
     images = dict(images or {})

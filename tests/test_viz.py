@@ -67,3 +67,13 @@ def test_fit_preview_has_a_depth_bar_and_the_support_legend():
     key = pic[tiles_h:]
     for code, colour in viz.SUPPORT_COLOURS.items():  # every swatch of the legend is drawn
         assert (key == colour).all(axis=2).any(), f"support code {code} missing from the legend"
+
+
+def test_colorize_uses_a_fixed_range_and_paints_unknown_black():
+    d = np.array([[1.0, 2.0, np.nan, 10.0]], np.float32)
+    a = viz.colorize_depth(d, near=1.0, far=4.0)
+    b = viz.colorize_depth(d * 1, near=1.0, far=4.0)
+    np.testing.assert_array_equal(a, b)
+    assert a.shape == (1, 4, 3) and a.dtype == np.uint8
+    assert np.all(a[0, 2] == 0) and not np.array_equal(a[0, 0], a[0, 1])
+    np.testing.assert_array_equal(a[0, 3], viz.colorize_depth(np.float32([[4.0]]), 1.0, 4.0)[0, 0])

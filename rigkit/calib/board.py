@@ -215,7 +215,7 @@ def board_image(spec: BoardSpec, dpi: float = 300.0, margin_mm: float = 10.0) ->
 def write_board(spec: BoardSpec, path, dpi: float = 300.0, margin_mm: float = 10.0) -> Path:
     """Write the printable board: a PNG (or any image cv2 writes) carrying its dpi, or a PDF
     whose page is exactly the board's physical size (by the extension). Atomic. Returns path."""
-    from ..io.atomic import atomic_write
+    from .._atomic import atomic_write
 
     path = Path(path)
     img = board_image(spec, dpi, margin_mm)

@@ -253,52 +253,9 @@ def multiview_lines(mv: dict | None) -> list[str]:
 
 
 def coverage_image(cal: Calibration, rep: dict, height: int = 360) -> np.ndarray:
-    """One panel per camera: covered grid cells tinted, every used corner as a dot, rejected
-    views' corners in red, and the key figures written on top. H x W x 3 uint8 BGR."""
-    panels = []
-    for n, v in cal.views.items():
-        w, h = v.size
-        s = height / h
-        W = max(int(round(w * s)), 320)
-        img = np.full((height, W, 3), viz.COVER_BACKGROUND, np.uint8)
-        c = rep["cameras"][n]
-        counts = np.array(c["coverage"]["cells"])
-        gy, gx = counts.shape
-        for i in range(gy):
-            for j in range(gx):
-                if counts[i, j]:
-                    p0 = (int(j * w / gx * s), int(i * h / gy * s))
-                    p1 = (int((j + 1) * w / gx * s) - 1, int((i + 1) * h / gy * s) - 1)
-                    cv2.rectangle(img, p0, p1, viz.cell_colour(int(counts[i, j])), -1)
-        edge = (int(EDGE * w * s), int(EDGE * h * s))
-        cv2.rectangle(img, edge, (int(W - edge[0]), height - edge[1]), viz.EDGE_BAND, 1)
-        rejected = set(c["rejected_views"])
-        for k, d in v.detections.items():
-            colour = viz.CORNER_REJECTED if k in rejected else viz.CORNER_USED
-            for x, y in d.corners * s:
-                cv2.circle(img, (int(x), int(y)), 1, colour, -1, cv2.LINE_AA)
-        cv = c["cross_validation"]
-        text = [
-            f"{n}  {w}x{h}  RMS {c['rms_px']:.3f} px",
-            f"views {len(c['views_used'])} used / {len(rejected)} rejected",
-            f"coverage {c['coverage']['covered_fraction']:.0%}"
-            + (f"  cross-val max {cv['max_px']:.2f} px" if "max_px" in cv else ""),
-        ]
-        missing = [e for e, ok in c["coverage"]["edges_covered"].items() if not ok]
-        if missing:
-            text.append("NOT COVERED: " + ", ".join(missing))
-        for i, line in enumerate(text):
-            col = (80, 80, 255) if line.startswith("NOT") else (255, 255, 255)
-            cv2.putText(
-                img, line, (6, 18 + 18 * i), cv2.FONT_HERSHEY_SIMPLEX, 0.5, col, 1, cv2.LINE_AA
-            )
-        panels.append(img)
-    gap = np.full((height, 6, 3), 255, np.uint8)
-    row = [panels[0]]
-    for p in panels[1:]:
-        row += [gap, p]
-    # the picture explains its own marks (colours from rigkit.viz, one place for every key)
-    return viz.with_key(np.hstack(row), [lambda w: viz.coverage_legend(w, EDGE)])
+    """The coverage picture of ``cal`` (drawn by ``rigkit.viz.coverage_image``). H x W x 3
+    uint8 BGR."""
+    return viz.coverage_image(cal.views, rep, EDGE, height)
 
 
 def write_report(cal: Calibration, path) -> tuple[Path, Path, dict]:

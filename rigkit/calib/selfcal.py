@@ -1,7 +1,7 @@
 """Self-calibration: a calibrated mono + RealSense rig from ordinary frames, without a board.
 
 Each frame pairs mono pixels with RealSense 3-D points: features matched between the mono image
-and the RealSense colour image (``rigkit.fit.feature_match``, shared with the ``feature``
+and the RealSense colour image (``rigkit.matching``, shared with the ``feature``
 method), the colour-aligned depth at each match back-projected through the RealSense
 intrinsics. The rig is rigid, so one model explains every frame:
 

@@ -39,8 +39,7 @@ def frame_points(mono, rs_color, rs_depth, rs_cam: Camera, conf: dict):
     mono H x W x 3 uint8; rs_color h x w x 3 uint8; rs_depth h x w float32 metres (NaN unknown)
     aligned to rs_color, whose camera is ``rs_cam``.
     """
-    from ..fit.feature import working_size  # matching is shared with the feature method
-    from ..fit.feature_match import match_features, resize_to, sample_depth
+    from ..matching import match_features, resize_to, sample_depth, working_size
 
     H, W = mono.shape[:2]
     ww, wh = working_size((W, H), rs_color.shape[1::-1], conf["work_scale"], True)

@@ -155,10 +155,10 @@ def pnp_ransac(X, uv, cam, threshold_px: float, iterations: int):
 
 
 def dlt_init(X: np.ndarray, uv: np.ndarray, threshold_px: float, seed: int = 0):
-    """Pooled DLT inside LO-RANSAC (``rigkit.fit.feature_transfer.resect_candidates`` on the
+    """Pooled DLT inside LO-RANSAC (``rigkit.transfer.resect_candidates`` on the
     metric points), then the RQ decomposition of P = K [R | t]. Returns (x, inlier mask) or
     None when no camera fits (too few points, or coplanar ones)."""
-    from ..fit.feature_transfer import resect_candidates  # the DLT is shared with 'robust'
+    from ..transfer import resect_candidates  # the DLT is shared with 'robust'
 
     z = X[:, 2]
     cands = resect_candidates(uv, X[:, :2] / z[:, None], z, threshold_px, seed=seed)

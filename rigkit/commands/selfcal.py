@@ -168,13 +168,12 @@ def load_start(path):
     if not path:
         return None
     from ..errors import RigkitError
-    from ..fit.base import rig_for_fit
     from ..rig import Rig
 
     rig = Rig.load(path)
     if not {"mono", "realsense"} <= set(rig.cameras):
         raise RigkitError(f"--rig {path} needs cameras named mono and realsense")
-    return rig_for_fit(rig)
+    return rig.pair()
 
 
 def folder_frames(args) -> list:
@@ -223,6 +222,7 @@ def bag_frames(image, bag, max_frames: int, max_skew: float, max_depth: float = 
 
     from .. import io
     from ..errors import RigkitError
+    from ..fit.align import depth_aligner
     from ..io.realsense import open_recording
     from ..io.realsense_frames import assign_nearest, read_timestamps
 
@@ -239,7 +239,7 @@ def bag_frames(image, bag, max_frames: int, max_skew: float, max_depth: float = 
             factory = rec.rig()["realsense"]
         except RigkitError:  # no colour stream, or its calibration is missing
             factory = None
-        it = rec.frames(align="auto", max_depth=max_depth)
+        it = rec.frames(align="auto", max_depth=max_depth, aligner=depth_aligner())
         try:
             if times is None:
                 first = next(it, None)

@@ -67,12 +67,12 @@ class AutoFitter(FitterBase):
         return self.calibration
 
     def fit(self, mono, rs_color, rs_depth, rig: Rig | None = None) -> DepthResult:
-        if rig is not None and {"mono", "realsense"} <= set(rig.cameras):
+        if rig is not None and {_name(rig, "mono"), _name(rig, "realsense")} <= set(rig.cameras):
             use, source = rig, {"source": "rig"}
         else:
             cal = self.calibration
             if cal is None:
-                if rig is None or "realsense" not in rig.cameras:
+                if rig is None or _name(rig, "realsense") not in rig.cameras:
                     raise RigkitError(
                         "method 'auto' needs the RealSense intrinsics to self-calibrate "
                         "(--intrinsics realsense=FILE, or --bag) or a calibrated --rig"
@@ -83,7 +83,7 @@ class AutoFitter(FitterBase):
 
                 cal = self_calibrate(
                     [(mono, rs_color, rs_depth)],
-                    rig["realsense"],
+                    rig[_name(rig, "realsense")],
                     mono.shape[1::-1],
                     conf=dict(self.conf["selfcal"]),
                 )
@@ -93,3 +93,8 @@ class AutoFitter(FitterBase):
         res.info["rig_source"] = source
         res.info["conf"] = dict(self.conf)
         return res
+
+
+def _name(rig: Rig, role: str) -> str:
+    """The camera of ``role`` in ``rig`` (``Rig.pair`` roles, else the camera of that name)."""
+    return rig.roles.get(role, role)

@@ -3,32 +3,14 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from enum import IntEnum
 from typing import Any, ClassVar, Protocol, runtime_checkable
 
 import numpy as np
 
 from ..errors import InputError
 from ..rig import Rig
-from ..viz import (
-    colorize_depth,
-    depth_colorbar,
-    depth_range,
-    figure_grid,
-    support_image,
-    support_legend,
-    with_key,
-)
-
-
-class Support(IntEnum):
-    """How a pixel of ``DepthResult.depth`` got its value (stored as uint8 in ``support``)."""
-
-    UNKNOWN = 0  # no depth
-    OBSERVED = 1  # measured: reprojected from the RealSense, or a feature match
-    FILLED = 2  # inferred: hole filling, superpixel fill, interpolation
-    OCCLUDED = 3  # seen by the mono camera, hidden from the RealSense (no depth)
-    OUTSIDE = 4  # outside the RealSense field of view (no depth)
+from ..support import Support  # noqa: F401  (re-exported: rigkit.fit.base.Support)
+from ..viz import fit_preview
 
 
 @dataclass
@@ -59,11 +41,18 @@ class DepthFitter(Protocol):
 
     ``fit(mono, rs_color, rs_depth, rig)``: mono H x W x 3 uint8 BGR at full resolution;
     rs_color h x w x 3 uint8 BGR (may be None for methods that do not need it); rs_depth h x w
-    float32 metres aligned to rs_color, NaN unknown; rig the calibrated Rig or None.
+    float32 metres aligned to rs_color, NaN unknown; rig the calibrated rig or None: any two
+    cameras by name through ``rig.pair(mono=..., realsense=...)`` (or a rig whose cameras are
+    called ``mono`` and ``realsense``).
+
+    ``needs_rig`` / ``needs_color``: whether ``fit`` refuses a missing rig / RealSense colour
+    image, so a caller can say what is missing before any work starts.
     """
 
     name: ClassVar[str]
     default_conf: ClassVar[dict]
+    needs_rig: ClassVar[bool]
+    needs_color: ClassVar[bool]
     conf: dict
 
     def fit(
@@ -117,23 +106,4 @@ class FitterBase:
     def preview(self, result: DepthResult, mono, rs_color, rs_depth) -> np.ndarray:
         """Side-by-side picture: mono image | fitted depth | support codes, with the depth's
         colour bar (metres) and the support legend under them (H x W x 3 uint8)."""
-        near, far = depth_range(result.depth)
-        tiles = [
-            ("mono image", mono),
-            (f"depth ({self.name})", colorize_depth(result.depth, near, far)),
-            ("support", support_image(result.support)),
-        ]
-        pic = figure_grid([tiles], tile_height=360)
-        return with_key(pic, [lambda w: depth_colorbar(near, far, w), support_legend])
-
-
-def rig_for_fit(rig: Rig, mono: str = "mono", realsense: str = "realsense") -> Rig:
-    """The two cameras a fitter uses, renamed to ``mono`` (reference) and ``realsense``."""
-    if mono == realsense:
-        raise InputError("--mono and --realsense must name two different cameras")
-    T = rig.transform(mono, realsense)
-    return Rig(
-        {"mono": rig[mono], "realsense": rig[realsense]},
-        {"realsense": (T[:3, :3], T[:3, 3])},
-        reference="mono",
-    )
+        return fit_preview(self.name, result.depth, result.support, mono)

@@ -28,7 +28,7 @@ import numpy as np
 
 from .. import _check
 from ..errors import RigkitError
-from ..viz import colorize_depth, depth_colorbar, depth_range, figure_grid, with_key
+from ..viz import feature_preview
 from . import _superpixel as sp
 from . import register
 from .base import DepthResult, FitterBase, Support
@@ -39,8 +39,8 @@ from .feature_fill import (
     median_denoise,
     nearest_in_superpixel,
 )
-from .feature_match import matches_with_depth, resize_to
-from .feature_transfer import photo_cost, plane_transfer, resect_candidates, transfer_depth
+from ..matching import matches_with_depth, resize_to, working_size
+from ..transfer import photo_cost, plane_transfer, resect_candidates, transfer_depth
 from .feature_upsample import upsample_edges
 
 log = logging.getLogger("rigkit.fit.feature")
@@ -263,36 +263,7 @@ class FeatureFitter(FitterBase):
     def preview(self, result, mono, rs_color, rs_depth) -> np.ndarray:
         """Figure 5 of the paper in one picture: matches | superpixels | result | RealSense
         depth, captioned, with the depth colour bar (metres) under them (H x W x 3 uint8)."""
-        d = result.info.get("diagnostics", {})
-        small = d.get("mono_small", cv2.resize(mono, rs_color.shape[1::-1]))
-        n = 0 if d.get("mono_pts") is None else len(d["mono_pts"])
-        matches = draw_matches(small, rs_color, d.get("mono_pts"), d.get("rs_pts"))
-        tiles = [(f"{n} matches: mono | RealSense", matches)]
-        if "labels" in d:
-            tiles.append(("superpixels", draw_superpixels(small, d["labels"])))
-        near, far = depth_range(rs_depth)
-        tiles += [
-            ("fitted depth (mono)", colorize_depth(result.depth, near, far)),
-            ("RealSense depth", colorize_depth(rs_depth, near, far)),
-        ]
-        pic = figure_grid([tiles], tile_height=360)
-        return with_key(pic, [lambda w: depth_colorbar(near, far, w)])
-
-
-def working_size(mono_size, rs_size, scale: float = 1.0, keep_aspect: bool = True):
-    """The size (w, h) at which the mono image is matched: the RealSense colour size times
-    ``scale``; with ``keep_aspect`` the mono's own aspect ratio at the same pixel count, else an
-    aspect ratio that differs by over 2% is refused (stretching would distort the matches)."""
-    (W, H), (w, h) = mono_size, rs_size
-    if keep_aspect:
-        s = scale * np.sqrt(w * h / (W * H))
-        return max(16, round(W * s)), max(16, round(H * s))
-    if abs((W / H) / (w / h) - 1) > 0.02:
-        raise RigkitError(
-            f"the mono image ({W}x{H}) and the RealSense colour image ({w}x{h}) have different "
-            "aspect ratios; the paper preset needs equal ones (use --preset robust)"
-        )
-    return max(16, round(w * scale)), max(16, round(h * scale))
+        return feature_preview(result.depth, result.info.get("diagnostics", {}), mono, rs_color, rs_depth)
 
 
 def _unknown(size, info) -> DepthResult:
@@ -301,33 +272,3 @@ def _unknown(size, info) -> DepthResult:
     return DepthResult(
         np.full((H, W), np.nan, np.float32), np.full((H, W), Support.UNKNOWN, np.uint8), info
     )
-
-
-def draw_matches(a, b, pa, pb, max_lines: int = 300) -> np.ndarray:
-    """The two images side by side (same height) with a line per match (random colours)."""
-    hb = a.shape[0]
-    sb = cv2.resize(b, (max(1, round(b.shape[1] * hb / b.shape[0])), hb))
-    f = hb / b.shape[0]
-    canvas = np.concatenate([a, sb], axis=1).copy()
-    if pa is None or len(pa) == 0:
-        return canvas
-    rng = np.random.default_rng(0)
-    step = max(1, len(pa) // max_lines)
-    for p, q in zip(pa[::step], pb[::step], strict=True):
-        col = tuple(int(v) for v in rng.integers(60, 256, 3))
-        p1 = (round(float(p[0])), round(float(p[1])))
-        p2 = (round(float(q[0]) * f) + a.shape[1], round(float(q[1]) * f))
-        cv2.line(canvas, p1, p2, col, 1, cv2.LINE_AA)
-        cv2.circle(canvas, p1, 2, col, -1)
-        cv2.circle(canvas, p2, 2, col, -1)
-    return canvas
-
-
-def draw_superpixels(img, labels) -> np.ndarray:
-    """The image with superpixel boundaries drawn in yellow."""
-    edge = np.zeros(labels.shape, bool)
-    edge[:, 1:] |= labels[:, 1:] != labels[:, :-1]
-    edge[1:, :] |= labels[1:, :] != labels[:-1, :]
-    out = img.copy()
-    out[edge] = (0, 255, 255)
-    return out

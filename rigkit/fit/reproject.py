@@ -76,14 +76,15 @@ class ReprojectFitter(FitterBase):
 
         mono: H x W x 3 uint8 BGR (H x W the rig's mono size; used only by ``fill``); rs_color:
         ignored (may be None); rs_depth: h x w float32 metres, NaN unknown, in the rig's
-        ``realsense`` camera (aligned to the RealSense colour); rig: cameras ``mono`` and
-        ``realsense`` (see ``rigkit.fit.base.rig_for_fit``). Returns a DepthResult whose depth is
+        ``realsense`` camera (aligned to the RealSense colour); rig: any two cameras through
+        ``rig.pair(mono=..., realsense=...)`` (or cameras called ``mono`` and ``realsense``). Returns a DepthResult whose depth is
         the mono camera's z (H x W float32 metres, NaN unknown) and support the Support codes.
         """
         t0 = time.perf_counter()
         if rig is None:
             raise RigkitError("method 'reproject' needs a rig (make one with 'rigkit calibrate')")
-        mono_cam, rs_cam = rig["mono"], rig["realsense"]
+        m, r = rig.role("mono"), rig.role("realsense")
+        mono_cam, rs_cam = rig[m], rig[r]
         mono = _check.bgr(mono, "mono")
         if mono.shape[:2] != (mono_cam.height, mono_cam.width):
             raise InputError(
@@ -97,7 +98,7 @@ class ReprojectFitter(FitterBase):
                 rs_depth,
                 rs_cam,
                 mono_cam,
-                rig.transform("realsense", "mono"),
+                rig.transform(r, m),
                 max_jump=float(self.conf["max_jump"]),
                 rays=self._rays(rs_cam),
                 threads=self._n_threads(),

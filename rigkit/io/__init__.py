@@ -4,10 +4,9 @@ Unit conversion happens here and only here: everything returned is float32 metre
 float32 pixels (disparity) with NaN for unknown. Every write is atomic.
 """
 
-from .atomic import atomic_path, atomic_write, atomic_write_text
-from .calibfile import read_opencv_camera, write_opencv_camera
+from .._atomic import atomic_path, atomic_write, atomic_write_text
+from ..calibfile import read_opencv_camera, write_opencv_camera
 from .depth import (
-    colorize_depth,
     depth_camera_path,
     read_depth,
     read_depth_camera,
@@ -24,7 +23,6 @@ __all__ = [
     "atomic_path",
     "atomic_write",
     "atomic_write_text",
-    "colorize_depth",
     "depth_camera_path",
     "list_files",
     "pair_by_stem",

@@ -8,7 +8,7 @@ import numpy as np
 
 from .. import _check, _deps
 from ..errors import RigkitError
-from .atomic import atomic_write
+from .._atomic import atomic_write
 
 
 def write_ply(path, points, colors=None) -> Path:

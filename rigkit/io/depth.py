@@ -21,8 +21,7 @@ import numpy as np
 
 from .. import _check
 from ..errors import RigkitError
-from ..viz import colorize_depth  # noqa: F401  (pictures live in rigkit.viz; kept here for callers)
-from .atomic import atomic_write
+from .._atomic import atomic_write
 
 log = logging.getLogger(__name__)
 DEPTH_EXTS = (".png", ".npy", ".pfm")

@@ -9,7 +9,7 @@ import numpy as np
 
 from .. import _check
 from ..errors import RigkitError
-from .atomic import atomic_write
+from .._atomic import atomic_write
 
 IMAGE_EXTS = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".webp", ".ppm", ".pgm")
 

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .atomic import atomic_write
+from .._atomic import atomic_write
 
 
 def pdf_bytes(img: np.ndarray, dpi: float) -> bytes:

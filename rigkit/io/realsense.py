@@ -13,8 +13,9 @@ timestamp (rigkit pairs them itself: the pipeline syncer's first framesets can h
 and during playback it repeats stale frames), with depth aligned to colour by
   "rs"      librealsense's ``rs.align`` (it writes the depth camera's z and ignores the colour
             camera's distortion),
-  "rigkit"  rigkit's own z-buffered reprojection (``FITTERS["reproject"]``) with the factory or
-            a given rig's calibration,
+  "rigkit"  the ``aligner`` callable given to ``frames`` (rigkit's own z-buffered reprojection:
+            ``rigkit.fit.align.depth_aligner()``) with the factory or a given rig's calibration:
+            this layer plays frames and never builds a method itself,
   "none"    no alignment (depth stays in the depth camera's grid),
   "auto"    none when the depth stream is already registered to colour (same intrinsics,
             identity extrinsics), else "rs".
@@ -142,11 +143,15 @@ class Recording(RecordingBase):
         max_skew_ms: float | None = None,
         color: bool = True,
         max_depth: float | None = MAX_DEPTH_M,
+        aligner=None,
     ) -> Iterator[RealSenseFrame]:
         """Play the recording once, as fast as it decodes, yielding colour + paired depth.
 
         align: one of ALIGN_MODES (see the module docstring). rig: for align="rigkit", a rig
         with cameras ``realsense`` and ``realsense_depth`` (default: the factory calibration).
+        aligner: for align="rigkit", ``aligner(color, depth, pair) -> depth`` on the colour
+        camera's pixels (``rigkit.fit.align.depth_aligner()``), pair = ``rig.pair(mono=
+        "realsense", realsense="realsense_depth")``.
         max_skew_ms: drop colour frames with no depth this close in time (default: one frame
         period of the slower stream, :meth:`frame_period_ms`: at 6 fps a colour frame can lie
         more than half a period from every depth frame). color=False plays the depth stream
@@ -172,7 +177,7 @@ class Recording(RecordingBase):
             align = "none" if registered else "rs"
         if max_skew_ms is None:
             max_skew_ms = self.frame_period_ms()
-        aligner = _make_aligner(align, self, rig, max_depth)
+        aligner = _make_aligner(align, self, rig, max_depth, aligner)
         self.stats = {"color": 0, "depth": 0, "pairs": 0, "align": align, "max_skew_ms": 0.0}
         self.stats["window_ms"] = float(max_skew_ms)
         for c, d, skew in pair_nearest(self._events(), max_skew_ms, self._note_drop):
@@ -349,19 +354,21 @@ def open_recording(path, topics: dict | None = None):
     return Recording(p)  # librealsense's, or unreadable by rosbags: pyrealsense2 says why
 
 
-def _make_aligner(mode: str, rec: Recording, rig: Rig | None, max_depth=MAX_DEPTH_M):
-    """A function (colour payload, depth payload) -> depth array, for one alignment mode."""
+def _make_aligner(mode: str, rec, rig: Rig | None, max_depth=MAX_DEPTH_M, aligner=None):
+    """A function (colour payload, depth payload) -> depth array, for one alignment mode;
+    "rigkit" runs the given ``aligner(color, depth, pair)``."""
     if mode == "none":
         return lambda c, d: d[1]
     if mode == "rs":
         return _RsAlign(max_depth)
-    from ..fit import FITTERS
-    from ..fit.base import rig_for_fit
-
+    if aligner is None:
+        raise RigkitError(
+            f"aligning the depth of {rec.path.name} to colour by rigkit needs an aligner: pass "
+            "aligner=rigkit.fit.align.depth_aligner(), or use align='rs'"
+        )
     rig = rig if rig is not None and "realsense_depth" in rig.cameras else rec.rig()
-    pair = rig_for_fit(rig, "realsense", "realsense_depth")
-    fitter = FITTERS["reproject"]()
-    return lambda c, d: fitter.fit(c[1], None, d[1], pair).depth
+    pair = rig.pair(mono="realsense", realsense="realsense_depth")
+    return lambda c, d: aligner(c[1], d[1], pair)
 
 
 class _RsAlign:

@@ -17,7 +17,7 @@ import numpy as np
 
 from ..camera import Camera
 from ..errors import RigkitError
-from .atomic import atomic_path
+from .._atomic import atomic_path
 from .realsense_calib import extrinsics_from_pose
 from .realsense_frames import metres_to_z16
 

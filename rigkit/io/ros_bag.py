@@ -380,6 +380,7 @@ class RosRecording(RecordingBase):
         max_skew_ms: float | None = None,
         color: bool = True,
         max_depth: float | None = MAX_DEPTH_M,
+        aligner=None,
     ) -> Iterator[RealSenseFrame]:
         """Play the bag once, as ``realsense.Recording.frames`` does (same arguments).
 
@@ -420,7 +421,7 @@ class RosRecording(RecordingBase):
         else:
             depth_topic, mode = "realsense_depth", "rigkit" if align != "none" else "none"
         aligned = mode != "none"
-        aligner = _make_aligner("rigkit", self, rig) if mode == "rigkit" else None
+        aligner = _make_aligner("rigkit", self, rig, aligner=aligner) if mode == "rigkit" else None
         if max_skew_ms is None:
             max_skew_ms = self.frame_period_ms()
         self.stats.update(align=mode, window_ms=float(max_skew_ms))

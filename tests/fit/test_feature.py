@@ -19,7 +19,7 @@ from rigkit.errors import RigkitError
 from rigkit.evaluate import depth_metrics
 from rigkit.fit import FITTERS, Support
 from rigkit.fit import _superpixel as sp
-from rigkit.fit.feature_transfer import resect, transfer_depth
+from rigkit.transfer import resect, transfer_depth
 
 REPO = Path(__file__).resolve().parents[2]
 

@@ -6,7 +6,6 @@ import pytest
 
 from rigkit import RigkitError
 from rigkit.io import (
-    colorize_depth,
     read_depth,
     read_disparity,
     read_image,
@@ -118,16 +117,6 @@ def test_failed_write_leaves_no_file_behind(tmp_path):
     with pytest.raises(RuntimeError):
         atomic_write(tmp_path / "out.txt", boom)
     assert list(tmp_path.iterdir()) == []
-
-
-def test_colorize_uses_a_fixed_range_and_paints_unknown_black():
-    d = np.array([[1.0, 2.0, np.nan, 10.0]], np.float32)
-    a = colorize_depth(d, near=1.0, far=4.0)
-    b = colorize_depth(d * 1, near=1.0, far=4.0)
-    np.testing.assert_array_equal(a, b)
-    assert a.shape == (1, 4, 3) and a.dtype == np.uint8
-    assert np.all(a[0, 2] == 0) and not np.array_equal(a[0, 0], a[0, 1])
-    np.testing.assert_array_equal(a[0, 3], colorize_depth(np.float32([[4.0]]), 1.0, 4.0)[0, 0])
 
 
 def test_image_round_trip(tmp_path):

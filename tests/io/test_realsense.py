@@ -20,6 +20,7 @@ from rigkit import _deps, cli
 from rigkit import synthetic as syn
 from rigkit.camera import Camera
 from rigkit.errors import RigkitError
+from rigkit.fit.align import depth_aligner
 from rigkit.io import read_depth, read_image, write_depth, write_image
 from rigkit.io import realsense_frames as rsf
 from rigkit.io.realsense import Recording, check_bag_path
@@ -208,7 +209,8 @@ def test_rs_align_and_rigkit_align_put_depth_into_the_colour_camera():
         path = write_bag(Path(d) / "plane.db3", fr, COLOR, DEPTH, DEPTH_POSE, depth_units=0.0001)
         with Recording(path) as rec:
             assert not rec.depth_registered()
-            by_mode = {m: list(rec.frames(align=m)) for m in ("rs", "rigkit")}
+            aligner = depth_aligner()  # rigkit's reprojection, handed to the I/O layer
+            by_mode = {m: list(rec.frames(align=m, aligner=aligner)) for m in ("rs", "rigkit")}
     for mode, got in by_mode.items():
         assert len(got) == 2 and got[0].aligned, mode
         z = got[1].depth

@@ -16,6 +16,7 @@ from rigkit import cli
 from rigkit import synthetic as syn
 from rigkit.camera import Camera
 from rigkit.errors import RigkitError
+from rigkit.fit.align import depth_aligner
 from rigkit.io import read_depth, write_depth, write_image
 from rigkit.io.realsense import open_recording
 from rigkit.io.ros_bag import RosRecording, find_topics, pose_between
@@ -251,7 +252,7 @@ def test_colour_route_uses_aligned_depth_or_rigkit_alignment_and_topics_override
         # rigkit's own alignment of the raw depth, with the bag's calibration, is the colour
         # camera's depth within the noise degrade_depth added (0.34 %; 0.8 % with the depth
         # camera placed at colour, 1.5 % with the pose inverted)
-        rk = list(rec.frames(align="rigkit"))
+        rk = list(rec.frames(align="rigkit", aligner=depth_aligner()))
         assert rec.stats["align"] == "rigkit"
         a, truth = rk[1].depth, frames[1][4]
         ok = np.isfinite(a) & np.isfinite(truth)

@@ -8,7 +8,9 @@ only, so no plotting library is needed.
 - :func:`colorize_depth` (turbo on inverse depth, unknown black) and :func:`depth_colorbar`;
 - :func:`support_image` (``SUPPORT_COLOURS``) and :func:`support_legend`;
 - :func:`error_map` (relative error) and :func:`error_colorbar`;
-- layout: :func:`side_by_side`, :func:`label`, :func:`figure_grid`, :func:`with_key`.
+- layout: :func:`side_by_side`, :func:`label`, :func:`figure_grid`, :func:`with_key`;
+- composed pictures (``figures.py``): :func:`fit_preview`, :func:`feature_preview`,
+  :func:`draw_matches`, :func:`draw_superpixels`, :func:`coverage_image` (calibration).
 """
 
 from __future__ import annotations
@@ -329,3 +331,13 @@ def coverage_legend(width: int, edge: float) -> np.ndarray:
             cv2.rectangle(out, (13, y + 3), (47, y + 12), colour, 1)
         cv2.putText(out, text, (60, y + 13), FONT, 0.4, BLACK, 1, cv2.LINE_AA)
     return out
+
+
+# composed pictures (previews, matches, superpixels, calibration coverage), built on the above
+from .figures import (  # noqa: E402
+    coverage_image,
+    draw_matches,
+    draw_superpixels,
+    feature_preview,
+    fit_preview,
+)

@@ -13,7 +13,7 @@ import tempfile
 from collections.abc import Callable, Iterator
 from pathlib import Path
 
-from ..errors import RigkitError
+from .errors import RigkitError
 
 
 @contextlib.contextmanager

@@ -2,7 +2,9 @@
 
 Step 2 of the paper's method: detect feature points in both images, match them, reject bad matches
 (Lowe's ratio test, then RANSAC on a fundamental matrix), and read the RealSense depth at each
-match. Free functions on arrays; the fitter in ``feature.py`` chains them.
+match. Free functions on arrays; the ``feature`` fitter (``rigkit.fit.feature``) chains them,
+and self-calibration (``rigkit.calib.selfcal``) matches with the same code: so it lives below
+both layers.
 """
 
 from __future__ import annotations
@@ -11,6 +13,8 @@ from dataclasses import dataclass
 
 import cv2
 import numpy as np
+
+from .errors import RigkitError
 
 
 @dataclass
@@ -165,3 +169,19 @@ def matches_with_depth(g1: np.ndarray, g2: np.ndarray, rs_depth: np.ndarray, c: 
         info["retry"] = {"detector": c["retry"], "matches": m2.n_ransac, "before": n_good}
     info["matches_with_depth"] = int(np.sum(np.isfinite(z) & (z > 0)))
     return m, z, info
+
+
+def working_size(mono_size, rs_size, scale: float = 1.0, keep_aspect: bool = True):
+    """The size (w, h) at which the mono image is matched: the RealSense colour size times
+    ``scale``; with ``keep_aspect`` the mono's own aspect ratio at the same pixel count, else an
+    aspect ratio that differs by over 2% is refused (stretching would distort the matches)."""
+    (W, H), (w, h) = mono_size, rs_size
+    if keep_aspect:
+        s = scale * np.sqrt(w * h / (W * H))
+        return max(16, round(W * s)), max(16, round(H * s))
+    if abs((W / H) / (w / h) - 1) > 0.02:
+        raise RigkitError(
+            f"the mono image ({W}x{H}) and the RealSense colour image ({w}x{h}) have different "
+            "aspect ratios; the paper preset needs equal ones (use --preset robust)"
+        )
+    return max(16, round(w * scale)), max(16, round(h * scale))
