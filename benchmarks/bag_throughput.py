@@ -53,7 +53,6 @@ from rigkit import _deps, cli  # noqa: E402
 from rigkit import synthetic as syn  # noqa: E402
 from rigkit.camera import Camera  # noqa: E402
 from rigkit.fit import FITTERS  # noqa: E402
-from rigkit.fit.base import rig_for_fit  # noqa: E402
 from rigkit.io import read_image, write_depth, write_image  # noqa: E402
 from rigkit.io.realsense import Recording  # noqa: E402
 from rigkit.io.realsense_record import write_bag  # noqa: E402
@@ -125,7 +124,7 @@ def run_playback(folder: Path, bag: str, align: str) -> tuple[float, int]:
 def run_peer(folder: Path, data: dict, bag: str) -> tuple[float, int]:
     """What a user writes today: pipeline playback, rs.align, then the same fitter."""
     rs = _deps.realsense()
-    rig = rig_for_fit(Rig.load(data["rig"]))
+    rig = Rig.load(data["rig"]).pair()
     fitter = FITTERS["reproject"]()
     monos = sorted(data["mono"].glob("*.png"))
     out = Path(tempfile.mkdtemp(dir=folder))

@@ -8,9 +8,9 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from ._atomic import atomic_write
 from .camera import Camera
 from .errors import InputError, RigkitError
-from ._atomic import atomic_write
 
 
 def read_opencv_camera(path) -> Camera:

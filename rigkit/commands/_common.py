@@ -1,9 +1,8 @@
-"""Small helpers shared by the subcommands (output naming, progress bars, --set parsing)."""
+"""Small helpers shared by the subcommands (progress bars, --set parsing, shared options)."""
 
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
 
 from ..errors import RigkitError
 
@@ -11,7 +10,8 @@ MAX_DEPTH_M = 20.0  # = rigkit.io.realsense_frames.MAX_DEPTH_M, copied to keep -
 
 
 def add_depth_scale(parser, what: str = "") -> None:
-    """The --depth-scale option every command that reads or writes depth PNGs shares."""
+    """The --depth-scale option of every command that reads depth PNGs: the scale of its input
+    (written PNGs have their own, --out-depth-scale)."""
     extra = f", {what}" if what else ""
     parser.add_argument(
         "--depth-scale",
@@ -19,6 +19,18 @@ def add_depth_scale(parser, what: str = "") -> None:
         default=0.001,
         metavar="M",
         help=f"metres per unit of 16-bit depth PNGs{extra} (default 0.001 = mm)",
+    )
+
+
+def add_out_depth_scale(parser) -> None:
+    """The --out-depth-scale option of every command that writes depth PNGs."""
+    parser.add_argument(
+        "--out-depth-scale",
+        type=float,
+        default=0.001,
+        metavar="M",
+        help="metres per unit of the 16-bit depth PNGs written (default 0.001 = mm; recorded "
+        "in the .conf.yaml)",
     )
 
 
@@ -58,15 +70,6 @@ def parse_sets(items: list[str] | None) -> dict:
         except yaml.YAMLError:
             raise RigkitError(f"--set {key}: cannot parse the value {val!r}") from None
     return out
-
-
-def output_path(out: str, stem: str, many: bool, default_ext: str) -> Path:
-    """Where one frame's output goes: ``out`` itself, or ``out/stem.ext`` when ``out`` is a
-    folder (an existing folder, a name without extension, or several frames)."""
-    p = Path(out)
-    if many or p.is_dir() or not p.suffix:
-        return p / f"{stem}{default_ext}"
-    return p
 
 
 class ListOptions(argparse.Action):

@@ -4,8 +4,13 @@ from __future__ import annotations
 
 import argparse
 
-from ._common import ListOptions, add_depth_scale, add_max_depth  # stdlib only: keeps --help fast
-from .fit_bag import add_bag_arguments
+from ._common import (  # stdlib only: keeps --help fast
+    ListOptions,
+    add_depth_scale,
+    add_max_depth,
+    add_out_depth_scale,
+)
+from .fit_bag import add_bag_arguments, parse_topics
 
 DESCRIPTION = """\
 Fit a depth map for the mono camera, at its full resolution, from a RealSense colour + depth
@@ -19,7 +24,8 @@ frame. Methods:
              Needs the RealSense intrinsics: --intrinsics realsense=FILE, or --bag.
 
 --image, --color, --depth and --out may each name a folder; frames pair by file-name stem.
-Depth PNGs are 16-bit in units of --depth-scale metres (RealSense: 0.001); .npy is float metres.
+Depth PNGs read are 16-bit in units of --depth-scale metres (RealSense: 0.001), those written
+in units of --out-depth-scale (default 0.001: mm); .npy is float metres.
 
 --bag REC replaces --color and --depth: a RealSense recording (librealsense's .db3/.bag, or a
 ROS bag of the realsense2_camera node: .bag, .db3, .mcap or a rosbag2 folder) is played once,
@@ -63,9 +69,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help="RealSense depth aligned to its colour (.png/.npy/.pfm) or folder (or use --bag)",
     )
     p.add_argument(
-        "--out", required=True, help="output depth .png (16-bit mm) or .npy (float m), or a folder"
+        "--out",
+        required=True,
+        help="output depth .png (16-bit, --out-depth-scale) or .npy (float m), or a folder",
     )
-    add_depth_scale(p)
+    add_depth_scale(p, "read (--depth)")
+    add_out_depth_scale(p)
     add_max_depth(p)
     add_bag_arguments(p)
     p.add_argument(
@@ -131,239 +140,69 @@ def list_options(method: str | None) -> str:
 
 
 def run(args) -> int:
-    from .. import io
     from ..errors import RigkitError
-    from ..fit import FITTERS
-    from ..fit.base import rig_for_fit
-    from ..io.realsense_frames import limit_depth
-    from ..rig import Rig
+    from ..pipeline import fit_frames, fit_recording
     from ._common import parse_sets, progress
+    from .selfcal import load_intrinsics
 
     options = parse_sets(args.set)
     if args.preset is not None:
         options["preset"] = args.preset
     if args.fill:
         options["fill"] = True
-    full_rig = Rig.load(args.rig) if args.rig else None
-    rig = rig_for_fit(full_rig, args.mono, args.realsense) if full_rig else None
+    outputs = dict(
+        out_depth_scale=args.out_depth_scale,
+        max_depth=args.max_depth,
+        support=args.out_support,
+        preview=args.preview,
+        progress=progress,
+    )
+    common = dict(rig=args.rig, mono=args.mono, realsense=args.realsense, options=options)
+    known = load_intrinsics(args.intrinsics) if args.method == "auto" and not args.rig else None
     if args.bag:
         if args.depth or args.color:
             raise RigkitError("give either --bag or --depth/--color, not both")
-        fitter = FITTERS[args.method](**options)
-        if rig is None and getattr(fitter, "needs_rig", False):
-            raise RigkitError(
-                f"method '{args.method}' needs --rig (make one with 'rigkit calibrate')"
-            )
-        from .fit_bag import run_bag
-
-        if args.method == "auto" and rig is None:
-            rig = full_rig = _self_calibrate(args, fitter, None)
-        return run_bag(args, fitter, rig, full_rig)
+        run = fit_recording(
+            args.method,
+            args.image,
+            args.bag,
+            args.out,
+            **common,
+            intrinsics=known,
+            align=args.bag_align,
+            topics=parse_topics(args.topic),
+            max_skew=args.max_skew,
+            depth_skew=args.depth_skew,
+            time_offset=args.time_offset,
+            **outputs,
+        )
+        skew = run.record["pairing_skew_ms"]
+        print(
+            f"wrote {len(run.written)} depth map(s) ({_where(run)}) from {len(run.written)} of "
+            f"{run.inputs} mono frames paired with {args.bag} (|skew| median "
+            f"{skew['median']:.1f} ms, max {skew['max']:.1f} ms); configuration in "
+            f"{run.record_path}"
+        )
+        return 0
     if not args.depth:
         raise RigkitError("--depth is required (or give a RealSense recording with --bag)")
-    inputs = {
-        "image": io.list_files(args.image, io.images.IMAGE_EXTS),
-        "depth": io.list_files(args.depth, io.depth.DEPTH_EXTS),
-    }
-    if args.color:
-        inputs["color"] = io.list_files(args.color, io.images.IMAGE_EXTS)
-    fitter = FITTERS[args.method](**options)
-    if rig is None and getattr(fitter, "needs_rig", False):
-        raise RigkitError(f"method '{args.method}' needs --rig (make one with 'rigkit calibrate')")
-    if "color" not in inputs and getattr(fitter, "needs_color", False):
-        raise RigkitError(f"method '{args.method}' needs --color, the RealSense colour image")
-    frames = io.pair_by_stem(inputs)
-    if args.method == "auto" and rig is None:
-        rig = _self_calibrate(args, fitter, frames)
-    many = len(frames) > 1
-    written = []
-    for fr in progress(frames, desc=f"fit {args.method}"):
-        mono = io.read_image(fr["image"])
-        depth = limit_depth(io.read_depth(fr["depth"], scale=args.depth_scale), args.max_depth)
-        color = io.read_image(fr["color"]) if "color" in fr else None
-        check_frame(mono, color, depth, rig, fr)
-        written.append(_fit_one(args, fitter, rig, fr["image"].stem, many, mono, color, depth))
-    record = {
-        "method": args.method,
-        "conf": _plain(fitter.conf),
-        "rig": args.rig,
-        "depth_scale": args.depth_scale,
-        "max_depth_m": args.max_depth,
-        "frames": len(frames),
-        **_rig_source(fitter),
-    }
-    conf_path = _write_record(written, many, record)
+    run = fit_frames(
+        args.method,
+        args.image,
+        args.depth,
+        args.out,
+        color=args.color,
+        **common,
+        intrinsics=known,
+        depth_scale=args.depth_scale,
+        **outputs,
+    )
     print(
-        f"wrote {len(written)} depth map(s) ({written[0] if not many else written[0].parent}); "
-        f"configuration in {conf_path}"
+        f"wrote {len(run.written)} depth map(s) ({_where(run)}); configuration in {run.record_path}"
     )
     return 0
 
 
-def _self_calibrate(args, fitter, frames):
-    """``fit --method auto`` without --rig: self-calibrate from the first ``frames`` option
-    frames (folders: ``frames`` the paired files; None: the --bag recording). Returns the rig."""
-    import logging
-
-    from .. import io
-    from ..errors import RigkitError
-    from ..io.realsense_frames import limit_depth
-    from ._common import progress
-    from .selfcal import bag_frames, load_intrinsics
-
-    known = load_intrinsics(args.intrinsics)
-    n = int(fitter.conf["frames"])
-    if n < 1:
-        raise RigkitError("--set frames=N needs N >= 1")
-    if frames is None:
-        calib, factory = bag_frames(args.image, args.bag, n, args.max_skew, args.max_depth)
-    else:
-        if not all("color" in fr for fr in frames):
-            raise RigkitError("method 'auto' needs --color, the RealSense colour image")
-        calib, factory = [], None
-        for fr in progress(frames[:n], desc="read frames for selfcal"):
-            calib.append(
-                (
-                    io.read_image(fr["image"]),
-                    io.read_image(fr["color"]),
-                    limit_depth(io.read_depth(fr["depth"], scale=args.depth_scale), args.max_depth),
-                )
-            )
-    rs_cam = known.get("realsense") or factory
-    if rs_cam is None:
-        raise RigkitError(
-            "method 'auto' without --rig needs the RealSense intrinsics: --intrinsics "
-            "realsense=FILE (a one-camera rig file, e.g. from 'rigkit realsense-info') or --bag"
-        )
-    for _, color, depth in calib:
-        if color.shape[:2] != depth.shape or depth.shape[1::-1] != rs_cam.size:
-            raise RigkitError(
-                f"the RealSense frames are {depth.shape[1]}x{depth.shape[0]} (colour "
-                f"{color.shape[1]}x{color.shape[0]}) but the RealSense intrinsics are for "
-                f"{rs_cam.width}x{rs_cam.height}"
-            )
-    cal = fitter.calibrate(calib, rs_cam, known.get("mono"))
-    s = cal.sigma
-    logging.getLogger("rigkit.fit").info(
-        "auto: self-calibrated from %d frame(s): RMS %.2f px, 1-sigma rotation %.3f deg, "
-        "translation %.2f mm, fx %.2f%%",
-        cal.n_frames,
-        cal.rms_px,
-        s["rotation_deg"],
-        s["translation_mm"],
-        s["fx_pct"],
-    )
-    return cal.rig
-
-
-def _rig_source(fitter) -> dict:
-    """For the record of ``auto``: where its rig came from (a self-calibration's summary)."""
-    cal = getattr(fitter, "calibration", None)
-    if getattr(fitter, "name", "") != "auto":
-        return {}
-    if cal is None:
-        return {"rig_source": "rig file"}
-    return {"rig_source": _plain(cal.summary()), "selfcal_rig": cal.rig.to_dict()}
-
-
-def _fit_one(args, fitter, rig, stem, many, mono, color, depth, submit=None):
-    """Fit one frame and write its depth (and support / preview when asked); returns the path.
-
-    submit(fn, *args) runs the writes (default: at once); ``--bag`` hands them to a thread.
-    """
-    import logging
-
-    import numpy as np
-
-    from .. import io, viz
-    from ..rig import Rig
-    from ._common import output_path
-
-    submit = submit or (lambda fn, *a: fn(*a))
-    result = fitter.fit(mono, color, depth, rig)
-    out = output_path(args.out, stem, many, ".png")
-    # the map lies on the mono camera's pixels: record that camera beside it for 'rigkit eval'
-    camera = None if rig is None else Rig({args.mono: rig["mono"]})
-    submit(io.write_depth, out, result.depth, 0.001, camera)
-    if args.out_support:
-        raw = output_path(args.out_support, stem, many, ".png")
-        submit(io.write_image, raw, result.support.astype(np.uint8))
-        # the raw codes (0-4) look black in a viewer: a coloured copy with its legend beside
-        submit(io.write_image, raw.with_suffix(".color.png"), viz.support_picture(result.support))
-    if args.preview:
-        submit(
-            io.write_image,
-            output_path(args.preview, stem, many, ".png"),
-            fitter.preview(result, mono, color, depth),
-        )
-    known = np.isfinite(result.depth)
-    logging.getLogger("rigkit.fit").debug(
-        "%s: %.1f%% of pixels have depth", stem, 100 * known.mean()
-    )
-    return out
-
-
-def _write_record(written, many, record):
-    """Save the resolved configuration beside the outputs; returns its path."""
-    import yaml
-
-    from .. import io
-    from ..errors import RigkitError
-
-    if not written:
-        raise RigkitError("no frame was fitted")
-    conf_path = (
-        written[0].with_suffix(".conf.yaml")
-        if not many
-        else written[0].parent / "rigkit-fit.conf.yaml"
-    )
-    io.atomic_write_text(conf_path, yaml.safe_dump(record, sort_keys=False))
-    return conf_path
-
-
-def check_frame(mono, color, depth, rig, names) -> None:
-    """Refuse, in one sentence, a frame whose depth holds no valid pixel or whose sizes
-    disagree with each other or with the rig."""
-    import numpy as np
-
-    from ..errors import RigkitError
-
-    if not np.isfinite(depth).any():
-        raise RigkitError(
-            f"{names['depth'].name} holds no valid depth (every pixel is 0 or unknown); check "
-            "that it is the depth image, its --depth-scale, and that the RealSense emitter was on"
-        )
-
-    if color is not None and color.shape[:2] != depth.shape[:2]:
-        raise RigkitError(
-            f"{names['depth'].name} is {depth.shape[1]}x{depth.shape[0]} but the colour image "
-            f"{names['color'].name} is {color.shape[1]}x{color.shape[0]}; the depth must be "
-            "aligned to the RealSense colour image"
-        )
-    if rig is None:
-        return
-    for key, img, cam in (("depth", depth, "realsense"), ("image", mono, "mono")):
-        w, h = rig[cam].size
-        if img.shape[:2] != (h, w):
-            raise RigkitError(
-                f"{names[key].name} is {img.shape[1]}x{img.shape[0]} but the rig's {cam} camera is "
-                f"{w}x{h}; give images at the calibrated resolution"
-            )
-
-
-def _plain(conf: dict) -> dict:
-    """The configuration with numpy values turned into plain Python, for YAML."""
-    import numpy as np
-
-    def conv(v):
-        if isinstance(v, dict):
-            return {k: conv(x) for k, x in v.items()}
-        if isinstance(v, (list, tuple)):
-            return [conv(x) for x in v]
-        if isinstance(v, np.generic):
-            return v.item()
-        if isinstance(v, np.ndarray):
-            return v.tolist()
-        return v
-
-    return conv(conf)
+def _where(run) -> str:
+    """The one output, or the folder of several."""
+    return str(run.written[0] if run.inputs == 1 else run.written[0].parent)

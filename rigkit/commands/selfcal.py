@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from ._common import MAX_DEPTH_M, add_depth_scale, add_max_depth  # stdlib only: keeps --help fast
+from ._common import add_depth_scale, add_max_depth  # stdlib only: keeps --help fast
 
 DESCRIPTION = """\
 Self-calibrate a mono + RealSense rig from the frames themselves: features matched between the
@@ -80,7 +80,8 @@ def run(args) -> int:
     from .. import io
     from ..calib.selfcal import self_calibrate
     from ..errors import RigkitError
-    from ._common import parse_sets
+    from ..pipeline import read_frames, recording_frames
+    from ._common import parse_sets, progress
 
     if args.max_frames < 1:
         raise RigkitError("--max-frames must be at least 1")
@@ -89,13 +90,22 @@ def run(args) -> int:
     if args.bag:
         if args.color or args.depth:
             raise RigkitError("give either --bag or --color/--depth, not both")
-        frames, factory = bag_frames(
+        frames, factory = recording_frames(
             args.image, args.bag, args.max_frames, args.max_skew, args.max_depth
         )
     else:
         if not (args.color and args.depth):
             raise RigkitError("selfcal needs --color and --depth (or a recording with --bag)")
-        frames, factory = folder_frames(args), None
+        frames = read_frames(
+            args.image,
+            args.color,
+            args.depth,
+            args.max_frames,
+            args.depth_scale,
+            args.max_depth,
+            progress,
+        )
+        factory = None
     rs_cam = known.get("realsense") or (start["realsense"] if start else None) or factory
     if rs_cam is None:
         raise RigkitError(
@@ -174,93 +184,3 @@ def load_start(path):
     if not {"mono", "realsense"} <= set(rig.cameras):
         raise RigkitError(f"--rig {path} needs cameras named mono and realsense")
     return rig.pair()
-
-
-def folder_frames(args) -> list:
-    """(mono, colour, depth) per frame from --image/--color/--depth, one of each per frame."""
-    from .. import io
-    from ..errors import RigkitError
-    from ..io.realsense_frames import limit_depth
-    from ._common import progress
-
-    files = {
-        "image": io.list_files(args.image, io.images.IMAGE_EXTS),
-        "color": io.list_files(args.color, io.images.IMAGE_EXTS),
-        "depth": io.list_files(args.depth, io.depth.DEPTH_EXTS),
-    }
-    counts = {k: len(v) for k, v in files.items()}
-    if len(set(counts.values())) > 1:
-        raise RigkitError(
-            f"the frame counts differ ({counts['image']} mono images, {counts['color']} colour "
-            f"images, {counts['depth']} depth maps): selfcal needs one of each per frame"
-        )
-    pairs = io.pair_by_stem(files)
-    if len(pairs) < counts["image"]:
-        raise RigkitError(
-            f"only {len(pairs)} of {counts['image']} frames pair by file name between --image, "
-            "--color and --depth; give each frame's three files the same stem"
-        )
-    frames = []
-    for fr in progress(pairs[: args.max_frames], desc="read frames"):
-        mono = io.read_image(fr["image"])
-        color = io.read_image(fr["color"])
-        depth = limit_depth(io.read_depth(fr["depth"], scale=args.depth_scale), args.max_depth)
-        if color.shape[:2] != depth.shape:
-            raise RigkitError(
-                f"{fr['depth'].name} is {depth.shape[1]}x{depth.shape[0]} but {fr['color'].name} "
-                f"is {color.shape[1]}x{color.shape[0]}; the depth must be aligned to colour"
-            )
-        if frames and mono.shape != frames[0][0].shape:
-            raise RigkitError(f"{fr['image'].name} differs in size from the first mono image")
-        frames.append((mono, color, depth))
-    return frames
-
-
-def bag_frames(image, bag, max_frames: int, max_skew: float, max_depth: float = MAX_DEPTH_M):
-    """(frames, factory RealSense colour camera) from mono images paired with a recording."""
-    import numpy as np
-
-    from .. import io
-    from ..errors import RigkitError
-    from ..fit.align import depth_aligner
-    from ..io.realsense import open_recording
-    from ..io.realsense_frames import assign_nearest, read_timestamps
-
-    monos = io.list_files(image, io.images.IMAGE_EXTS)
-    times = read_timestamps(monos, image)
-    if times is None and len(monos) > 1:
-        raise RigkitError(
-            f"the mono images in {image} carry no timestamps: add timestamps.csv (columns "
-            "file,timestamp_ms, as 'rigkit capture' writes) or name them by their time in ms"
-        )
-    frames = []
-    with open_recording(bag) as rec:
-        try:
-            factory = rec.rig()["realsense"]
-        except RigkitError:  # no colour stream, or its calibration is missing
-            factory = None
-        it = rec.frames(align="auto", max_depth=max_depth, aligner=depth_aligner())
-        try:
-            if times is None:
-                first = next(it, None)
-                pairs = [] if first is None else [(0, first, 0.0)]
-                order = [0]
-            else:
-                order = sorted(range(len(monos)), key=lambda i: times[i])
-                pairs = assign_nearest(
-                    [times[i] for i in order], it, lambda f: f.timestamp, max_skew
-                )
-            for k, fr, _ in pairs:
-                if not np.isfinite(fr.depth).any():
-                    continue  # a RealSense's first frames can be empty
-                frames.append((io.read_image(monos[order[k]]), fr.color, fr.depth))
-                if len(frames) >= max_frames:
-                    break
-        finally:
-            it.close()
-    if not frames:
-        raise RigkitError(
-            f"no mono frame of {image} paired with a frame of {bag} that has depth (within "
-            f"{max_skew:g} ms)"
-        )
-    return frames, factory

@@ -28,6 +28,8 @@ import numpy as np
 
 from .. import _check
 from ..errors import RigkitError
+from ..matching import matches_with_depth, resize_to, working_size
+from ..transfer import photo_cost, plane_transfer, resect_candidates, transfer_depth
 from ..viz import feature_preview
 from . import _superpixel as sp
 from . import register
@@ -39,8 +41,6 @@ from .feature_fill import (
     median_denoise,
     nearest_in_superpixel,
 )
-from ..matching import matches_with_depth, resize_to, working_size
-from ..transfer import photo_cost, plane_transfer, resect_candidates, transfer_depth
 from .feature_upsample import upsample_edges
 
 log = logging.getLogger("rigkit.fit.feature")
@@ -263,7 +263,9 @@ class FeatureFitter(FitterBase):
     def preview(self, result, mono, rs_color, rs_depth) -> np.ndarray:
         """Figure 5 of the paper in one picture: matches | superpixels | result | RealSense
         depth, captioned, with the depth colour bar (metres) under them (H x W x 3 uint8)."""
-        return feature_preview(result.depth, result.info.get("diagnostics", {}), mono, rs_color, rs_depth)
+        return feature_preview(
+            result.depth, result.info.get("diagnostics", {}), mono, rs_color, rs_depth
+        )
 
 
 def _unknown(size, info) -> DepthResult:

@@ -77,8 +77,9 @@ class ReprojectFitter(FitterBase):
         mono: H x W x 3 uint8 BGR (H x W the rig's mono size; used only by ``fill``); rs_color:
         ignored (may be None); rs_depth: h x w float32 metres, NaN unknown, in the rig's
         ``realsense`` camera (aligned to the RealSense colour); rig: any two cameras through
-        ``rig.pair(mono=..., realsense=...)`` (or cameras called ``mono`` and ``realsense``). Returns a DepthResult whose depth is
-        the mono camera's z (H x W float32 metres, NaN unknown) and support the Support codes.
+        ``rig.pair(mono=..., realsense=...)`` (or cameras called ``mono`` and ``realsense``).
+        Returns a DepthResult whose depth is the mono camera's z (H x W float32 metres, NaN
+        unknown) and support the Support codes.
         """
         t0 = time.perf_counter()
         if rig is None:

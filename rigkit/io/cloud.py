@@ -7,8 +7,8 @@ from pathlib import Path
 import numpy as np
 
 from .. import _check, _deps
-from ..errors import RigkitError
 from .._atomic import atomic_write
+from ..errors import RigkitError
 
 
 def write_ply(path, points, colors=None) -> Path:

@@ -20,8 +20,8 @@ import cv2
 import numpy as np
 
 from .. import _check
-from ..errors import RigkitError
 from .._atomic import atomic_write
+from ..errors import RigkitError
 
 log = logging.getLogger(__name__)
 DEPTH_EXTS = (".png", ".npy", ".pfm")

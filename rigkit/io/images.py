@@ -8,8 +8,8 @@ import cv2
 import numpy as np
 
 from .. import _check
-from ..errors import RigkitError
 from .._atomic import atomic_write
+from ..errors import RigkitError
 
 IMAGE_EXTS = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".webp", ".ppm", ".pgm")
 

@@ -15,9 +15,9 @@ from pathlib import Path
 
 import numpy as np
 
+from .._atomic import atomic_path
 from ..camera import Camera
 from ..errors import RigkitError
-from .._atomic import atomic_path
 from .realsense_calib import extrinsics_from_pose
 from .realsense_frames import metres_to_z16
 

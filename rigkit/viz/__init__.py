@@ -334,7 +334,7 @@ def coverage_legend(width: int, edge: float) -> np.ndarray:
 
 
 # composed pictures (previews, matches, superpixels, calibration coverage), built on the above
-from .figures import (  # noqa: E402
+from .figures import (  # noqa: E402, F401  (re-exported)
     coverage_image,
     draw_matches,
     draw_superpixels,

@@ -13,7 +13,7 @@ from rigkit.camera import Camera
 from rigkit.errors import InputError, RigkitError
 from rigkit.evaluate import depth_metrics
 from rigkit.fit import FITTERS, _raster
-from rigkit.fit.base import Support, rig_for_fit
+from rigkit.fit.base import Support
 from rigkit.fit.reproject import reproject_depth
 from rigkit.rig import Rig
 
@@ -204,7 +204,7 @@ def test_middlebury_motorcycle_view1_depth_transfers_into_view0(data_root):
     from rigkit.datasets import load_scene
 
     sc = load_scene("motorcycle", data_root)
-    rig = rig_for_fit(sc.rig, mono="left", realsense="right")
+    rig = sc.rig.pair(mono="left", realsense="right")
     res = FITTERS["reproject"]().fit(sc.left, sc.right, sc.depth_right, rig)
     m = depth_metrics(res.depth, sc.depth_left, mask=sc.nocc_left)
     assert m["coverage"] > 0.995

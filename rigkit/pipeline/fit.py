@@ -1,0 +1,326 @@
+"""``fit_frames``: a depth-fitting method over image / depth files or folders.
+
+The stage behind ``rigkit fit --depth``: files pair by stem, each frame is read, checked and
+fitted, its depth (and support codes, preview) written atomically, and one record of the
+configuration goes beside the outputs. ``fit_recording`` (recording.py) is the same over a
+RealSense recording; both share the per-frame writer here.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import RigkitError
+from ..io.realsense_frames import MAX_DEPTH_M
+from ..rig import Rig
+from .record import record_path, to_plain, write_record
+
+log = logging.getLogger("rigkit.fit")
+
+
+def _no_bar(iterable, desc: str = "", total: int | None = None):
+    return iterable
+
+
+@dataclass
+class FitRun:
+    """What a fit stage wrote: the depth maps (one per fitted frame), the record's path and
+    the record itself."""
+
+    written: list[Path]
+    record_path: Path
+    record: dict = field(default_factory=dict)
+    inputs: int = 0  # mono frames given (fit_recording: some may find no recorded frame)
+
+
+def output_path(out, stem: str, many: bool, default_ext: str) -> Path:
+    """Where one frame's output goes: ``out`` itself, or ``out/stem.ext`` when ``out`` is a
+    folder (an existing folder, a name without extension, or several frames)."""
+    p = Path(out)
+    if many or p.is_dir() or not p.suffix:
+        return p / f"{stem}{default_ext}"
+    return p
+
+
+def make_fitter(method, options: dict | None = None):
+    """``method``: a registered name (built with ``options``) or a fitter already built."""
+    from ..fit import FITTERS
+
+    if not isinstance(method, str):
+        return method
+    if method not in FITTERS:
+        raise RigkitError(f"unknown method {method!r}; choose one of {', '.join(sorted(FITTERS))}")
+    return FITTERS[method](**(options or {}))
+
+
+def load_rig(rig, mono: str, realsense: str) -> tuple[Rig | None, Rig | None, str | None]:
+    """(full rig, the fitter's pair, the rig file's name for the record) from a rig file path,
+    a Rig, or None."""
+    if rig is None:
+        return None, None, None
+    name = None
+    if not isinstance(rig, Rig):
+        name = str(rig)
+        rig = Rig.load(rig)
+    return rig, rig.pair(mono, realsense), name
+
+
+def check_needs(fitter, rig, has_color: bool) -> None:
+    """Refuse, before any work, a method that needs a rig or a colour image it lacks."""
+    if rig is None and fitter.needs_rig:
+        raise RigkitError(f"method '{fitter.name}' needs --rig (make one with 'rigkit calibrate')")
+    if not has_color and fitter.needs_color:
+        raise RigkitError(f"method '{fitter.name}' needs --color, the RealSense colour image")
+
+
+def check_frame(mono, color, depth, rig, names) -> None:
+    """Refuse, in one sentence naming the file, a frame whose depth holds no valid pixel or
+    whose sizes disagree with each other or with the rig's two cameras (``rig.pair``), before
+    the fitter runs (its own checks name only the argument).
+
+    names: {"image" | "depth" | "color": path} the frame was read from, for the message."""
+    if not np.isfinite(depth).any():
+        raise RigkitError(
+            f"{names['depth'].name} holds no valid depth (every pixel is 0 or unknown); check "
+            "that it is the depth image, its --depth-scale, and that the RealSense emitter was on"
+        )
+    if color is not None and color.shape[:2] != depth.shape[:2]:
+        raise RigkitError(
+            f"{names['depth'].name} is {depth.shape[1]}x{depth.shape[0]} but the colour image "
+            f"{names['color'].name} is {color.shape[1]}x{color.shape[0]}; the depth must be "
+            "aligned to the RealSense colour image"
+        )
+    if rig is None:
+        return
+    for key, img, role in (("depth", depth, "realsense"), ("image", mono, "mono")):
+        w, h = rig[rig.role(role)].size
+        if img.shape[:2] != (h, w):
+            raise RigkitError(
+                f"{names[key].name} is {img.shape[1]}x{img.shape[0]} but the rig's {role} camera "
+                f"is {w}x{h}; give images at the calibrated resolution"
+            )
+
+
+@dataclass
+class FrameWriter:
+    """Fits one frame and writes its outputs: depth (``out``: a file or a folder), and when
+    given the support codes (8-bit PNG plus a coloured copy with its legend) and a preview.
+
+    out_depth_scale: metres per unit of 16-bit depth PNGs written (.npy is always metres).
+    mono_name: the mono camera's name, recorded in the rig file beside each depth map.
+    submit(fn, *args) runs each write (default: at once; ``fit_recording`` hands them to a
+    thread)."""
+
+    out: str | Path
+    many: bool
+    support: str | Path | None = None
+    preview: str | Path | None = None
+    out_depth_scale: float = 0.001
+    mono_name: str = "mono"
+    submit: Callable | None = None
+
+    def __call__(self, fitter, rig, stem: str, mono, color, depth) -> Path:
+        from .. import io, viz
+
+        submit = self.submit or (lambda fn, *a: fn(*a))
+        result = fitter.fit(mono, color, depth, rig)
+        out = output_path(self.out, stem, self.many, ".png")
+        # the map lies on the mono camera's pixels: record that camera beside it for 'rigkit eval'
+        camera = None if rig is None else Rig({self.mono_name: rig[rig.role("mono")]})
+        submit(io.write_depth, out, result.depth, self.out_depth_scale, camera)
+        if self.support:
+            raw = output_path(self.support, stem, self.many, ".png")
+            submit(io.write_image, raw, result.support.astype(np.uint8))
+            # the raw codes (0-4) look black in a viewer: a coloured copy with its legend beside
+            pic = viz.support_picture(result.support)
+            submit(io.write_image, raw.with_suffix(".color.png"), pic)
+        if self.preview:
+            path = output_path(self.preview, stem, self.many, ".png")
+            submit(io.write_image, path, fitter.preview(result, mono, color, depth))
+        known = np.isfinite(result.depth)
+        log.debug("%s: %.1f%% of pixels have depth", stem, 100 * known.mean())
+        return out
+
+
+def rig_source(fitter) -> dict:
+    """For the record of ``auto``: where its rig came from (a self-calibration's summary)."""
+    if getattr(fitter, "name", "") != "auto":
+        return {}
+    cal = getattr(fitter, "calibration", None)
+    if cal is None:
+        return {"rig_source": "rig file"}
+    return {"rig_source": to_plain(cal.summary()), "selfcal_rig": cal.rig.to_dict()}
+
+
+def self_calibrate(fitter, frames, factory=None, intrinsics: dict | None = None) -> Rig:
+    """``auto`` without a rig: self-calibrate ``fitter`` from ``frames`` [(mono, colour,
+    depth)] with the RealSense intrinsics (``intrinsics["realsense"]``, else ``factory``: a
+    recording's) and known mono ones if given. Returns the rig it found."""
+    known = intrinsics or {}
+    rs_cam = known.get("realsense") or factory
+    if rs_cam is None:
+        raise RigkitError(
+            "method 'auto' without --rig needs the RealSense intrinsics: --intrinsics "
+            "realsense=FILE (a one-camera rig file, e.g. from 'rigkit realsense-info') or --bag"
+        )
+    for _, color, depth in frames:
+        if color.shape[:2] != depth.shape or depth.shape[1::-1] != rs_cam.size:
+            raise RigkitError(
+                f"the RealSense frames are {depth.shape[1]}x{depth.shape[0]} (colour "
+                f"{color.shape[1]}x{color.shape[0]}) but the RealSense intrinsics are for "
+                f"{rs_cam.width}x{rs_cam.height}"
+            )
+    cal = fitter.calibrate(frames, rs_cam, known.get("mono"))
+    s = cal.sigma
+    log.info(
+        "auto: self-calibrated from %d frame(s): RMS %.2f px, 1-sigma rotation %.3f deg, "
+        "translation %.2f mm, fx %.2f%%",
+        cal.n_frames,
+        cal.rms_px,
+        s["rotation_deg"],
+        s["translation_mm"],
+        s["fx_pct"],
+    )
+    return cal.rig
+
+
+def calibration_frames(fitter) -> int:
+    """How many frames ``auto`` self-calibrates from (its ``frames`` option, at least 1)."""
+    n = int(fitter.conf["frames"])
+    if n < 1:
+        raise RigkitError("--set frames=N needs N >= 1")
+    return n
+
+
+def fit_frames(
+    method,
+    image,
+    depth,
+    out,
+    *,
+    color=None,
+    rig=None,
+    mono: str = "mono",
+    realsense: str = "realsense",
+    options: dict | None = None,
+    intrinsics: dict | None = None,
+    depth_scale: float = 0.001,
+    out_depth_scale: float = 0.001,
+    max_depth: float | None = MAX_DEPTH_M,
+    support=None,
+    preview=None,
+    progress=_no_bar,
+) -> FitRun:
+    """Fit depth for the mono camera from image / depth files, one frame or folders of them.
+
+    method: a ``rigkit.fit.FITTERS`` name (built with ``options``) or a fitter. image, depth,
+    color: a file, a folder or a glob each (mono images; RealSense depth aligned to its colour,
+    .png in units of ``depth_scale`` metres or .npy / .pfm metres; RealSense colour images):
+    frames pair by file stem. out: a depth file (.png 16-bit in units of ``out_depth_scale``
+    metres, or .npy float32 metres) or a folder. rig: a rig file, a Rig or None; mono /
+    realsense: the two cameras' names in it. intrinsics: {"realsense" | "mono": Camera} for
+    ``auto`` without a rig. max_depth: metres beyond which depth is unknown. support / preview:
+    where to write the support codes / a picture (a file or a folder), or None. progress:
+    ``progress(iterable, desc=..., total=...)`` wraps each loop (a progress bar).
+
+    Writes each frame's outputs atomically and the configuration record beside them; returns
+    a :class:`FitRun`. Bad input raises RigkitError in one sentence, before any output.
+    """
+    from .. import io
+    from ..io.realsense_frames import limit_depth
+
+    full_rig, rig, rig_name = load_rig(rig, mono, realsense)
+    inputs = {
+        "image": io.list_files(image, io.images.IMAGE_EXTS),
+        "depth": io.list_files(depth, io.depth.DEPTH_EXTS),
+    }
+    if color:
+        inputs["color"] = io.list_files(color, io.images.IMAGE_EXTS)
+    fitter = make_fitter(method, options)
+    check_needs(fitter, rig, "color" in inputs)
+    frames = io.pair_by_stem(inputs)
+
+    def read(fr):
+        m = io.read_image(fr["image"])
+        d = limit_depth(io.read_depth(fr["depth"], scale=depth_scale), max_depth)
+        return m, io.read_image(fr["color"]) if "color" in fr else None, d
+
+    if fitter.name == "auto" and rig is None:
+        n = calibration_frames(fitter)
+        if not all("color" in fr for fr in frames):
+            raise RigkitError("method 'auto' needs --color, the RealSense colour image")
+        calib = [read(fr) for fr in progress(frames[:n], desc="read frames for selfcal")]
+        rig = self_calibrate(fitter, calib, None, intrinsics)
+    many = len(frames) > 1
+    write = FrameWriter(out, many, support, preview, out_depth_scale, mono)
+    written = []
+    for fr in progress(frames, desc=f"fit {fitter.name}"):
+        m, c, d = read(fr)
+        check_frame(m, c, d, rig, fr)
+        written.append(write(fitter, rig, fr["image"].stem, m, c, d))
+    record = {
+        "method": fitter.name,
+        "conf": fitter.conf,
+        "rig": rig_name,
+        "depth_scale": depth_scale,
+        "out_depth_scale": out_depth_scale,
+        "max_depth_m": max_depth,
+        "frames": len(frames),
+        **rig_source(fitter),
+    }
+    path = write_record(record_path(written, many, "fit"), record)
+    return FitRun(written, path, to_plain(record), len(frames))
+
+
+def read_frames(
+    image,
+    color,
+    depth,
+    max_frames: int,
+    depth_scale: float = 0.001,
+    max_depth: float | None = MAX_DEPTH_M,
+    progress=_no_bar,
+) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
+    """The first ``max_frames`` frames [(mono, colour, depth)] of image / colour / depth files
+    (a file, folder or glob each), one of each per frame, paired by stem: the input of a
+    self-calibration (``rigkit selfcal``). Depth in float32 metres (NaN unknown)."""
+    from .. import io
+    from ..io.realsense_frames import limit_depth
+
+    files = {
+        "image": io.list_files(image, io.images.IMAGE_EXTS),
+        "color": io.list_files(color, io.images.IMAGE_EXTS),
+        "depth": io.list_files(depth, io.depth.DEPTH_EXTS),
+    }
+    counts = {k: len(v) for k, v in files.items()}
+    if len(set(counts.values())) > 1:
+        raise RigkitError(
+            f"the frame counts differ ({counts['image']} mono images, {counts['color']} colour "
+            f"images, {counts['depth']} depth maps): selfcal needs one of each per frame"
+        )
+    pairs = io.pair_by_stem(files)
+    if len(pairs) < counts["image"]:
+        raise RigkitError(
+            f"only {len(pairs)} of {counts['image']} frames pair by file name between --image, "
+            "--color and --depth; give each frame's three files the same stem"
+        )
+    frames = []
+    for fr in progress(pairs[:max_frames], desc="read frames"):
+        mono = io.read_image(fr["image"])
+        rs_color = io.read_image(fr["color"])
+        rs_depth = limit_depth(io.read_depth(fr["depth"], scale=depth_scale), max_depth)
+        if rs_color.shape[:2] != rs_depth.shape:
+            raise RigkitError(
+                f"{fr['depth'].name} is {rs_depth.shape[1]}x{rs_depth.shape[0]} but "
+                f"{fr['color'].name} is {rs_color.shape[1]}x{rs_color.shape[0]}; the depth "
+                "must be aligned to colour"
+            )
+        if frames and mono.shape != frames[0][0].shape:
+            raise RigkitError(f"{fr['image'].name} differs in size from the first mono image")
+        frames.append((mono, rs_color, rs_depth))
+    return frames
