@@ -116,3 +116,32 @@ def test_all_zero_depth_is_refused_and_writes_nothing(tmp_path, capsys):
     assert main(reproject_args(tmp_path, str(tmp_path / "m.png"), str(tmp_path / "d.png"))) == 2
     assert "holds no valid depth" in capsys.readouterr().err
     assert not out.exists()
+
+
+def test_commands_hold_no_loop_over_frames():
+    """The CLI is argument parsing plus one stage call (rigkit.pipeline): no ``for`` statement
+    of a command walks frames, pairs, a recording or a progress bar (loops over the given
+    arguments are fine)."""
+    import ast
+    from pathlib import Path
+
+    import rigkit.commands as pkg
+
+    framey = {"frames", "frame", "pairs", "monos", "progress", "rec", "recording", "files"}
+    found = []
+    for path in sorted(Path(pkg.__file__).parent.glob("*.py")):
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, (ast.For, ast.While)):
+                head = node.iter if isinstance(node, ast.For) else node.test
+                names = {n.id for n in ast.walk(head) if isinstance(n, ast.Name)}
+                names |= {n.attr for n in ast.walk(head) if isinstance(n, ast.Attribute)}
+                if names & framey:
+                    found.append(f"{path.name}:{node.lineno}: {ast.unparse(head)}")
+    assert not found, found
+    # the guard sees a frame loop where one is: the stage it moved to has them
+    from rigkit.pipeline import fit as stage
+
+    loops = [
+        n for n in ast.walk(ast.parse(Path(stage.__file__).read_text())) if isinstance(n, ast.For)
+    ]
+    assert any("frames" in ast.unparse(n.iter) for n in loops)
