@@ -8,7 +8,7 @@ superpixel with the mean of its matches (nothing where it has none) and enlarge 
 Preset ``robust`` (the default) keeps only the changes that measured better on the Middlebury
 transfer benchmark (docs/feature.md has the ablation). Its key step still needs no calibration:
 the matches, with their RealSense depths, determine a 3 x 4 projective mapping from RealSense
-pixels + depth to mono pixels (``feature_transfer.resect``), so *every* RealSense depth pixel
+pixels + depth to mono pixels (``rigkit.transfer.resect``), so *every* RealSense depth pixel
 is carried across with a z-buffer, not only the matched ones. Holes (occlusions, missing
 RealSense depth) are filled from the background side along the baseline, then per superpixel;
 depth edges are enlarged guided by the mono image (``feature_upsample``). A flat scene falls
