@@ -47,15 +47,20 @@ def output_path(out, stem: str, many: bool, default_ext: str) -> Path:
     return p
 
 
-def make_fitter(method, options: dict | None = None):
-    """``method``: a registered name (built with ``options``) or a fitter already built."""
+def make_fitter(method, options: dict | None = None, max_depth: float | None = None):
+    """``method``: a registered name (built with ``options``) or a fitter already built. A
+    method with a ``max_depth`` option gets the stage's ``max_depth`` unless options set it
+    (its range test then knows the depth cut-off)."""
     from ..fit import FITTERS
 
     if not isinstance(method, str):
         return method
     if method not in FITTERS:
         raise RigkitError(f"unknown method {method!r}; choose one of {', '.join(sorted(FITTERS))}")
-    return FITTERS[method](**(options or {}))
+    options = dict(options or {})
+    if max_depth is not None and "max_depth" in FITTERS[method].default_conf:
+        options.setdefault("max_depth", max_depth)
+    return FITTERS[method](**options)
 
 
 def load_rig(rig, mono: str, realsense: str) -> tuple[Rig | None, Rig | None, str | None]:
@@ -241,7 +246,7 @@ def fit_frames(
     }
     if color:
         inputs["color"] = io.list_files(color, io.images.IMAGE_EXTS)
-    fitter = make_fitter(method, options)
+    fitter = make_fitter(method, options, max_depth)
     check_needs(fitter, rig, "color" in inputs)
     frames = io.pair_by_stem(inputs)
 

@@ -48,7 +48,7 @@ def mono_times(image) -> tuple[list[Path], list[float] | None]:
         raise RigkitError(
             f"the mono images in {image} carry no timestamps: add timestamps.csv "
             "(columns file,timestamp_ms, as 'rigkit capture' writes) or name them by their "
-            "time in milliseconds"
+            "time in milliseconds (at least 4 digits, no leading zero)"
         )
     return monos, times
 
@@ -135,7 +135,7 @@ def fit_recording(
     from ..io.realsense_frames import assign_nearest
 
     full_rig, rig, rig_name = load_rig(rig, mono, realsense)
-    fitter = make_fitter(method, options)
+    fitter = make_fitter(method, options, max_depth)
     check_needs(fitter, rig, True)
     if fitter.name == "auto" and rig is None:
         n = calibration_frames(fitter)

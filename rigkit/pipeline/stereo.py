@@ -155,7 +155,7 @@ def stereo_frames(
             "%s: %.1f%% of pixels have depth, %.0f ms",
             stem,
             100 * np.isfinite(depth).mean(),
-            1000 * res.info["total_s"],
+            1000 * res.info["timings"]["total"],
         )
     rect = pipe.rectification
     record = {

@@ -83,3 +83,11 @@ def test_fitter_protocol_declares_what_the_cli_reads():
         assert isinstance(cls.needs_rig, bool) and isinstance(cls.needs_color, bool)
     assert FITTERS["reproject"].needs_rig and not FITTERS["reproject"].needs_color
     assert FITTERS["feature"].needs_color and not FITTERS["feature"].needs_rig
+
+
+def test_the_outlier_tests_feature_declares_are_those_the_matching_layer_runs():
+    # feature_options stays stdlib-only (fast --help), so it cannot import rigkit.matching
+    from rigkit.fit.feature_options import OUTLIER_TESTS as declared
+    from rigkit.matching import OUTLIER_TESTS as run
+
+    assert declared == run
