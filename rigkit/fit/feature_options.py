@@ -9,8 +9,10 @@ from __future__ import annotations
 
 from ..options import Option, choice, defaults
 
-DETECTORS = ("sift", "orb", "orb_dense", "akaze")  # feature_match._detector builds each
-OUTLIER_TESTS = ("neighbours", "drop", "median3", "median5", "none")  # corroborated_depth's
+DETECTORS = ("sift", "orb", "orb_dense", "akaze")  # rigkit.matching._detector builds each
+# = rigkit.matching.OUTLIER_TESTS, corroborated_depth's tests (this module is stdlib only;
+# tests/fit/test_rig_pair.py ties the two)
+OUTLIER_TESTS = ("neighbours", "drop", "median3", "median5", "none")
 MAX_DEPTH_M = 20.0  # = rigkit.io.realsense_frames.MAX_DEPTH_M (this module is stdlib only)
 
 OPTIONS: dict[str, Option] = {

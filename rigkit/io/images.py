@@ -8,8 +8,8 @@ import cv2
 import numpy as np
 
 from .. import _check
+from .._atomic import atomic_write
 from ..errors import RigkitError
-from .atomic import atomic_write
 from .decode import DEFAULT_MAX_PIXELS, read_checked
 
 IMAGE_EXTS = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".webp", ".ppm", ".pgm")

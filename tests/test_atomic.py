@@ -10,14 +10,14 @@ import numpy as np
 import pytest
 
 from rigkit import RigkitError
-from rigkit.io import write_depth, write_image
-from rigkit.io.atomic import (
+from rigkit._atomic import (
     TEMP_MARK,
     atomic_path,
     atomic_paths,
     remove_stray_temporaries,
     stray_temporaries,
 )
+from rigkit.io import write_depth, write_image
 
 
 def _full_disk(*_a, **_k):
@@ -71,7 +71,7 @@ def test_outputs_of_one_frame_are_committed_together(tmp_path):
 def test_only_rigkits_own_temporaries_of_dead_runs_are_stray(tmp_path):
     # a run that is killed while its temporary file exists
     code = (
-        "import os, sys; from rigkit.io.atomic import atomic_path\n"
+        "import os, sys; from rigkit._atomic import atomic_path\n"
         f"with atomic_path({str(tmp_path / 'f10.png')!r}) as t:\n"
         "    t.write_bytes(b'half'); print(t, flush=True); os._exit(9)\n"
     )
