@@ -17,6 +17,7 @@ from ..viz import fit_preview
 STAGES = (
     "selfcal",  # auto: self-calibrating the rig from the frame
     "rectify",  # stereo: remapping the pair
+    "outliers",  # feature: dropping RealSense depth its neighbours do not corroborate
     "resize",  # feature: the mono image to the working size
     "match",  # feature matching (feature), disparity search (stereo)
     "transfer",  # feature: carrying the depth across

@@ -26,9 +26,9 @@ def _check_timings(t: dict, stages: set[str]) -> None:
 
 CASES = [
     ("feature", {"preset": "robust"},
-     {"resize", "match", "transfer", "superpixels", "fill", "upsample", "total"}),
+     {"outliers", "resize", "match", "transfer", "superpixels", "fill", "upsample", "total"}),
     ("feature", {"preset": "paper"},
-     {"resize", "match", "transfer", "superpixels", "fill", "upsample", "total"}),
+     {"outliers", "resize", "match", "transfer", "superpixels", "fill", "upsample", "total"}),
     ("reproject", {}, {"reproject", "total"}),
     ("reproject", {"fill": True}, {"reproject", "fill", "total"}),
     ("auto", {}, {"reproject", "fill", "total"}),  # with a calibrated rig: reproject + fill
