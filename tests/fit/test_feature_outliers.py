@@ -13,7 +13,7 @@ import pytest
 from rigkit import synthetic as sy
 from rigkit.evaluate import depth_metrics
 from rigkit.fit import FITTERS
-from rigkit.fit.feature_match import corroborated_depth
+from rigkit.matching import corroborated_depth
 
 
 @pytest.fixture(scope="module")
