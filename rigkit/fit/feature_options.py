@@ -9,7 +9,11 @@ from __future__ import annotations
 
 from ..options import Option, choice, defaults
 
-DETECTORS = ("sift", "orb", "orb_dense", "akaze")  # feature_match._detector builds each
+DETECTORS = ("sift", "orb", "orb_dense", "akaze")  # rigkit.matching._detector builds each
+# = rigkit.matching.OUTLIER_TESTS, corroborated_depth's tests (this module is stdlib only;
+# tests/fit/test_rig_pair.py ties the two)
+OUTLIER_TESTS = ("neighbours", "drop", "median3", "median5", "none")
+MAX_DEPTH_M = 20.0  # = rigkit.io.realsense_frames.MAX_DEPTH_M (this module is stdlib only)
 
 OPTIONS: dict[str, Option] = {
     "detector": choice("sift", DETECTORS, "keypoints and descriptors matched between the images"),
@@ -104,6 +108,29 @@ OPTIONS: dict[str, Option] = {
         0.1, "widest hole 'background' fills, as a share of the image", low=0, high=1
     ),
     "fill": Option(True, "false: keep only the observed pixels", bool),
+    # not in the paper, so in both presets: RealSense depth that is no measurement is never
+    # carried (2% random depths: AbsRel x1.00 of clean instead of up to x65; docs/feature.md)
+    "max_depth": Option(
+        MAX_DEPTH_M,
+        "RealSense depth beyond this (m) is unknown (rigkit fit --max-depth sets it)",
+        low=0,
+        low_open=True,
+        none=True,
+    ),
+    "outlier_test": choice(
+        "neighbours",
+        OUTLIER_TESTS,
+        "RealSense depth its neighbours do not corroborate: replaced by theirs or dropped "
+        "(neighbours), dropped (drop), a median filter (median3, median5), kept (none)",
+    ),
+    "outlier_tol": Option(
+        0.05,
+        "neighbours within this relative depth corroborate a pixel",
+        low=0,
+        high=1,
+        low_open=True,
+    ),
+    "outlier_agree": Option(2, "how many of the 8 neighbours must", int, low=0, high=8),
 }
 
 PAPER = defaults(OPTIONS)  # section 2.2 of the paper, Steps 1-4

@@ -20,9 +20,8 @@ import cv2
 import numpy as np
 
 from .. import _check
+from .._atomic import atomic_write
 from ..errors import RigkitError
-from ..viz import colorize_depth  # noqa: F401  (pictures live in rigkit.viz; kept here for callers)
-from .atomic import atomic_write
 from .decode import DEFAULT_MAX_PIXELS, read_checked
 from .images import encode_image
 

@@ -2,7 +2,9 @@
 
 Step 2 of the paper's method: detect feature points in both images, match them, reject bad matches
 (Lowe's ratio test, then RANSAC on a fundamental matrix), and read the RealSense depth at each
-match. Free functions on arrays; the fitter in ``feature.py`` chains them.
+match. Free functions on arrays; the ``feature`` fitter (``rigkit.fit.feature``) chains them,
+and self-calibration (``rigkit.calib.selfcal``) matches with the same code: so it lives below
+both layers.
 """
 
 from __future__ import annotations
@@ -11,6 +13,11 @@ from dataclasses import dataclass
 
 import cv2
 import numpy as np
+
+from .errors import InputError, RigkitError
+
+# corroborated_depth's tests (rigkit.fit.feature_options declares them as feature's outlier_test)
+OUTLIER_TESTS = ("neighbours", "drop", "median3", "median5", "none")
 
 
 @dataclass
@@ -134,6 +141,103 @@ def sample_depth(
     return z
 
 
+# the 8 neighbours of a pixel, as offsets into the depth padded by one pixel
+_RING = ((0, 0), (0, 1), (0, 2), (1, 0), (1, 2), (2, 0), (2, 1), (2, 2))
+
+
+def corroborated_depth(
+    depth: np.ndarray,
+    test: str = "neighbours",
+    tol: float = 0.05,
+    agree: int = 2,
+    max_depth: float | None = None,
+) -> tuple[np.ndarray, int]:
+    """The RealSense depth with no pixel left that its neighbours do not corroborate, before
+    any of it is matched or carried: a flying pixel at an edge or a wild far reading must not
+    spread.
+
+    depth: h x w float32 metres, NaN unknown. A reading beyond ``max_depth`` metres (None: no
+    limit) is no measurement. Then ``test``:
+
+    - "neighbours": a pixel is corroborated when at least ``agree`` of its 8 neighbours lie
+      within ``tol`` (relative) of it (a surface continues, an isolated outlier does not; an
+      object's corner has 3 neighbours on it, a one-pixel line 2). Corroborated pixels are
+      kept exactly. Any other, and any unknown pixel (a reading beyond ``max_depth`` among
+      them), takes the lower median of its known neighbours when at least 5 of the 8 lie
+      within ``tol`` of it (it sits inside one surface), else is unknown: nothing is made
+      up at an edge, nor grows at a hole's or a far region's border. A hole left inside a
+      surface would cost more: the hole fill after the transfer takes the far side at every
+      edge (docs/feature.md).
+    - "drop": the same test; an uncorroborated pixel becomes unknown.
+    - "median3" / "median5": the library baseline, ``cv2.medianBlur`` of the depth in
+      millimetres (holes as 0) replacing every known pixel (unknown where the median is 0).
+    - "none": only the range test.
+
+    Returns (new h x w float32 depth, how many known pixels were beyond ``max_depth`` or
+    failed the test: replaced or made unknown; for the medians, moved by over ``tol`` or made
+    unknown).
+    """
+    if test not in OUTLIER_TESTS:
+        raise InputError(f"unknown outlier_test {test!r}; choose {', '.join(OUTLIER_TESTS)}")
+    if not (isinstance(depth, np.ndarray) and depth.ndim == 2):
+        raise InputError(f"depth must be an h x w array, got {getattr(depth, 'shape', depth)!r}")
+    if not 0 < tol < 1:
+        raise InputError(f"outlier_tol must lie between 0 and 1 (relative), got {tol!r}")
+    if agree not in range(9):
+        raise InputError(f"outlier_agree must be a whole number from 0 to 8, got {agree!r}")
+    if max_depth is not None and not max_depth > 0:
+        raise InputError(f"max_depth must be a positive number of metres, got {max_depth!r}")
+    z = depth.astype(np.float32, copy=True)
+    n_out = 0  # readings beyond max_depth, then those the test rejects
+    if max_depth is not None:
+        with np.errstate(invalid="ignore"):
+            far = z > np.float32(max_depth)
+        n_out = int(np.count_nonzero(far))
+        z[far] = np.nan
+    if test in ("neighbours", "drop"):
+        known = np.isfinite(z)
+        pad = np.pad(z, 1, constant_values=np.nan)
+        lim = np.float32(tol) * z
+        # first the cheap case, for nearly every pixel: both row neighbours agree
+        d = np.abs(np.diff(z, axis=1))
+        easy = np.zeros(z.shape, bool)
+        with np.errstate(invalid="ignore"):  # NaN: no agreement
+            easy[:, 1:-1] = (d[:, 1:] <= lim[:, 1:-1]) & (d[:, :-1] <= lim[:, 1:-1])
+        ys, xs = _where(known & ~easy)
+        ring = np.stack([pad[ys + dy, xs + dx] for dy, dx in _RING], axis=1)
+        with np.errstate(invalid="ignore"):
+            count = np.sum(np.abs(ring - z[ys, xs, None]) <= lim[ys, xs, None], axis=1)
+        bad_y, bad_x = ys[count < agree], xs[count < agree]
+        n_out += len(bad_y)
+        if test == "drop":
+            z[bad_y, bad_x] = np.nan
+        else:
+            near = cv2.boxFilter(known.astype(np.uint8), -1, (3, 3), normalize=False) - known
+            hy, hx = _where(~known & (near >= 5))
+            ys, xs = np.concatenate([bad_y, hy]), np.concatenate([bad_x, hx])
+            win = np.sort(np.stack([pad[ys + dy, xs + dx] for dy, dx in _RING], axis=1), 1)
+            # the lower median of the known ones (NaN sorts last): a depth one neighbour has,
+            # never the mean of two across an edge
+            k = np.count_nonzero(np.isfinite(win), axis=1)
+            med = np.take_along_axis(win, np.maximum(k - 1, 0)[:, None] // 2, 1)[:, 0]
+            with np.errstate(invalid="ignore"):
+                one_surface = np.sum(np.abs(win - med[:, None]) <= tol * med[:, None], 1) >= 5
+            z[ys, xs] = np.where(one_surface, med, np.float32(np.nan))
+    elif test in ("median3", "median5"):
+        known = np.isfinite(z)
+        mm = np.round(np.where(known, z, 0) * 1000).clip(0, 65535).astype(np.uint16)
+        med = cv2.medianBlur(mm, int(test[-1])).astype(np.float32) / np.float32(1000)
+        with np.errstate(invalid="ignore"):
+            n_out += int(np.count_nonzero(known & ~(np.abs(med - z) <= np.float32(tol) * z)))
+        z = np.where(known & (med > 0), med, np.float32(np.nan)).astype(np.float32)
+    return z, n_out
+
+
+def _where(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(rows, columns) of a 2-D mask's true pixels; flatnonzero is faster than nonzero."""
+    return np.divmod(np.flatnonzero(mask), mask.shape[1])
+
+
 def matches_with_depth(g1: np.ndarray, g2: np.ndarray, rs_depth: np.ndarray, c: dict):
     """Step 2 with the fitter's options ``c``: match the grey working mono image ``g1`` with the
     grey RealSense image ``g2`` and read the depth (h x w float32 metres) at each match.
@@ -165,3 +269,19 @@ def matches_with_depth(g1: np.ndarray, g2: np.ndarray, rs_depth: np.ndarray, c: 
         info["retry"] = {"detector": c["retry"], "matches": m2.n_ransac, "before": n_good}
     info["matches_with_depth"] = int(np.sum(np.isfinite(z) & (z > 0)))
     return m, z, info
+
+
+def working_size(mono_size, rs_size, scale: float = 1.0, keep_aspect: bool = True):
+    """The size (w, h) at which the mono image is matched: the RealSense colour size times
+    ``scale``; with ``keep_aspect`` the mono's own aspect ratio at the same pixel count, else an
+    aspect ratio that differs by over 2% is refused (stretching would distort the matches)."""
+    (W, H), (w, h) = mono_size, rs_size
+    if keep_aspect:
+        s = scale * np.sqrt(w * h / (W * H))
+        return max(16, round(W * s)), max(16, round(H * s))
+    if abs((W / H) / (w / h) - 1) > 0.02:
+        raise RigkitError(
+            f"the mono image ({W}x{H}) and the RealSense colour image ({w}x{h}) have different "
+            "aspect ratios; the paper preset needs equal ones (use --preset robust)"
+        )
+    return max(16, round(w * scale)), max(16, round(h * scale))
