@@ -133,8 +133,8 @@ def add_skip_missing(p) -> None:
     )
 
 
-def report_skipped(pairing) -> None:
-    """Print, to stderr, the frames a ``Pairing`` left out and which input lacked each."""
-    for role, stems in pairing.missing.items():
+def report_skipped(missing: dict) -> None:
+    """Print, to stderr, the frames left out (``Pairing.missing``: role -> stems it lacks)."""
+    for role, stems in missing.items():
         shown = ", ".join(stems[:10]) + (f" and {len(stems) - 10} more" if len(stems) > 10 else "")
         print(f"skipped {len(stems)} frame(s) that --{role} lacks: {shown}", file=sys.stderr)

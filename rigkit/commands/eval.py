@@ -62,7 +62,7 @@ def run(args) -> int:
     if args.mask:
         inputs["mask"] = io.list_files(args.mask, io.images.IMAGE_EXTS)
     pairing = io.pair_frames(inputs, skip_missing=args.skip_missing, shared=("mask",))
-    report_skipped(pairing)
+    report_skipped(pairing.missing)
     frames = pairing.frames
     report = evaluate_files(
         progress(frames, desc="eval"),

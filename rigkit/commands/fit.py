@@ -5,7 +5,14 @@ from __future__ import annotations
 import argparse
 
 # stdlib only: keeps --help fast
-from ._common import ListOptions, Registry, add_depth_scale, add_max_depth, add_out_depth_scale
+from ._common import (
+    ListOptions,
+    Registry,
+    add_depth_scale,
+    add_max_depth,
+    add_out_depth_scale,
+    add_skip_missing,
+)
 from .fit_bag import add_bag_arguments, parse_topics
 
 DESCRIPTION = """\
@@ -92,6 +99,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help="output depth .png (16-bit, --out-depth-scale) or .npy (float m), or a folder",
     )
     add_depth_scale(p, "read (--depth)")
+    add_skip_missing(p)
     add_out_depth_scale(p)
     add_max_depth(p)
     add_bag_arguments(p)
@@ -163,7 +171,7 @@ def list_options(method: str | None) -> str:
 def run(args) -> int:
     from ..errors import RigkitError
     from ..pipeline import fit_frames, fit_recording
-    from ._common import parse_sets, progress
+    from ._common import parse_sets, progress, report_skipped
     from .selfcal import load_intrinsics
 
     options = parse_sets(args.set)
@@ -216,8 +224,10 @@ def run(args) -> int:
         **common,
         intrinsics=known,
         depth_scale=args.depth_scale,
+        skip_missing=args.skip_missing,
         **outputs,
     )
+    report_skipped(run.skipped)
     print(
         f"wrote {len(run.written)} depth map(s) ({_where(run)}); configuration in {run.record_path}"
     )

@@ -4,7 +4,12 @@ from __future__ import annotations
 
 import argparse
 
-from ._common import ListOptions, Registry, add_out_depth_scale  # stdlib only: keeps --help fast
+from ._common import (  # stdlib only: keeps --help fast
+    ListOptions,
+    Registry,
+    add_out_depth_scale,
+    add_skip_missing,
+)
 
 DESCRIPTION = """\
 Depth for the left camera from a stereo pair of any two rig cameras (two mono cameras, the mono
@@ -88,6 +93,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help="picture of image + depth with its colour bar (m), .png (or a folder)",
     )
     add_out_depth_scale(p)
+    add_skip_missing(p)
     # --depth-scale is the scale of depth read everywhere; stereo reads none, so it refuses it
     # (it meant the output's scale before --out-depth-scale existed)
     p.add_argument("--depth-scale", type=float, default=None, help=argparse.SUPPRESS)
@@ -96,7 +102,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def run(args) -> int:
     from ..errors import RigkitError
     from ..pipeline import stereo_frames
-    from ._common import parse_sets, progress
+    from ._common import parse_sets, progress, report_skipped
 
     if args.depth_scale is not None:
         raise RigkitError(
@@ -124,8 +130,10 @@ def run(args) -> int:
         out_cloud=args.out_cloud,
         preview=args.preview,
         out_depth_scale=args.out_depth_scale,
+        skip_missing=args.skip_missing,
         progress=progress,
     )
+    report_skipped(run.skipped)
     where = run.written[0].parent if run.pairs > 1 else ", ".join(str(p) for p in run.written)
     print(
         f"wrote {len(run.written)} file(s) for {run.pairs} pair(s) ({where}); "

@@ -36,6 +36,7 @@ class FitRun:
     record_path: Path
     record: dict = field(default_factory=dict)
     inputs: int = 0  # mono frames given (fit_recording: some may find no recorded frame)
+    skipped: dict = field(default_factory=dict)  # role -> stems it lacked (skip_missing)
 
 
 def output_path(out, stem: str, many: bool, default_ext: str) -> Path:
@@ -219,6 +220,7 @@ def fit_frames(
     max_depth: float | None = MAX_DEPTH_M,
     support=None,
     preview=None,
+    skip_missing: bool = False,
     progress=_no_bar,
 ) -> FitRun:
     """Fit depth for the mono camera from image / depth files, one frame or folders of them.
@@ -232,6 +234,8 @@ def fit_frames(
     ``auto`` without a rig. max_depth: metres beyond which depth is unknown. support / preview:
     where to write the support codes / a picture (a file or a folder), or None. progress:
     ``progress(iterable, desc=..., total=...)`` wraps each loop (a progress bar).
+    skip_missing: leave out frames that one input lacks (``FitRun.skipped``) instead of
+    refusing (``io.pair_frames``).
 
     Writes each frame's outputs atomically and the configuration record beside them; returns
     a :class:`FitRun`. Bad input raises RigkitError in one sentence, before any output.
@@ -248,7 +252,8 @@ def fit_frames(
         inputs["color"] = io.list_files(color, io.images.IMAGE_EXTS)
     fitter = make_fitter(method, options, max_depth)
     check_needs(fitter, rig, "color" in inputs)
-    frames = io.pair_by_stem(inputs)
+    pairing = io.pair_frames(inputs, skip_missing=skip_missing)
+    frames = pairing.frames
 
     def read(fr):
         m = io.read_image(fr["image"])
@@ -276,10 +281,11 @@ def fit_frames(
         "out_depth_scale": out_depth_scale,
         "max_depth_m": max_depth,
         "frames": len(frames),
+        "skipped": pairing.missing,
         **rig_source(fitter),
     }
     path = write_record(record_path(written, many, "fit"), record)
-    return FitRun(written, path, to_plain(record), len(frames))
+    return FitRun(written, path, to_plain(record), len(frames), pairing.missing)
 
 
 def read_frames(

@@ -29,6 +29,7 @@ class StereoRun:
     record_path: Path
     record: dict = field(default_factory=dict)
     pairs: int = 0
+    skipped: dict = field(default_factory=dict)  # role -> stems it lacked (skip_missing)
 
 
 def camera_names(rig: Rig, left: str | None, right: str | None) -> tuple[str, str]:
@@ -100,6 +101,7 @@ def stereo_frames(
     out_cloud=None,
     preview=None,
     out_depth_scale: float = 0.001,
+    skip_missing: bool = False,
     progress=_no_bar,
 ) -> StereoRun:
     """Depth for the left camera of each stereo pair.
@@ -110,7 +112,8 @@ def stereo_frames(
     depth and preview on the rectified left grid instead of the left camera's pixels.
     preset / options: ``rigkit.stereo.resolve_conf``. out_disparity (.npy / .pfm), out_depth
     (.png 16-bit in units of ``out_depth_scale`` metres, or .npy metres), out_cloud (.ply),
-    preview (.png): a file or a folder each, at least one. Returns a :class:`StereoRun`.
+    preview (.png): a file or a folder each, at least one. skip_missing: leave out pairs that
+    one side lacks (``StereoRun.skipped``) instead of refusing. Returns a :class:`StereoRun`.
     """
     from .. import io
     from ..io.cloud import write_ply
@@ -125,12 +128,14 @@ def stereo_frames(
     left_cam, right_cam = camera_names(rig, left_camera, right_camera)
     pipe = StereoPipeline(rig, left_cam, right_cam, rectified, preset, dict(options or {}))
     on_disk = depth_rig(rig, left_cam, pipe.rectification, rectified_grid)
-    frames = io.pair_by_stem(
+    pairing = io.pair_frames(
         {
             "left": io.list_files(left, io.images.IMAGE_EXTS),
             "right": io.list_files(right, io.images.IMAGE_EXTS),
-        }
+        },
+        skip_missing=skip_missing,
     )
+    frames = pairing.frames
     many = len(frames) > 1
     written = []
     for fr in progress(frames, desc=f"stereo {preset}"):
@@ -166,6 +171,7 @@ def stereo_frames(
         "rectified_input": bool(rectified),
         "depth_grid": "rectified left" if rectified_grid else "left camera",
         "frames": len(frames),
+        "skipped": pairing.missing,
         "conf": pipe.conf,
         "rectified_camera": {
             "width": rect.size[0],
@@ -179,4 +185,4 @@ def stereo_frames(
         "out_depth_scale": out_depth_scale,
     }
     path = write_record(record_path(written, many, "stereo"), record)
-    return StereoRun(written, path, to_plain(record), len(frames))
+    return StereoRun(written, path, to_plain(record), len(frames), pairing.missing)

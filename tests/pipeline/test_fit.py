@@ -125,3 +125,25 @@ def test_a_recording_refuses_rigkit_alignment_without_an_aligner(tmp_path):
     bag = write_bag(tmp_path / "r.db3", [{"color": color, "depth": depth}], rig["realsense"])
     with Recording(bag) as rec, pytest.raises(RigkitError, match="needs an aligner"):
         next(rec.frames(align="rigkit"))
+
+
+def test_a_missing_depth_file_refuses_the_batch_unless_skip_missing_names_it(tmp_path, capsys):
+    """'wrote 9 depth map(s)' with no word about the tenth was the old behaviour."""
+    d = _files(tmp_path, n=3)
+    (d / "d" / "001.png").unlink()
+    argv = ["fit", "--method", "reproject", "--rig", str(d / "rig.yaml"), "--image", str(d / "m")]
+    argv += ["--depth", str(d / "d"), "--out", str(d / "o")]
+    assert cli.main(argv) == 2
+    err = capsys.readouterr().err
+    assert "--depth has no file for 1 frame(s) that the other inputs have (001)" in err
+    assert not (d / "o").exists()
+    assert cli.main([*argv, "--skip-missing"]) == 0
+    out = capsys.readouterr()
+    assert "skipped 1 frame(s) that --depth lacks: 001" in out.err
+    assert sorted(p.name for p in (d / "o").glob("*.png")) == ["000.png", "002.png"]
+    rec = yaml.safe_load((d / "o" / "rigkit-fit.conf.yaml").read_text())
+    assert rec["frames"] == 2 and rec["skipped"] == {"depth": ["001"]}
+    run = fit_frames(
+        "reproject", d / "m", d / "d", d / "lib", rig=d / "rig.yaml", skip_missing=True
+    )
+    assert run.skipped == {"depth": ["001"]} and len(run.written) == 2
