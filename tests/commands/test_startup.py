@@ -45,6 +45,10 @@ def test_single_frame_fit_imports_only_what_it_uses(frame, method):
     d = frame
     args = ["fit", "--method", method, "--rig", str(d / "rig.yaml"), "--image", str(d / "mono.png")]
     args += ["--color", str(d / "color.png"), "--depth", str(d / "depth.png")]
+    # the first run in a fresh clone compiles the kernels, and numba's compiler refreshes its
+    # registries (which imports scipy.linalg, rigkit/fit/_jit.py): the claim is about the runs
+    # after that, so one run warms the cache first
+    _loaded([*args, "--out", str(d / f"warm_{method}.png")])
     rc, heavy = _loaded([*args, "--out", str(d / f"out_{method}.png")])
     # reproject runs numba's kernels; nothing else heavy, and never scipy.linalg (see _jit)
     assert rc == 0 and heavy == (["numba"] if method == "reproject" else [])
