@@ -1,5 +1,9 @@
 """RealSense recordings and devices through pyrealsense2: frames, depth units, factory calibration.
 
+(Over the ~400-line guide, at about 440: ``Recording`` and ``open_recording`` share one
+pyrealsense2 playback session, its sensors and its context; the pure-array parts already live in
+``realsense_frames``, ``realsense_calib`` and ``realsense_device``.)
+
 What pyrealsense2 2.59 plays (``load_device`` / ``config.enable_device_from_file`` pick the reader
 by the file extension):
   ``.db3``  rosbag2 SQLite, what 2.59's ``rs.recorder`` and the RealSense Viewer write now.

@@ -1,5 +1,9 @@
 """ROS bags of the ``realsense2_camera`` node, read with ``rosbags`` (pure Python, no ROS install).
 
+(Over the ~400-line guide, at about 460: topic discovery, the factory rig from CameraInfo and
+/tf_static, and the frame reader all walk the same connection list of one open reader; split,
+each module would reopen the bag or pass the reader's internals around.)
+
 Formats: ROS1 ``.bag``; ROS2 ``.db3`` (SQLite) and ``.mcap``, as a rosbag2 folder (with its
 ``metadata.yaml``) or one storage file. Messages: ``sensor_msgs/Image`` (depth ``16UC1`` in mm
 as REP 118 and the node publish it, or ``32FC1`` metres; colour ``rgb8``, ``bgr8``, ``rgba8``,
