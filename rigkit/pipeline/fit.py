@@ -18,6 +18,7 @@ import numpy as np
 from ..errors import RigkitError
 from ..io.realsense_frames import MAX_DEPTH_M
 from ..rig import Rig
+from .outputs import DEPTH_EXTS, check_outputs, output_path
 from .record import record_path, to_plain, write_record
 
 log = logging.getLogger("rigkit.fit")
@@ -37,15 +38,6 @@ class FitRun:
     record: dict = field(default_factory=dict)
     inputs: int = 0  # mono frames given (fit_recording: some may find no recorded frame)
     skipped: dict = field(default_factory=dict)  # role -> stems it lacked (skip_missing)
-
-
-def output_path(out, stem: str, many: bool, default_ext: str) -> Path:
-    """Where one frame's output goes: ``out`` itself, or ``out/stem.ext`` when ``out`` is a
-    folder (an existing folder, a name without extension, or several frames)."""
-    p = Path(out)
-    if many or p.is_dir() or not p.suffix:
-        return p / f"{stem}{default_ext}"
-    return p
 
 
 def make_fitter(method, options: dict | None = None, max_depth: float | None = None):
@@ -267,6 +259,13 @@ def fit_frames(
         calib = [read(fr) for fr in progress(frames[:n], desc="read frames for selfcal")]
         rig = self_calibrate(fitter, calib, None, intrinsics)
     many = len(frames) > 1
+    check_outputs(
+        {"--out": (out, ".png", DEPTH_EXTS), "--out-support": (support, ".png", None),
+         "--preview": (preview, ".png", None)},
+        [fr["image"].stem for fr in frames],
+        many,
+        {f"--{k}": v for k, v in inputs.items()},
+    )  # fmt: skip
     write = FrameWriter(out, many, support, preview, out_depth_scale, mono)
     written = []
     for fr in progress(frames, desc=f"fit {fitter.name}"):

@@ -33,6 +33,7 @@ from .fit import (
     rig_source,
     self_calibrate,
 )
+from .outputs import DEPTH_EXTS, check_outputs
 from .record import record_path, to_plain, write_record
 
 
@@ -144,6 +145,13 @@ def fit_recording(
     monos, times = mono_times(image)
     order = sorted(range(len(monos)), key=lambda i: times[i]) if times else [0]
     many = len(monos) > 1
+    check_outputs(
+        {"--out": (out, ".png", DEPTH_EXTS), "--out-support": (support, ".png", None),
+         "--preview": (preview, ".png", None)},
+        [m.stem for m in monos],
+        many,
+        {"--image": monos, "--bag": [Path(bag)]},
+    )  # fmt: skip
     written, skews = [], []
     nearest: dict = {}  # the mono frame skipped nearest to a recorded frame
 

@@ -15,7 +15,8 @@ import numpy as np
 
 from ..errors import RigkitError
 from ..rig import Rig
-from .fit import _no_bar, output_path
+from .fit import _no_bar
+from .outputs import CLOUD_EXTS, DEPTH_EXTS, check_outputs, output_path
 from .record import record_path, to_plain, write_record
 
 log = logging.getLogger("rigkit.stereo")
@@ -137,6 +138,15 @@ def stereo_frames(
     )
     frames = pairing.frames
     many = len(frames) > 1
+    check_outputs(
+        {"--out-disparity": (out_disparity, ".npy", (".npy", ".pfm")),
+         "--out-depth": (out_depth, ".png", DEPTH_EXTS),
+         "--out-cloud": (out_cloud, ".ply", CLOUD_EXTS),
+         "--preview": (preview, ".png", None)},
+        [fr["left"].stem for fr in frames],
+        many,
+        {"--left": [fr["left"] for fr in frames], "--right": [fr["right"] for fr in frames]},
+    )  # fmt: skip
     written = []
     for fr in progress(frames, desc=f"stereo {preset}"):
         stem = fr["left"].stem

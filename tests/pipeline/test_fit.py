@@ -147,3 +147,34 @@ def test_a_missing_depth_file_refuses_the_batch_unless_skip_missing_names_it(tmp
         "reproject", d / "m", d / "d", d / "lib", rig=d / "rig.yaml", skip_missing=True
     )
     assert run.skipped == {"depth": ["001"]} and len(run.written) == 2
+
+
+@pytest.mark.parametrize(
+    ("extra", "message"),
+    [
+        (["--out", "{d}/same.png", "--preview", "{d}/same.png"], "--out and --preview would both"),
+        (["--out", "{d}/d/000.png"], "which is the input given by --depth"),
+        (["--out", "{d}/o.png", "--out-support", "{d}/m/000.png"], "input given by --image"),
+        (["--out", "{d}/o.png", "--preview", "{d}/p.txt"], "no image format has the extension"),
+        (["--out", "{d}/o.jpg"], "must end in .png or .npy or .pfm"),
+    ],
+)
+def test_outputs_that_collide_are_refused_before_any_work(tmp_path, capsys, extra, message):
+    """--out same.png --preview same.png once wrote the depth, then the preview over it, exit 0."""
+    d = _files(tmp_path, n=1)
+    before = {p: p.read_bytes() for p in d.rglob("*") if p.is_file()}
+    argv = ["fit", "--method", "reproject", "--rig", str(d / "rig.yaml"), "--image", str(d / "m")]
+    argv += ["--depth", str(d / "d")] + [a.format(d=d) for a in extra]
+    assert cli.main(argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert message in err and len(err.splitlines()) == 1
+    assert {p: p.read_bytes() for p in d.rglob("*") if p.is_file()} == before
+
+
+def test_two_output_folders_that_are_one_folder_are_refused(tmp_path, capsys):
+    d = _files(tmp_path, n=2)
+    argv = ["fit", "--method", "reproject", "--rig", str(d / "rig.yaml"), "--image", str(d / "m")]
+    argv += ["--depth", str(d / "d"), "--out", str(d / "o"), "--preview", str(d / "o" / ".." / "o")]
+    assert cli.main(argv) == 2
+    assert "--out and --preview would both write" in capsys.readouterr().err
+    assert not (d / "o").exists()
