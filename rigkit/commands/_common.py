@@ -138,3 +138,20 @@ def report_skipped(missing: dict) -> None:
     for role, stems in missing.items():
         shown = ", ".join(stems[:10]) + (f" and {len(stems) - 10} more" if len(stems) > 10 else "")
         print(f"skipped {len(stems)} frame(s) that --{role} lacks: {shown}", file=sys.stderr)
+
+
+def add_max_pixels(p) -> None:
+    """--max-pixels MP: the largest image read, checked from its header before decoding."""
+    p.add_argument(
+        "--max-pixels",
+        type=float,
+        default=250.0,
+        metavar="MP",
+        help="refuse images larger than this many megapixels, read from the file's header "
+        "before decoding (default 250)",
+    )
+
+
+def max_pixels(args) -> int | None:
+    """--max-pixels in pixels (0 or less: no limit)."""
+    return None if args.max_pixels <= 0 else int(args.max_pixels * 1e6)

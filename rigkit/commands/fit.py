@@ -10,6 +10,7 @@ from ._common import (
     Registry,
     add_depth_scale,
     add_max_depth,
+    add_max_pixels,
     add_out_depth_scale,
     add_skip_missing,
 )
@@ -100,6 +101,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
     add_depth_scale(p, "read (--depth)")
     add_skip_missing(p)
+    add_max_pixels(p)
     add_out_depth_scale(p)
     add_max_depth(p)
     add_bag_arguments(p)
@@ -171,7 +173,7 @@ def list_options(method: str | None) -> str:
 def run(args) -> int:
     from ..errors import RigkitError
     from ..pipeline import fit_frames, fit_recording
-    from ._common import parse_sets, progress, report_skipped
+    from ._common import max_pixels, parse_sets, progress, report_skipped
     from .selfcal import load_intrinsics
 
     options = parse_sets(args.set)
@@ -225,6 +227,7 @@ def run(args) -> int:
         intrinsics=known,
         depth_scale=args.depth_scale,
         skip_missing=args.skip_missing,
+        max_pixels=max_pixels(args),
         **outputs,
     )
     report_skipped(run.skipped)

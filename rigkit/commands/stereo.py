@@ -7,6 +7,7 @@ import argparse
 from ._common import (  # stdlib only: keeps --help fast
     ListOptions,
     Registry,
+    add_max_pixels,
     add_out_depth_scale,
     add_skip_missing,
 )
@@ -94,6 +95,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
     add_out_depth_scale(p)
     add_skip_missing(p)
+    add_max_pixels(p)
     # --depth-scale is the scale of depth read everywhere; stereo reads none, so it refuses it
     # (it meant the output's scale before --out-depth-scale existed)
     p.add_argument("--depth-scale", type=float, default=None, help=argparse.SUPPRESS)
@@ -102,7 +104,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def run(args) -> int:
     from ..errors import RigkitError
     from ..pipeline import stereo_frames
-    from ._common import parse_sets, progress, report_skipped
+    from ._common import max_pixels, parse_sets, progress, report_skipped
 
     if args.depth_scale is not None:
         raise RigkitError(
@@ -131,6 +133,7 @@ def run(args) -> int:
         preview=args.preview,
         out_depth_scale=args.out_depth_scale,
         skip_missing=args.skip_missing,
+        max_pixels=max_pixels(args),
         progress=progress,
     )
     report_skipped(run.skipped)

@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import RigkitError
+from ..io.decode import DEFAULT_MAX_PIXELS
 from ..io.realsense_frames import MAX_DEPTH_M
 from ..rig import Rig
 from .outputs import DEPTH_EXTS, check_outputs, output_path
@@ -213,6 +214,7 @@ def fit_frames(
     support=None,
     preview=None,
     skip_missing: bool = False,
+    max_pixels: int | None = DEFAULT_MAX_PIXELS,
     progress=_no_bar,
 ) -> FitRun:
     """Fit depth for the mono camera from image / depth files, one frame or folders of them.
@@ -227,7 +229,8 @@ def fit_frames(
     where to write the support codes / a picture (a file or a folder), or None. progress:
     ``progress(iterable, desc=..., total=...)`` wraps each loop (a progress bar).
     skip_missing: leave out frames that one input lacks (``FitRun.skipped``) instead of
-    refusing (``io.pair_frames``).
+    refusing (``io.pair_frames``). max_pixels: the largest image read, checked from each file's
+    header before it is decoded (None: no limit).
 
     Writes each frame's outputs atomically and the configuration record beside them; returns
     a :class:`FitRun`. Bad input raises RigkitError in one sentence, before any output.
@@ -248,9 +251,10 @@ def fit_frames(
     frames = pairing.frames
 
     def read(fr):
-        m = io.read_image(fr["image"])
-        d = limit_depth(io.read_depth(fr["depth"], scale=depth_scale), max_depth)
-        return m, io.read_image(fr["color"]) if "color" in fr else None, d
+        m = io.read_image(fr["image"], max_pixels=max_pixels)
+        raw = io.read_depth(fr["depth"], scale=depth_scale, max_pixels=max_pixels)
+        c = io.read_image(fr["color"], max_pixels=max_pixels) if "color" in fr else None
+        return m, c, limit_depth(raw, max_depth)
 
     if fitter.name == "auto" and rig is None:
         n = calibration_frames(fitter)

@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import RigkitError
+from ..io.decode import DEFAULT_MAX_PIXELS
 from ..rig import Rig
 from .fit import _no_bar
 from .outputs import CLOUD_EXTS, DEPTH_EXTS, check_outputs, output_path
@@ -103,6 +104,7 @@ def stereo_frames(
     preview=None,
     out_depth_scale: float = 0.001,
     skip_missing: bool = False,
+    max_pixels: int | None = DEFAULT_MAX_PIXELS,
     progress=_no_bar,
 ) -> StereoRun:
     """Depth for the left camera of each stereo pair.
@@ -114,7 +116,8 @@ def stereo_frames(
     preset / options: ``rigkit.stereo.resolve_conf``. out_disparity (.npy / .pfm), out_depth
     (.png 16-bit in units of ``out_depth_scale`` metres, or .npy metres), out_cloud (.ply),
     preview (.png): a file or a folder each, at least one. skip_missing: leave out pairs that
-    one side lacks (``StereoRun.skipped``) instead of refusing. Returns a :class:`StereoRun`.
+    one side lacks (``StereoRun.skipped``) instead of refusing. max_pixels: the largest image
+    read, checked from each file's header (None: no limit). Returns a :class:`StereoRun`.
     """
     from .. import io
     from ..io.cloud import write_ply
@@ -150,8 +153,8 @@ def stereo_frames(
     written = []
     for fr in progress(frames, desc=f"stereo {preset}"):
         stem = fr["left"].stem
-        image = io.read_image(fr["left"])
-        res = pipe.process(image, io.read_image(fr["right"]))
+        image = io.read_image(fr["left"], max_pixels=max_pixels)
+        res = pipe.process(image, io.read_image(fr["right"], max_pixels=max_pixels))
         if out_disparity:
             path = output_path(out_disparity, stem, many, ".npy")
             written.append(io.write_disparity(path, res.disparity))

@@ -178,3 +178,14 @@ def test_two_output_folders_that_are_one_folder_are_refused(tmp_path, capsys):
     assert cli.main(argv) == 2
     assert "--out and --preview would both write" in capsys.readouterr().err
     assert not (d / "o").exists()
+
+
+def test_max_pixels_refuses_a_large_image_before_decoding_it(tmp_path, capsys):
+    d = _files(tmp_path, n=1)
+    argv = ["fit", "--method", "reproject", "--rig", str(d / "rig.yaml"), "--image", str(d / "m")]
+    argv += ["--depth", str(d / "d"), "--out", str(d / "o.png")]
+    assert cli.main([*argv, "--max-pixels", "0.01"]) == 2  # the mono image is 160x120
+    err = capsys.readouterr().err
+    assert "000.png is 160x120 (0 MP), over the limit of 0.01 MP; raise --max-pixels" in err
+    assert not (d / "o.png").exists()
+    assert cli.main([*argv, "--max-pixels", "0"]) == 0 and (d / "o.png").exists()
