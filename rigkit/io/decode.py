@@ -87,22 +87,39 @@ def header_size(data: bytes) -> tuple[int, int] | None:
     return None
 
 
-def _jpeg_size(data: bytes) -> tuple[int, int] | None:
+def _jpeg_segments(data: bytes):
+    """The header segments of a JPEG held in ``data``, in order, as (marker, position, length
+    of the segment after its marker; 0 for markers without one), up to and including the first
+    scan (SOS). A last item (None, position, 0) says where the walk stopped early: a byte that
+    is not a marker, or the end of the data."""
     pos = 2
     while pos + 4 <= len(data):
         if data[pos] != 0xFF:
-            return None
+            break
         marker = data[pos + 1]
         if marker == 0xFF:  # fill byte
             pos += 1
             continue
+        if 0xD0 <= marker <= 0xD9 or marker == 0x01:  # markers without a length
+            yield marker, pos, 0
+            if marker == 0xD9:
+                return
+            pos += 2
+            continue
+        n = struct.unpack(">H", data[pos + 2 : pos + 4])[0]
+        yield marker, pos, n
+        if marker == 0xDA:
+            return
+        pos += 2 + n
+    yield None, pos, 0
+
+
+def _jpeg_size(data: bytes) -> tuple[int, int] | None:
+    for marker, pos, _ in _jpeg_segments(data):
         if marker in _SOF:
             h, w = struct.unpack(">HH", data[pos + 5 : pos + 9])
             return w, h
-        if marker == 0xDA:  # the scan starts before any frame header: not a JPEG we read
-            return None
-        pos += 2 + struct.unpack(">H", data[pos + 2 : pos + 4])[0]
-    return None
+    return None  # the scan (or the end) came before any frame header
 
 
 def damage(data: bytes) -> str | None:
@@ -135,23 +152,15 @@ def _png_damage(data: bytes) -> str | None:
 
 
 def _jpeg_damage(data: bytes) -> str | None:
-    pos = 2
-    while pos + 4 <= len(data):
-        if data[pos] != 0xFF:
-            return "damaged (a marker is missing in its header)"
-        marker = data[pos + 1]
-        if marker == 0xFF:
-            pos += 1
-            continue
+    for marker, pos, n in _jpeg_segments(data):
         if marker == 0xD9:
             return "cut short (it ends before its image data)"
-        if 0xD0 <= marker <= 0xD7 or marker == 0x01:  # markers without a length
-            pos += 2
-            continue
-        n = struct.unpack(">H", data[pos + 2 : pos + 4])[0]
         if marker == 0xDA:  # the entropy-coded data follows: the file must end the image
             if data.rfind(b"\xff\xd9", pos + 2 + n) < 0:
                 return "cut short (its image data has no end marker)"
             return None
-        pos += 2 + n
-    return "cut short (it ends inside its header)"
+        if marker is None:
+            if pos + 4 <= len(data):
+                return "damaged (a marker is missing in its header)"
+            return "cut short (it ends inside its header)"
+    return None
