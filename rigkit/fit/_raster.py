@@ -24,7 +24,7 @@ import numpy as np
 from numba import njit
 
 from ._jit import light_caches
-from ._raster_cells import cell_row2, cell_row3, cell_row4, idle_cells
+from ._raster_cells import cell_rows2, cell_rows3, cell_rows4
 from ._raster_project import _project_row
 from ._raster_scalar import cell
 from ._raster_types import (
@@ -202,8 +202,8 @@ def rasterise(g, fp, lim, K, band):
 
 
 @njit(cache=True, inline="always")
-def rasterise_body(g, fp, lim, band, cell_row, K):
-    """The body of ``rasterise`` for one K (a literal), with its ``cell_rowK``."""
+def rasterise_body(g, fp, lim, band, cell_rows, K):
+    """The body of ``rasterise`` for one K (a literal), with its ``cell_rowsK``."""
     buf, ylo, yhi, lo, hi = band.buf, band.ylo, band.yhi, g.lo, g.hi
     h, w = g.depth.shape
     row = CellRow(
@@ -221,12 +221,10 @@ def rasterise_body(g, fp, lim, band, cell_row, K):
         # only the cells with a measured corner can draw or mark anything (``cell``): their
         # runs, so the cost of holes follows the measured pixels, not the cells
         nr = _active_runs(g.IZ[i], g.IZ[i + 1], known, act, starts, stops)
+        if K > 0:
+            cell_rows(g, band, lim, i, starts, stops, nr, row)
         for r in range(nr):
-            j0, j1 = starts[r], stops[r]
-            if K > 0:
-                cell_row(g, band, lim.max_side, i, j0, j1, row)
-                idle_cells(g, i, j0, j1, lim.ratio, row.state)
-            _scatter_row(band, g, lim, i, j0, j1, row, K)
+            _scatter_row(band, g, lim, i, starts[r], stops[r], row, K)
     reach = lim.reach
     for i in range(h):  # footprints (``border_footprints``)
         if lo[i] - reach > yhi or hi[i] + reach < ylo:
@@ -239,7 +237,12 @@ def rasterise_body(g, fp, lim, band, cell_row, K):
                         buf[y, x] = -iz
 
 
-_GAP = 16  # runs of active cells closer than this are merged: one vector width of idle cells
+# Runs of active cells closer than _GAP are merged, and every run is widened to at least
+# _MIN_RUN cells (within its row): LLVM's vector loop needs more than 16 cells (a run of 16 or
+# fewer runs scalar, about 30 ns per cell against 4.5 ns, measured). Widened cells have no
+# measured corner: the vector pass leaves them idle.
+_GAP = 32
+_MIN_RUN = 32
 
 
 @njit(cache=True, inline="always")
@@ -277,7 +280,16 @@ def _active_runs(iz0, iz1, known, act, starts, stops):
     if on:
         stops[nr] = w - 1
         nr += 1
-    return nr
+    m = 0  # widen to _MIN_RUN cells and merge what now lies closer than _GAP
+    for r in range(nr):
+        b = max(stops[r], min(starts[r] + _MIN_RUN, w - 1))
+        a = max(min(starts[r], b - _MIN_RUN), 0)
+        if m > 0 and a - stops[m - 1] < _GAP:
+            stops[m - 1] = max(stops[m - 1], b)
+        else:
+            starts[m], stops[m] = a, b
+            m += 1
+    return m
 
 
 # One kernel per K, each spelt out at module level: numba's cache keys a closure over other
@@ -285,17 +297,17 @@ def _active_runs(iz0, iz1, known, act, starts, stops):
 # 10 s of a single-frame ``rigkit fit``); these load from the cache.
 @njit(cache=True, nogil=True)
 def _rasterise2(g, fp, lim, band):
-    rasterise_body(g, fp, lim, band, cell_row2, 2)
+    rasterise_body(g, fp, lim, band, cell_rows2, 2)
 
 
 @njit(cache=True, nogil=True)
 def _rasterise3(g, fp, lim, band):
-    rasterise_body(g, fp, lim, band, cell_row3, 3)
+    rasterise_body(g, fp, lim, band, cell_rows3, 3)
 
 
 @njit(cache=True, nogil=True)
 def _rasterise4(g, fp, lim, band):
-    rasterise_body(g, fp, lim, band, cell_row4, 4)
+    rasterise_body(g, fp, lim, band, cell_rows4, 4)
 
 
 _RASTERISE = {2: _rasterise2, 3: _rasterise3, 4: _rasterise4}

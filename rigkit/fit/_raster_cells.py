@@ -124,27 +124,40 @@ def idle_cells(g, i, j0, j1, ratio, state):
         st[j] = idle if is_idle else st[j]
 
 
+# ``cell_rowsK``: ``_cell_row`` and ``idle_cells`` over every run [starts[r], stops[r]) of cell
+# row i, r < nr, in one call per row: a call per run cost about 150 ns (its arguments' reference
+# counts), more than the cells of a short run, and hole-heavy rows have many short runs.
 @njit(cache=True, nogil=True)
-def cell_row2(g, band, max_side, i, j0, j1, row):
-    """``_cell_row`` for K = 2 (targets up to about 1.6x the source's pixel density)."""
-    _cell_row(g, band, max_side, i, j0, j1, row, 2, 0, 2)
-
-
-@njit(cache=True, nogil=True)
-def cell_row3(g, band, max_side, i, j0, j1, row):
-    """``_cell_row`` for K = 3 (up to about 2.5x)."""
-    _cell_row(g, band, max_side, i, j0, j1, row, 3, 0, 1)
-    _cell_row(g, band, max_side, i, j0, j1, row, 3, 1, 2)
-    _cell_row(g, band, max_side, i, j0, j1, row, 3, 2, 3)
+def cell_rows2(g, band, lim, i, starts, stops, nr, row):
+    """Cells of up to 2 x 2 target pixels (targets up to about 1.6x the source's density)."""
+    for r in range(nr):
+        j0, j1 = starts[r], stops[r]
+        _cell_row(g, band, lim.max_side, i, j0, j1, row, 2, 0, 2)
+        idle_cells(g, i, j0, j1, lim.ratio, row.state)
 
 
 @njit(cache=True, nogil=True)
-def cell_row4(g, band, max_side, i, j0, j1, row):
-    """``_cell_row`` for K = 4 (up to about 3.3x; denser targets take the scalar path more)."""
-    _cell_row(g, band, max_side, i, j0, j1, row, 4, 0, 1)
-    _cell_row(g, band, max_side, i, j0, j1, row, 4, 1, 2)
-    _cell_row(g, band, max_side, i, j0, j1, row, 4, 2, 3)
-    _cell_row(g, band, max_side, i, j0, j1, row, 4, 3, 4)
+def cell_rows3(g, band, lim, i, starts, stops, nr, row):
+    """Cells of up to 3 x 3 target pixels (up to about 2.5x)."""
+    for r in range(nr):
+        j0, j1 = starts[r], stops[r]
+        _cell_row(g, band, lim.max_side, i, j0, j1, row, 3, 0, 1)
+        _cell_row(g, band, lim.max_side, i, j0, j1, row, 3, 1, 2)
+        _cell_row(g, band, lim.max_side, i, j0, j1, row, 3, 2, 3)
+        idle_cells(g, i, j0, j1, lim.ratio, row.state)
+
+
+@njit(cache=True, nogil=True)
+def cell_rows4(g, band, lim, i, starts, stops, nr, row):
+    """Cells of up to 4 x 4 target pixels (up to about 3.3x; denser targets take the scalar
+    path more)."""
+    for r in range(nr):
+        j0, j1 = starts[r], stops[r]
+        _cell_row(g, band, lim.max_side, i, j0, j1, row, 4, 0, 1)
+        _cell_row(g, band, lim.max_side, i, j0, j1, row, 4, 1, 2)
+        _cell_row(g, band, lim.max_side, i, j0, j1, row, 4, 2, 3)
+        _cell_row(g, band, lim.max_side, i, j0, j1, row, 4, 3, 4)
+        idle_cells(g, i, j0, j1, lim.ratio, row.state)
 
 
 def cells_per_side(scale: float) -> int:

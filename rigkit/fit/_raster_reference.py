@@ -16,8 +16,8 @@ from ._raster import rasterise_body
 
 
 @njit(cache=True, nogil=True)
-def _no_cells(g, band, max_side, i, j0, j1, row):
-    """The ``cell_rowK`` of K = 0: every cell goes through ``_raster_scalar.cell``."""
+def _no_cells(g, band, lim, i, starts, stops, nr, row):
+    """The ``cell_rowsK`` of K = 0: every cell goes through ``_raster_scalar.cell``."""
 
 
 @njit(cache=True, nogil=True)
