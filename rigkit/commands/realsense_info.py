@@ -58,6 +58,13 @@ def run(args) -> int:
         with realsense.open_recording(args.bag, parse_topics(args.topic)) as rec:
             rig = rec.rig()
             lacks = list(rec.lacks)
+            # a file whose frames do not decode may hold a damaged calibration too
+            played = rec.verify()
+        if played:
+            raise RigkitError(
+                f"--bag {args.bag} played {played}: the recording is damaged, so its "
+                f"calibration is not trusted either; {args.out} was not written"
+            )
     else:
         lacks = []
         sizes = None

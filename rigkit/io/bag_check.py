@@ -22,9 +22,11 @@ _TOPIC = re.compile(r"^/[A-Za-z0-9_/~]*$")
 _TYPE = re.compile(r"^[A-Za-z0-9_]+/(msg/)?[A-Za-z0-9_]+$")
 
 
-def check_sqlite(path) -> None:
+def check_sqlite(path) -> dict | None:
     """Raise RigkitError, in one sentence, when the ``.db3`` file ``path`` is not a sound SQLite
-    database; return None when SQLite finds its structure whole."""
+    database. When SQLite finds its structure whole, return {topic name: message count} of a
+    rosbag2 file (the frames it holds, for the playback's own count to be held against), or
+    None for a database without rosbag2's tables."""
     p = Path(path)
     uri = f"{p.resolve().as_uri()}?mode=ro&immutable=1"
     try:
@@ -51,19 +53,23 @@ def check_sqlite(path) -> None:
             f"recording {p} is corrupt: SQLite finds {len(report)} problem(s) in its structure, "
             f"the first: {first}; it cannot be played"
         )
-    if topics is not None:
-        bad = _bad_topic(*topics)
-        if bad:
-            raise RigkitError(f"recording {p} is corrupt: {bad}; it cannot be played")
+    if topics is None:
+        return None
+    bad = _bad_topic(topics[0], list(topics[1]))
+    if bad:
+        raise RigkitError(f"recording {p} is corrupt: {bad}; it cannot be played")
+    names = {tid: name.decode() for tid, name, _ in topics[0]}
+    return {names[tid]: n for tid, n in topics[1].items()}
 
 
 def _tables(con):
-    """(topic rows, message topic ids) of a rosbag2 file, or None when it has no such tables."""
+    """(topic rows, {topic id: message count}) of a rosbag2 file, or None when it has no such
+    tables."""
     names = {r[0] for r in con.execute("SELECT name FROM sqlite_master WHERE type='table'")}
     if not {b"topics", b"messages"} <= names:
         return None
     topics = con.execute("SELECT id, name, type FROM topics").fetchall()
-    used = [r[0] for r in con.execute("SELECT DISTINCT topic_id FROM messages")]
+    used = dict(con.execute("SELECT topic_id, COUNT(*) FROM messages GROUP BY topic_id"))
     return topics, used
 
 

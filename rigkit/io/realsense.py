@@ -50,6 +50,7 @@ from .realsense_frames import (
     MAX_DEPTH_M,
     RealSenseFrame,
     RecordingBase,
+    captured_stderr,
     color_to_bgr,
     depth_to_metres,
     enum_name,
@@ -91,10 +92,21 @@ class Recording(RecordingBase):
         # Read everything static now and let the device go: each playback loads its own, so
         # nothing stays open between calls and a Recording needs no explicit close.
         ctx = rs.context()
-        try:
-            device = ctx.load_device(str(self.path))
-        except RuntimeError as exc:
-            raise RigkitError(f"pyrealsense2 cannot open {self.path}: {exc}") from None
+        # librealsense prints its reader's complaints to fd 2 itself; they go into the
+        # sentence instead (no rigkit thread runs yet when a recording is opened)
+        with captured_stderr() as raw:
+            try:
+                device = ctx.load_device(str(self.path))
+            except RuntimeError as exc:
+                device, why = None, str(exc)
+        if device is None:
+            lines = [ln.strip() for ln in raw[0].splitlines() if ln.strip()]
+            noise = lines[0] if lines else ""  # the first line; the rest names C++ sources
+            extra = f" (librealsense: {noise[:200]})" if noise and noise not in why else ""
+            raise RigkitError(
+                f"pyrealsense2 cannot open recording {self.path}, which may be damaged: "
+                f"{why}{extra}"
+            )
         profiles: dict = {}
         self.lacks: list[str] = []  # one sentence per thing a fit or rig may miss
         self._rig, self._rig_error = None, None
@@ -315,6 +327,7 @@ class Recording(RecordingBase):
                     if state["ended"] or enum_name(playback.current_status()) == "stopped":
                         with cond:
                             if not buf:
+                                self.stats["ended"] = True  # played to the end
                                 return
                         continue
                     if time.monotonic() - quiet_since > _READ_TIMEOUT_S:
@@ -369,8 +382,10 @@ def open_recording(path, topics: dict | None = None):
     from .ros_bag import RosRecording, bag_flavour, is_ros_path
 
     p = Path(path)
+    counts: dict = {}
     for db in [p] if p.suffix.lower() == ".db3" and p.is_file() else sorted(_db3s(p)):
-        check_sqlite(db)  # damage is reported as damage, not as frames that do not pair
+        # damage is reported as damage, not as frames that do not pair
+        counts.update(check_sqlite(db) or {})
     if is_ros_path(p):
         return RosRecording(p, topics)
     p = check_bag_path(p)
@@ -379,7 +394,23 @@ def open_recording(path, topics: dict | None = None):
         return RosRecording(p, topics)
     if topics:
         raise RigkitError(f"--topic applies to ROS bags; {p.name} is a librealsense recording")
-    return Recording(p)  # librealsense's, or unreadable by rosbags: pyrealsense2 says why
+    rec = Recording(p)  # librealsense's, or unreadable by rosbags: pyrealsense2 says why
+    rec.recorded = librealsense_counts(counts)
+    return rec
+
+
+def librealsense_counts(topic_counts: dict) -> dict:
+    """{"color": n, "depth": n}: the image messages of a librealsense rosbag2 file's first
+    colour and depth streams, from {topic name: message count} (``bag_check.check_sqlite``)."""
+    import re
+
+    out = {}
+    for topic, n in topic_counts.items():
+        m = re.fullmatch(r"/device_\d+/sensor_\d+/(Color|Depth)_0/image/data(/\w+)?", topic)
+        if m:
+            kind = "color" if m.group(1) == "Color" else "depth"
+            out[kind] = out.get(kind, 0) + n
+    return out
 
 
 def _make_aligner(mode: str, rec, rig: Rig | None, max_depth=MAX_DEPTH_M, aligner=None):

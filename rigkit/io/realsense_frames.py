@@ -10,6 +10,7 @@ from __future__ import annotations
 import re
 from collections import deque
 from collections.abc import Iterable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 
 import cv2
@@ -79,6 +80,38 @@ class RecordingBase:
             raise RigkitError(f"{self.path.name} has no colour, depth or infrared stream")
         return self._rig
 
+    # frames per kind ("color", "depth") that the file says it holds, where the container
+    # counts them (rosbag2 .db3, rosbags' index); a subclass fills it in
+    recorded: dict = {}
+
+    def shortfall(self, kinds=("color", "depth")) -> str | None:
+        """After a playback that ran to its end (``stats["ended"]``): what played, as
+        "0 of its 10 colour frames and 1 of its 10 depth frames", when a stream played fewer
+        frames than the file holds, or none at all; None when every frame played. The readers
+        drop frames that do not decode, so a shortfall means damaged frame data."""
+        parts, short = [], False
+        for kind in kinds:
+            played, held = self.stats.get(kind, 0), self.recorded.get(kind)
+            what = "colour" if kind == "color" else kind
+            if held is None:
+                parts.append(f"{played} {what} frames")
+                short |= played == 0
+            else:
+                parts.append(f"{played} of its {held} {what} frames")
+                short |= played < held
+        return " and ".join(parts) if short else None
+
+    def verify(self) -> str | None:
+        """Play every frame once, without alignment, and return :meth:`shortfall` (None when
+        each recorded frame decodes). A recording without a depth stream plays nothing here."""
+        if "realsense_depth" not in self.streams:
+            return None
+        both = "realsense" in self.streams
+        frames = self.frames(align="none", color=both)
+        for _ in frames:
+            pass
+        return self.shortfall(("color", "depth") if both else ("depth",))
+
     def _note_drop(self, c, d, skew) -> None:
         """pair_nearest's on_drop: keep the colour frame that came nearest to a depth frame."""
         best = self.stats.get("nearest_unpaired")
@@ -88,6 +121,30 @@ class RecordingBase:
                 "color_frame": self._frame_number(c),
                 "depth_frame": self._frame_number(d),
             }
+
+
+@contextmanager
+def captured_stderr():
+    """Route the process's file descriptor 2 into a buffer while the block runs, and yield a
+    list that holds the captured text afterwards: librealsense's C++ prints its own lines
+    ("Error: Received an invalid TCPROS header ...") straight to fd 2, beside rigkit's one
+    sentence. Use only around calls made while no other thread writes to stderr."""
+    import os
+    import sys
+    import tempfile
+
+    sys.stderr.flush()
+    out: list[str] = []
+    with tempfile.TemporaryFile() as buf:
+        saved = os.dup(2)
+        os.dup2(buf.fileno(), 2)
+        try:
+            yield out
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+            buf.seek(0)
+            out.append(buf.read().decode(errors="replace"))
 
 
 def enum_name(value) -> str:

@@ -119,7 +119,18 @@ def open_bag(path):
     except RigkitError:
         raise
     except Exception as exc:  # rosbags raises its own error types, and KeyError on odd files
-        raise RigkitError(f"rosbags cannot read {p}: {type(exc).__name__}: {exc}") from None
+        raise RigkitError(
+            f"recording {p} cannot be read, it may be damaged: rosbags says "
+            f"{type(exc).__name__}: {exc}"
+        ) from None
+
+
+def _depth_name(topics: dict) -> str | None:
+    """The depth stream a playback reads: raw depth when the bag has it, else aligned."""
+    for name in ("realsense_depth", "aligned"):
+        if topics.get(name, {}).get("image"):
+            return name
+    return None
 
 
 def bag_flavour(path) -> str:
@@ -292,6 +303,12 @@ class RosRecording(RecordingBase):
         self.stats: dict = {}
         with open_bag(self.path) as (conns, messages, deser):
             self.topics = find_topics(conns, topics)
+            held = {c.topic: getattr(c, "msgcount", None) for c in conns}
+            self.recorded = {
+                kind: held.get(self.topics[name]["image"])
+                for kind, name in (("color", "realsense"), ("depth", _depth_name(self.topics)))
+                if name and self.topics.get(name, {}).get("image") in held
+            }
             want = {s["info"]: n for n, s in self.topics.items() if s["info"]}
             info_conns = [c for c in conns if c.topic in want]
             tf_conns = [c for c in conns if c.topic == "/tf_static" and c.msgtype == _TF]
@@ -462,3 +479,4 @@ class RosRecording(RecordingBase):
                     yield kind, t, (n, t, image_to_depth(msg, max_depth))
                 else:
                     yield kind, t, (n, image_to_depth(msg, max_depth))
+        self.stats["ended"] = True  # played to the end

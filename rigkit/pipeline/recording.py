@@ -219,10 +219,25 @@ def fit_recording(
             pool.shutdown(wait=True, cancel_futures=True)
         stats = dict(rec.stats)
         name = rec.path.name
+        played = rec.shortfall(("depth",) if direct else ("color", "depth"))
     unpaired = _unpaired_colour(stats, name, direct)
     unmatched = _unmatched_mono(nearest, len(monos) - len(written), len(monos), mono_skew, direct)
+    needed = ("depth",) if direct else ("color", "depth")
+    if not written and played and any(stats.get(k, 0) == 0 for k in needed):
+        # frames that do not decode are dropped by the readers: say so, not that times differ
+        raise RigkitError(
+            f"--bag {bag} played {played}, so no mono frame could be paired: the recording "
+            "may be damaged (check it with 'rigkit realsense-info --bag')"
+        )
     if not written:
         raise RigkitError(unpaired if stats.get("pairs", 0) == 0 and unpaired else unmatched)
+    if played and stats.get("ended"):
+        log.warning(
+            "--bag %s played %s: the recording may be damaged, and mono frames paired with "
+            "the frames it lost are missing",
+            bag,
+            played,
+        )
     for msg in (unpaired, unmatched if len(written) < len(monos) else None):
         if msg:
             log.warning("%s", msg)
