@@ -90,6 +90,22 @@ def atomic_paths(paths: Sequence) -> Iterator[list[Path]]:
                 t.unlink()
 
 
+def commit_files(files: dict) -> list[Path]:
+    """Write {path: bytes} as one commit (:func:`atomic_paths`): every file is written to its
+    temporary file first, and only when all are written are they renamed, so a failure (a
+    full disk while the last is written) leaves every old file as it was. A path whose value
+    is None is removed once the others are in place (a stale companion file). Returns the
+    paths written."""
+    writes = {Path(p): data for p, data in files.items() if data is not None}
+    with atomic_paths(list(writes)) as tmps:
+        for tmp, data in zip(tmps, writes.values(), strict=True):
+            tmp.write_bytes(data)
+    for p, data in files.items():
+        if data is None and Path(p).is_file():
+            Path(p).unlink()
+    return list(writes)
+
+
 def _names(exc: OSError, tmp: Path) -> bool:
     return bool(exc.filename) and Path(exc.filename).name == tmp.name
 

@@ -16,6 +16,8 @@ from .errors import InputError, RigkitError
 def read_opencv_camera(path) -> Camera:
     """Read one camera from an OpenCV FileStorage YAML/XML file."""
     path = Path(path)
+    if path.is_dir():
+        raise RigkitError(f"calibration file {path} is a folder, not a file")
     if not path.is_file():
         raise RigkitError(f"calibration file {path} does not exist")
     try:

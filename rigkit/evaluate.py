@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .errors import InputError
+from .errors import InputError, given_by
 
 
 def _valid(pred: np.ndarray, gt: np.ndarray, mask: np.ndarray | None):
@@ -143,26 +143,39 @@ def evaluate_files(
     A pair whose recorded cameras differ is refused (:func:`check_same_camera`)."""
     from .io import read_depth, read_image
 
-    per, preds, gts, masks = {}, [], [], []
+    per, preds, gts, masks, done = {}, [], [], [], []
     for fr in frames:
         check_same_camera(fr["pred"], fr["gt"])
-        pred = read_depth(fr["pred"], scale=scale)
-        gt = read_depth(fr["gt"], scale=gt_scale or scale)
+        with given_by("--pred"):
+            pred = read_depth(fr["pred"], scale=scale)
+        with given_by("--gt"):
+            gt = read_depth(fr["gt"], scale=gt_scale or scale)
         if pred.shape != gt.shape:
             raise InputError(
-                f"{fr['pred'].name} is {pred.shape[1]}x{pred.shape[0]} but its ground truth "
-                f"{fr['gt'].name} is {gt.shape[1]}x{gt.shape[0]}"
+                f"--pred {fr['pred']} is {pred.shape[1]}x{pred.shape[0]} but its ground truth "
+                f"--gt {fr['gt']} is {gt.shape[1]}x{gt.shape[0]}"
             )
-        mask = read_image(fr["mask"], grey=True) > 0 if "mask" in fr else None
+        with given_by("--mask"):
+            mask = read_image(fr["mask"], grey=True) > 0 if "mask" in fr else None
         if mask is not None and mask.shape != gt.shape:
-            raise InputError(f"mask {fr['mask'].name} does not have the depth map's size")
+            raise InputError(
+                f"--mask {fr['mask']} is {mask.shape[1]}x{mask.shape[0]} but the depth maps "
+                f"are {gt.shape[1]}x{gt.shape[0]}"
+            )
         per[fr["pred"].stem] = depth_metrics(pred, gt, mask, good_threshold)
+        done.append(fr)
         preds.append(pred.ravel())
         gts.append(gt.ravel())
         masks.append(np.ones(gt.size, bool) if mask is None else mask.ravel())
     overall = depth_metrics(
         np.concatenate(preds), np.concatenate(gts), np.concatenate(masks), good_threshold
     )
+    if per and overall["n"] == 0:  # all-NaN metrics with exit 0 would pass for a result
+        where = "inside --mask " if any("mask" in fr for fr in done) else ""
+        raise InputError(
+            f"--gt holds no known depth {where}in any of its {len(per)} frame(s) (first: "
+            f"{done[0]['gt']}), so there is nothing to evaluate; check --gt and --gt-depth-scale"
+        )
     return {"frames": per, "overall": overall}
 
 

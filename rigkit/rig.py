@@ -202,6 +202,8 @@ class Rig:
         ``image_height``) becomes a one-camera rig named after the file stem.
         """
         path = Path(path)
+        if path.is_dir():
+            raise RigkitError(f"rig file {path} is a folder, not a file")
         if not path.is_file():
             raise RigkitError(f"rig file {path} does not exist")
         text = path.read_text(errors="replace")

@@ -164,6 +164,8 @@ def _length(data: dict, key: str, source: str) -> float:
 def load_board(path) -> BoardSpec:
     """Read and check a board YAML file."""
     path = Path(path)
+    if path.is_dir():
+        raise RigkitError(f"board file {path} is a folder, not a file")
     if not path.is_file():
         raise RigkitError(f"board file {path} does not exist")
     try:

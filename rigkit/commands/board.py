@@ -29,8 +29,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def run(args) -> int:
     from ..calib.board import board_image, load_board, write_board
+    from ..errors import given_by
 
-    spec = load_board(args.board)
+    with given_by("--board"):
+        spec = load_board(args.board)
     path = write_board(spec, args.out, args.dpi, args.margin_mm)
     h, w = board_image(spec, args.dpi, args.margin_mm).shape
     bw, bh = spec.size_m

@@ -168,9 +168,11 @@ def run(args) -> int:
     from ..calib.caliscope import write_caliscope_array
     from ..calib.pipeline import calibrate_sources, intrinsic_sources
     from ..calib.report import report_dict, summary_text, write_report
+    from ..errors import given_by
     from ._common import progress
 
-    board = load_board(args.board)
+    with given_by("--board"):
+        board = load_board(args.board)
     sources = _pairs(args.camera, "--camera")
     fixed = _fixed_cameras(args.fix_intrinsics, list(sources))
     intrinsics_from = _pairs([i for i in args.intrinsics_from if "=" in i], "--intrinsics-from")

@@ -52,15 +52,17 @@ def run(args) -> int:
     import json
 
     from .. import io
+    from ..errors import given_by
     from ..evaluate import evaluate_files, format_table
     from ._common import progress, report_skipped
 
-    inputs = {
-        "pred": io.list_files(args.pred, io.depth.DEPTH_EXTS),
-        "gt": io.list_files(args.gt, io.depth.DEPTH_EXTS),
-    }
+    specs = {"pred": (args.pred, io.depth.DEPTH_EXTS), "gt": (args.gt, io.depth.DEPTH_EXTS)}
     if args.mask:
-        inputs["mask"] = io.list_files(args.mask, io.images.IMAGE_EXTS)
+        specs["mask"] = (args.mask, io.images.IMAGE_EXTS)
+    inputs = {}
+    for role, (spec, exts) in specs.items():
+        with given_by(f"--{role}"):
+            inputs[role] = io.list_files(spec, exts)
     pairing = io.pair_frames(inputs, skip_missing=args.skip_missing, shared=("mask",))
     report_skipped(pairing.missing)
     frames = pairing.frames

@@ -47,7 +47,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args) -> int:
-    from ..errors import RigkitError
+    from ..errors import RigkitError, given_by
     from ..io import realsense
 
     if args.bag:
@@ -55,7 +55,9 @@ def run(args) -> int:
             raise RigkitError("--size applies to a live device; a recording has one resolution")
         from .fit_bag import parse_topics
 
-        with realsense.open_recording(args.bag, parse_topics(args.topic)) as rec:
+        with given_by("--bag"):
+            opened = realsense.open_recording(args.bag, parse_topics(args.topic))
+        with opened as rec:
             rig = rec.rig()
             lacks = list(rec.lacks)
             # a file whose frames do not decode may hold a damaged calibration too

@@ -155,7 +155,7 @@ def describe(res, out) -> str:
 
 def load_intrinsics(items) -> dict:
     """``--intrinsics NAME=FILE`` -> {name: Camera}; each FILE a one-camera rig file."""
-    from ..errors import RigkitError
+    from ..errors import RigkitError, given_by
     from ..rig import Rig
 
     out = {}
@@ -163,7 +163,8 @@ def load_intrinsics(items) -> dict:
         name, sep, path = item.partition("=")
         if not sep or name not in ("mono", "realsense"):
             raise RigkitError(f"--intrinsics expects mono=FILE or realsense=FILE, got {item!r}")
-        rig = Rig.load(path)
+        with given_by(f"--intrinsics {name}"):
+            rig = Rig.load(path)
         if len(rig.cameras) != 1 and name not in rig.cameras:
             raise RigkitError(
                 f"{path} holds {len(rig.cameras)} cameras ({', '.join(rig.cameras)}) and none is "
@@ -177,10 +178,11 @@ def load_start(path):
     """The --rig start rig, checked to have cameras mono and realsense."""
     if not path:
         return None
-    from ..errors import RigkitError
+    from ..errors import RigkitError, given_by
     from ..rig import Rig
 
-    rig = Rig.load(path)
+    with given_by("--rig"):
+        rig = Rig.load(path)
     if not {"mono", "realsense"} <= set(rig.cameras):
         raise RigkitError(f"--rig {path} needs cameras named mono and realsense")
     return rig.pair()

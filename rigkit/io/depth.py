@@ -12,6 +12,7 @@ camera"); ``rigkit eval`` compares it with the ground truth's.
 
 from __future__ import annotations
 
+import io
 import logging
 import re
 from pathlib import Path
@@ -61,9 +62,14 @@ def write_pfm(path, arr: np.ndarray) -> Path:
     a = np.asarray(arr, dtype=np.float32)
     if a.ndim != 2:
         raise RigkitError(f"write_pfm needs an H x W array, got shape {a.shape}")
+    data = _pfm_bytes(a)
+    return atomic_write(path, lambda p: p.write_bytes(data))
+
+
+def _pfm_bytes(a: np.ndarray) -> bytes:
     a = np.where(np.isnan(a), np.inf, a).astype("<f4")
     head = f"Pf\n{a.shape[1]} {a.shape[0]}\n-1.0\n".encode()
-    return atomic_write(path, lambda p: p.write_bytes(head + np.flipud(a).tobytes()))
+    return head + np.flipud(a).tobytes()
 
 
 def read_depth(
@@ -127,6 +133,48 @@ def write_depth(path, depth: np.ndarray, scale: float = 0.001, camera=None) -> P
     return out
 
 
+def depth_files(path, depth: np.ndarray, scale: float = 0.001, camera=None) -> dict:
+    """What :func:`write_depth` writes, encoded in memory and not written: {path: bytes} of
+    the map and, with a camera, its ``NAME.rig.yaml``; {side path: None} when a stale one is
+    to be removed. For callers that commit several outputs of a frame together
+    (``rigkit._atomic.commit_files``)."""
+    import yaml
+
+    depth = _check.depth(depth, "depth")
+    path = Path(path)
+    rig = _depth_rig(camera, depth.shape)
+    ext = path.suffix.lower()
+    if ext == ".png":
+        data = encode_image(path, _png_units(depth, scale))
+    elif ext == ".npy":
+        buf = io.BytesIO()
+        np.save(buf, depth.astype(np.float32))
+        data = buf.getvalue()
+    elif ext == ".pfm":
+        data = _pfm_bytes(depth)
+    else:
+        raise RigkitError(f"unknown depth format {ext!r} for {path}; use .png, .npy or .pfm")
+    side = depth_camera_path(path)
+    if rig is None:
+        return {path: data, side: None}
+    text = yaml.safe_dump(rig.to_dict(), sort_keys=False, default_flow_style=None)
+    return {path: data, side: text.encode()}
+
+
+def _png_units(depth: np.ndarray, scale: float) -> np.ndarray:
+    """Metres as uint16 units of ``scale``; depth beyond the range is unknown (0)."""
+    units = np.round(np.nan_to_num(depth, nan=0.0) / scale)
+    over = units > 65535
+    if np.any(over):
+        log.warning(
+            "%d pixels lie beyond %.1f m, the 16-bit PNG range; written as unknown (0)",
+            int(over.sum()),
+            65535 * scale,
+        )
+    units[over | (units < 0)] = 0
+    return units.astype(np.uint16)
+
+
 def depth_camera_path(path) -> Path:
     """Where the camera of depth file ``NAME.EXT`` is recorded: ``NAME.rig.yaml`` beside it."""
     path = Path(path)
@@ -168,16 +216,7 @@ def _depth_rig(camera, shape):
 def _write_depth_file(path: Path, depth: np.ndarray, scale: float) -> Path:
     ext = path.suffix.lower()
     if ext == ".png":
-        units = np.round(np.nan_to_num(depth, nan=0.0) / scale)
-        over = units > 65535
-        if np.any(over):
-            log.warning(
-                "%d pixels lie beyond %.1f m, the 16-bit PNG range; written as unknown (0)",
-                int(over.sum()),
-                65535 * scale,
-            )
-        units[over | (units < 0)] = 0
-        data = encode_image(path, units.astype(np.uint16))
+        data = encode_image(path, _png_units(depth, scale))
         return atomic_write(path, lambda p: p.write_bytes(data))
     if ext == ".npy":
         return atomic_write(path, lambda p: np.save(p, depth.astype(np.float32)))

@@ -101,7 +101,8 @@ class Recording(RecordingBase):
                 device, why = None, str(exc)
         if device is None:
             lines = [ln.strip() for ln in raw[0].splitlines() if ln.strip()]
-            noise = lines[0] if lines else ""  # the first line; the rest names C++ sources
+            # the first line, without its "Error:" (the rest names librealsense's C++ sources)
+            noise = " ".join(lines[0].removeprefix("Error:").split()) if lines else ""
             extra = f" (librealsense: {noise[:200]})" if noise and noise not in why else ""
             raise RigkitError(
                 f"pyrealsense2 cannot open recording {self.path}, which may be damaged: "

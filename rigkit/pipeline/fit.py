@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import RigkitError
+from ..errors import RigkitError, given_by
 from ..io.decode import DEFAULT_MAX_PIXELS
 from ..io.realsense_frames import MAX_DEPTH_M
 from ..rig import Rig
@@ -65,8 +65,10 @@ def load_rig(rig, mono: str, realsense: str) -> tuple[Rig | None, Rig | None, st
     name = None
     if not isinstance(rig, Rig):
         name = str(rig)
-        rig = Rig.load(rig)
-    return rig, rig.pair(mono, realsense), name
+        with given_by("--rig"):
+            rig = Rig.load(rig)
+    with given_by("--rig"):
+        return rig, rig.pair(mono, realsense), name
 
 
 def check_needs(fitter, rig, has_color: bool) -> None:
@@ -77,22 +79,25 @@ def check_needs(fitter, rig, has_color: bool) -> None:
         raise RigkitError(f"method '{fitter.name}' needs --color, the RealSense colour image")
 
 
-def check_frame(mono, color, depth, rig, names) -> None:
-    """Refuse, in one sentence naming the file, a frame whose depth holds no valid pixel or
-    whose sizes disagree with each other or with the rig's two cameras (``rig.pair``), before
-    the fitter runs (its own checks name only the argument).
+def check_frame(mono, color, depth, rig, names, flags=None) -> None:
+    """Refuse, in one sentence naming the flag and the file, a frame whose depth holds no
+    valid pixel or whose sizes disagree with each other or with the rig's two cameras
+    (``rig.pair``), before the fitter runs (its own checks name only the argument).
 
-    names: {"image" | "depth" | "color": path} the frame was read from, for the message."""
+    names: {"image" | "depth" | "color": path} the frame was read from, for the message;
+    flags: {role: flag} that gave each (default "--image", "--depth", "--color")."""
+    flag = {"image": "--image", "depth": "--depth", "color": "--color", **(flags or {})}
     if not np.isfinite(depth).any():
         raise RigkitError(
-            f"{names['depth'].name} holds no valid depth (every pixel is 0 or unknown); check "
-            "that it is the depth image, its --depth-scale, and that the RealSense emitter was on"
+            f"{flag['depth']} {names['depth']} holds no valid depth (every pixel is 0 or "
+            "unknown); check that it is the depth image, its --depth-scale, and that the "
+            "RealSense emitter was on"
         )
     if color is not None and color.shape[:2] != depth.shape[:2]:
         raise RigkitError(
-            f"{names['depth'].name} is {depth.shape[1]}x{depth.shape[0]} but the colour image "
-            f"{names['color'].name} is {color.shape[1]}x{color.shape[0]}; the depth must be "
-            "aligned to the RealSense colour image"
+            f"{flag['depth']} {names['depth']} is {depth.shape[1]}x{depth.shape[0]} but the "
+            f"colour image {names['color']} ({flag['color']}) is {color.shape[1]}x"
+            f"{color.shape[0]}; the depth must be aligned to the RealSense colour image"
         )
     if rig is None:
         return
@@ -100,8 +105,8 @@ def check_frame(mono, color, depth, rig, names) -> None:
         w, h = rig[rig.role(role)].size
         if img.shape[:2] != (h, w):
             raise RigkitError(
-                f"{names[key].name} is {img.shape[1]}x{img.shape[0]} but the rig's {role} camera "
-                f"is {w}x{h}; give images at the calibrated resolution"
+                f"{flag[key]} {names[key]} is {img.shape[1]}x{img.shape[0]} but the rig's "
+                f"{role} camera is {w}x{h}; give images at the calibrated resolution"
             )
 
 
@@ -125,22 +130,27 @@ class FrameWriter:
 
     def __call__(self, fitter, rig, stem: str, mono, color, depth) -> Path:
         from .. import io, viz
+        from .._atomic import commit_files
 
         submit = self.submit or (lambda fn, *a: fn(*a))
         result = fitter.fit(mono, color, depth, rig)
         out = output_path(self.out, stem, self.many, ".png")
         # the map lies on the mono camera's pixels: record that camera beside it for 'rigkit eval'
         camera = None if rig is None else Rig({self.mono_name: rig[rig.role("mono")]})
-        submit(io.write_depth, out, result.depth, self.out_depth_scale, camera)
+        # every output of the frame encoded first and committed together: a failure while
+        # one is written (a full disk) leaves all the old files as they were
+        files = io.depth.depth_files(out, result.depth, self.out_depth_scale, camera)
         if self.support:
             raw = output_path(self.support, stem, self.many, ".png")
-            submit(io.write_image, raw, result.support.astype(np.uint8))
+            files[raw] = io.images.encode_image(raw, result.support.astype(np.uint8))
             # the raw codes (0-4) look black in a viewer: a coloured copy with its legend beside
             pic = viz.support_picture(result.support)
-            submit(io.write_image, raw.with_suffix(".color.png"), pic)
+            files[raw.with_suffix(".color.png")] = io.images.encode_image(raw, pic)
         if self.preview:
             path = output_path(self.preview, stem, self.many, ".png")
-            submit(io.write_image, path, fitter.preview(result, mono, color, depth))
+            pic = fitter.preview(result, mono, color, depth)
+            files[path] = io.images.encode_image(path, pic)
+        submit(commit_files, files)
         known = np.isfinite(result.depth)
         log.debug("%s: %.1f%% of pixels have depth", stem, 100 * known.mean())
         return out
@@ -239,21 +249,25 @@ def fit_frames(
     from ..io.realsense_frames import limit_depth
 
     full_rig, rig, rig_name = load_rig(rig, mono, realsense)
-    inputs = {
-        "image": io.list_files(image, io.images.IMAGE_EXTS),
-        "depth": io.list_files(depth, io.depth.DEPTH_EXTS),
-    }
+    specs = {"image": (image, io.images.IMAGE_EXTS), "depth": (depth, io.depth.DEPTH_EXTS)}
     if color:
-        inputs["color"] = io.list_files(color, io.images.IMAGE_EXTS)
+        specs["color"] = (color, io.images.IMAGE_EXTS)
+    inputs = {}
+    for role, (spec, exts) in specs.items():
+        with given_by(f"--{role}"):
+            inputs[role] = io.list_files(spec, exts)
     fitter = make_fitter(method, options, max_depth)
     check_needs(fitter, rig, "color" in inputs)
     pairing = io.pair_frames(inputs, skip_missing=skip_missing)
     frames = pairing.frames
 
     def read(fr):
-        m = io.read_image(fr["image"], max_pixels=max_pixels)
-        raw = io.read_depth(fr["depth"], scale=depth_scale, max_pixels=max_pixels)
-        c = io.read_image(fr["color"], max_pixels=max_pixels) if "color" in fr else None
+        with given_by("--image"):
+            m = io.read_image(fr["image"], max_pixels=max_pixels)
+        with given_by("--depth"):
+            raw = io.read_depth(fr["depth"], scale=depth_scale, max_pixels=max_pixels)
+        with given_by("--color"):
+            c = io.read_image(fr["color"], max_pixels=max_pixels) if "color" in fr else None
         return m, c, limit_depth(raw, max_depth)
 
     if fitter.name == "auto" and rig is None:
@@ -306,35 +320,30 @@ def read_frames(
     from .. import io
     from ..io.realsense_frames import limit_depth
 
-    files = {
-        "image": io.list_files(image, io.images.IMAGE_EXTS),
-        "color": io.list_files(color, io.images.IMAGE_EXTS),
-        "depth": io.list_files(depth, io.depth.DEPTH_EXTS),
-    }
-    counts = {k: len(v) for k, v in files.items()}
-    if len(set(counts.values())) > 1:
-        raise RigkitError(
-            f"the frame counts differ ({counts['image']} mono images, {counts['color']} colour "
-            f"images, {counts['depth']} depth maps): selfcal needs one of each per frame"
-        )
-    pairs = io.pair_by_stem(files)
-    if len(pairs) < counts["image"]:
-        raise RigkitError(
-            f"only {len(pairs)} of {counts['image']} frames pair by file name between --image, "
-            "--color and --depth; give each frame's three files the same stem"
-        )
+    files = {}
+    for role, spec, exts in (
+        ("image", image, io.images.IMAGE_EXTS),
+        ("color", color, io.images.IMAGE_EXTS),
+        ("depth", depth, io.depth.DEPTH_EXTS),
+    ):
+        with given_by(f"--{role}"):
+            files[role] = io.list_files(spec, exts)
+    pairs = io.pair_frames(files).frames  # the pairing rules of every batch (io.pairing)
     frames = []
     for fr in progress(pairs[:max_frames], desc="read frames"):
-        mono = io.read_image(fr["image"])
-        rs_color = io.read_image(fr["color"])
-        rs_depth = limit_depth(io.read_depth(fr["depth"], scale=depth_scale), max_depth)
+        with given_by("--image"):
+            mono = io.read_image(fr["image"])
+        with given_by("--color"):
+            rs_color = io.read_image(fr["color"])
+        with given_by("--depth"):
+            rs_depth = limit_depth(io.read_depth(fr["depth"], scale=depth_scale), max_depth)
         if rs_color.shape[:2] != rs_depth.shape:
             raise RigkitError(
-                f"{fr['depth'].name} is {rs_depth.shape[1]}x{rs_depth.shape[0]} but "
-                f"{fr['color'].name} is {rs_color.shape[1]}x{rs_color.shape[0]}; the depth "
+                f"--depth {fr['depth']} is {rs_depth.shape[1]}x{rs_depth.shape[0]} but "
+                f"--color {fr['color']} is {rs_color.shape[1]}x{rs_color.shape[0]}; the depth "
                 "must be aligned to colour"
             )
         if frames and mono.shape != frames[0][0].shape:
-            raise RigkitError(f"{fr['image'].name} differs in size from the first mono image")
+            raise RigkitError(f"--image {fr['image']} differs in size from the first mono image")
         frames.append((mono, rs_color, rs_depth))
     return frames

@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import RigkitError
+from ..errors import RigkitError, given_by
 from ..io.realsense_frames import MAX_DEPTH_M
 from ..rig import Rig
 from .fit import (
@@ -43,8 +43,9 @@ def mono_times(image) -> tuple[list[Path], list[float] | None]:
     from .. import io
     from ..io.realsense_frames import read_timestamps
 
-    monos = io.list_files(image, io.images.IMAGE_EXTS)
-    times = read_timestamps(monos, image)
+    with given_by("--image"):
+        monos = io.list_files(image, io.images.IMAGE_EXTS)
+        times = read_timestamps(monos, image)
     if times is None and len(monos) > 1:
         raise RigkitError(
             f"the mono images in {image} carry no timestamps: add timestamps.csv "
@@ -65,7 +66,9 @@ def recording_frames(image, bag, max_frames: int, max_skew: float, max_depth=MAX
 
     monos, times = mono_times(image)
     frames = []
-    with open_recording(bag) as rec:
+    with given_by("--bag"):
+        opened = open_recording(bag)
+    with opened as rec:
         try:
             factory = rec.rig()["realsense"]
         except RigkitError:  # no colour stream, or its calibration is missing
@@ -84,7 +87,8 @@ def recording_frames(image, bag, max_frames: int, max_skew: float, max_depth=MAX
             for k, fr, _ in pairs:
                 if not np.isfinite(fr.depth).any():
                     continue  # a RealSense's first frames can be empty
-                frames.append((io.read_image(monos[order[k]]), fr.color, fr.depth))
+                with given_by("--image"):
+                    frames.append((io.read_image(monos[order[k]]), fr.color, fr.depth))
                 if len(frames) >= max_frames:
                     break
         finally:
@@ -159,7 +163,9 @@ def fit_recording(
         if not nearest or abs(skew) < abs(nearest["skew"]):
             nearest.update(skew=skew, mono=monos[order[k]].name, frame=fr.frame_number)
 
-    with open_recording(bag, topics=topics) as rec:
+    with given_by("--bag"):
+        opened = open_recording(bag, topics=topics)
+    with opened as rec:
         mode, fit_rig = bag_route(fitter, rig, full_rig, rec, align, mono, realsense)
         direct = fit_rig is not rig  # depth camera straight into the mono camera
         depth_skew = depth_skew if depth_skew is not None else rec.frame_period_ms()
@@ -196,7 +202,8 @@ def fit_recording(
                     if j not in reads:
                         reads[j] = pool.submit(io.read_image, monos[order[j]])
                 path = monos[order[k]]
-                image_k = reads.pop(k).result()
+                with given_by("--image"):
+                    image_k = reads.pop(k).result()
                 for j in [j for j in reads if j < k]:  # mono frames skipped by the pairing
                     reads.pop(j)
                 if not fr.aligned and not direct:
@@ -206,10 +213,11 @@ def fit_recording(
                 where = Path(f"{rec.path.name} frame {fr.frame_number}")
                 color = None if direct else fr.color
                 names = {"image": path, "depth": where, "color": where}
+                bag_flags = {"depth": "--bag", "color": "--bag"}
                 if not np.isfinite(fr.depth).any():  # a RealSense's first frames can be empty
                     log.warning("%s holds no valid depth; skipped", where)
                     continue
-                check_frame(image_k, color, fr.depth, fit_rig, names)
+                check_frame(image_k, color, fr.depth, fit_rig, names, bag_flags)
                 written.append(write(fitter, fit_rig, path.stem, image_k, color, fr.depth))
                 skews.append(skew)
             while pending:

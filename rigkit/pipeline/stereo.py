@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import RigkitError
+from ..errors import RigkitError, given_by
 from ..io.decode import DEFAULT_MAX_PIXELS
 from ..rig import Rig
 from .fit import _no_bar
@@ -38,6 +38,10 @@ def camera_names(rig: Rig, left: str | None, right: str | None) -> tuple[str, st
     """Left defaults to 'left' if the rig has it, else the reference; right to 'right' or the
     only other camera."""
     names = list(rig.cameras)
+    if left is not None and left not in names:
+        raise RigkitError(
+            f"--left-camera {left}: the rig has no camera of that name; it has {', '.join(names)}"
+        )
     if left is None:
         left = "left" if "left" in names else rig.reference
     if right is None:
@@ -50,9 +54,11 @@ def camera_names(rig: Rig, left: str | None, right: str | None) -> tuple[str, st
             raise RigkitError(
                 f"the rig has cameras {', '.join(names)}; name the second one with --right-camera"
             )
-    for n in (left, right):
+    for n, flag in ((left, "--left-camera"), (right, "--right-camera")):
         if n not in names:
-            raise RigkitError(f"the rig has no camera named {n!r}; it has {', '.join(names)}")
+            raise RigkitError(
+                f"{flag} {n}: the rig has no camera of that name; it has {', '.join(names)}"
+            )
     if left == right:
         raise RigkitError("--left-camera and --right-camera must differ")
     return left, right
@@ -128,17 +134,16 @@ def stereo_frames(
             "give at least one of --out-disparity, --out-depth, --out-cloud, --preview"
         )
     rig_name = None if isinstance(rig, Rig) else str(rig)
-    rig = rig if isinstance(rig, Rig) else Rig.load(rig)
+    with given_by("--rig"):
+        rig = rig if isinstance(rig, Rig) else Rig.load(rig)
     left_cam, right_cam = camera_names(rig, left_camera, right_camera)
     pipe = StereoPipeline(rig, left_cam, right_cam, rectified, preset, dict(options or {}))
     on_disk = depth_rig(rig, left_cam, pipe.rectification, rectified_grid)
-    pairing = io.pair_frames(
-        {
-            "left": io.list_files(left, io.images.IMAGE_EXTS),
-            "right": io.list_files(right, io.images.IMAGE_EXTS),
-        },
-        skip_missing=skip_missing,
-    )
+    inputs = {}
+    for role, spec in (("left", left), ("right", right)):
+        with given_by(f"--{role}"):
+            inputs[role] = io.list_files(spec, io.images.IMAGE_EXTS)
+    pairing = io.pair_frames(inputs, skip_missing=skip_missing)
     frames = pairing.frames
     many = len(frames) > 1
     check_outputs(
@@ -153,8 +158,18 @@ def stereo_frames(
     written = []
     for fr in progress(frames, desc=f"stereo {preset}"):
         stem = fr["left"].stem
-        image = io.read_image(fr["left"], max_pixels=max_pixels)
-        res = pipe.process(image, io.read_image(fr["right"], max_pixels=max_pixels))
+        with given_by("--left"):
+            image = io.read_image(fr["left"], max_pixels=max_pixels)
+        with given_by("--right"):
+            right_image = io.read_image(fr["right"], max_pixels=max_pixels)
+        for role, img, cam in (("left", image, left_cam), ("right", right_image, right_cam)):
+            w, h = rig[cam].size
+            if img.shape[:2] != (h, w):
+                raise RigkitError(
+                    f"--{role} {fr[role]} is {img.shape[1]}x{img.shape[0]} but the rig's "
+                    f"camera {cam} is {w}x{h}; give images at the calibrated resolution"
+                )
+        res = pipe.process(image, right_image)
         if out_disparity:
             path = output_path(out_disparity, stem, many, ".npy")
             written.append(io.write_disparity(path, res.disparity))

@@ -229,7 +229,8 @@ def test_cli_selfcal_writes_a_rig_file_and_report(rig, folders, tmp_path, capsys
     assert "no drift beyond the noise" in capsys.readouterr().out
 
 
-def test_cli_refuses_mismatched_frame_counts_in_one_sentence(folders, tmp_path, capsys):
+def test_cli_refuses_frames_one_input_lacks_in_one_sentence(folders, tmp_path, capsys):
+    """selfcal pairs as every batch does (io.pair_frames): the stems --depth lacks are named."""
     depth = tmp_path / "depth"
     depth.mkdir()
     for f in sorted((folders / "depth").iterdir())[:2]:
@@ -238,7 +239,7 @@ def test_cli_refuses_mismatched_frame_counts_in_one_sentence(folders, tmp_path, 
     args[args.index("--depth") + 1] = str(depth)
     assert main(args) == 2
     err = capsys.readouterr().err.strip()
-    assert "frame counts differ" in err and len(err.splitlines()) == 1
+    assert "--depth has no file for" in err and len(err.splitlines()) == 1
     assert not (tmp_path / "rig.yaml").exists()
 
 
