@@ -63,6 +63,7 @@ def build_parser() -> argparse.ArgumentParser:
             name,
             help=help_text,
             description=getattr(mod, "DESCRIPTION", help_text),
+            epilog=getattr(mod, "EPILOG", None),
             parents=[common],
             formatter_class=HelpFormatter,
         )

@@ -142,8 +142,11 @@ class Rig:
         """Write the rig file (YAML, version 1) atomically. Returns the path."""
         from ._atomic import atomic_write_text
 
-        text = yaml.safe_dump(self.to_dict(), sort_keys=False, default_flow_style=None)
-        return atomic_write_text(path, text)
+        return atomic_write_text(path, self.to_yaml())
+
+    def to_yaml(self) -> str:
+        """The rig file's text (YAML, version 1), as :meth:`save` writes it."""
+        return yaml.safe_dump(self.to_dict(), sort_keys=False, default_flow_style=None)
 
     @classmethod
     def from_dict(cls, data, source: str = "rig file") -> Rig:

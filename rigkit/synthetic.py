@@ -311,3 +311,15 @@ def example_rig(
 def _rot_y(a: float) -> np.ndarray:
     c, s = np.cos(a), np.sin(a)
     return np.array([[c, 0, s], [0, 1, 0], [-s, 0, c]])
+
+
+def example_frame(mono_size=(160, 120), rs_size=(80, 60), seed: int = 0):
+    """(rig, mono, RealSense colour, RealSense depth, mono depth truth) of
+    :func:`default_scene` seen by :func:`example_rig`: one frame of a mono + RealSense rig
+    with exact ground truth. Images H x W x 3 uint8 BGR; depth float32 metres, NaN unknown."""
+    rig = example_rig(mono_size=mono_size, rs_size=rs_size)
+    scene = default_scene(seed)
+    mono, truth = render(scene, rig["mono"])
+    R, t = rig.poses["realsense"]
+    color, depth = render(scene, rig["realsense"], R, t)
+    return rig, mono, color, depth, truth

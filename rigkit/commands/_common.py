@@ -155,3 +155,67 @@ def add_max_pixels(p) -> None:
 def max_pixels(args) -> int | None:
     """--max-pixels in pixels (0 or less: no limit)."""
     return None if args.max_pixels <= 0 else int(args.max_pixels * 1e6)
+
+
+BATCH_EPILOG = """\
+batches (folders of frames):
+  Every run writes manifest.jsonl beside its outputs (in an output folder; NAME.manifest.jsonl
+  beside a single output file): one JSON line per frame with its inputs, outputs, status
+  (ok | failed), reason, coverage, seconds and the configuration's hash (docs/formats.md).
+  --on-error skip     a frame that fails (a corrupt or cut file, no valid depth, wrong sizes,
+                      a blank or textureless pair) is named and the batch goes on.
+  --resume            skip the frames the manifest shows complete under the same
+                      configuration; redo the rest (after a kill, a full disk, --on-error skip).
+
+exit codes:
+  0  every frame was written
+  2  bad input or configuration, or (--on-error stop) the first frame that failed; nothing
+     is left half-written, and the manifest keeps the frames done before it
+  3  --on-error skip and at least one frame failed: the others were written, and the failed
+     ones are named on stderr and in the manifest
+"""
+
+
+def _on_error_modes() -> list[str]:
+    from ..pipeline.batch import ON_ERROR as modes
+
+    return list(modes)
+
+
+ON_ERROR = Registry(_on_error_modes, "rigkit.pipeline.batch.ON_ERROR")
+
+
+def add_batch_arguments(p) -> None:
+    """--on-error stop|skip and --resume (rigkit.pipeline.batch)."""
+    p.add_argument(
+        "--on-error",
+        choices=ON_ERROR,
+        metavar="MODE",
+        default="stop",
+        help="on a frame that fails: stop the batch (exit 2), or skip it, name it and go on "
+        "(exit 3 at the end when any failed) (default: stop)",
+    )
+    p.add_argument(
+        "--resume",
+        action="store_true",
+        help="skip frames that manifest.jsonl shows complete under the same configuration "
+        "and redo the rest",
+    )
+
+
+def report_batch(run, what: str = "frame") -> int:
+    """Print the failed frames of a batch (stderr) and give its exit code: 0, or 3 when any
+    frame failed (``--on-error skip``)."""
+    if run.resumed:
+        print(f"resumed: {run.resumed} {what}(s) were already complete", file=sys.stderr)
+    if not run.failed:
+        return 0
+    shown = ", ".join(run.failed[:10]) + (
+        f" and {len(run.failed) - 10} more" if len(run.failed) > 10 else ""
+    )
+    print(
+        f"{len(run.failed)} {what}(s) failed and were skipped: {shown}; each reason is in "
+        f"{run.manifest}",
+        file=sys.stderr,
+    )
+    return 3

@@ -6,8 +6,10 @@ import argparse
 
 # stdlib only: keeps --help fast
 from ._common import (
+    BATCH_EPILOG,
     ListOptions,
     Registry,
+    add_batch_arguments,
     add_depth_scale,
     add_max_depth,
     add_max_pixels,
@@ -47,6 +49,9 @@ example:
              --out mono_depth.png --preview preview.png
   rigkit fit --method reproject --rig rig.yaml --bag rec.db3 --image capture/mono --out depth/
 """
+
+
+EPILOG = BATCH_EPILOG
 
 
 def _methods():
@@ -101,6 +106,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
     add_depth_scale(p, "read (--depth)")
     add_skip_missing(p)
+    add_batch_arguments(p)
     add_max_pixels(p)
     add_out_depth_scale(p)
     add_max_depth(p)
@@ -173,7 +179,7 @@ def list_options(method: str | None) -> str:
 def run(args) -> int:
     from ..errors import RigkitError
     from ..pipeline import fit_frames, fit_recording
-    from ._common import max_pixels, parse_sets, progress, report_skipped
+    from ._common import max_pixels, parse_sets, progress, report_batch, report_skipped
     from .selfcal import load_intrinsics
 
     options = parse_sets(args.set)
@@ -186,6 +192,8 @@ def run(args) -> int:
         max_depth=args.max_depth,
         support=args.out_support,
         preview=args.preview,
+        on_error=args.on_error,
+        resume=args.resume,
         progress=progress,
     )
     common = dict(rig=args.rig, mono=args.mono, realsense=args.realsense, options=options)
@@ -208,13 +216,13 @@ def run(args) -> int:
             **outputs,
         )
         skew = run.record["pairing_skew_ms"]
+        n = len(run.written)
         print(
-            f"wrote {len(run.written)} depth map(s) ({_where(run)}) from {len(run.written)} of "
-            f"{run.inputs} mono frames paired with {args.bag} (|skew| median "
-            f"{skew['median']:.1f} ms, max {skew['max']:.1f} ms); configuration in "
-            f"{run.record_path}"
+            f"wrote {n} depth map(s) ({_where(run)}) from {n} of {run.inputs} mono frames "
+            f"paired with {args.bag} (|skew| median {skew['median']:.1f} ms, max "
+            f"{skew['max']:.1f} ms); configuration in {run.record_path}"
         )
-        return 0
+        return report_batch(run)
     if not args.depth:
         raise RigkitError("--depth is required (or give a RealSense recording with --bag)")
     run = fit_frames(
@@ -234,9 +242,11 @@ def run(args) -> int:
     print(
         f"wrote {len(run.written)} depth map(s) ({_where(run)}); configuration in {run.record_path}"
     )
-    return 0
+    return report_batch(run)
 
 
 def _where(run) -> str:
     """The one output, or the folder of several."""
-    return str(run.written[0] if run.inputs == 1 else run.written[0].parent)
+    if run.inputs > 1:
+        return str(run.record_path.parent)
+    return str(run.written[0]) if len(run.written) else "none"

@@ -5,8 +5,10 @@ from __future__ import annotations
 import argparse
 
 from ._common import (  # stdlib only: keeps --help fast
+    BATCH_EPILOG,
     ListOptions,
     Registry,
+    add_batch_arguments,
     add_max_pixels,
     add_out_depth_scale,
     add_skip_missing,
@@ -34,6 +36,9 @@ example:
   rigkit stereo --rig rig.yaml --left left.png --right right.png --near 0.5 --far 8 \\
                 --out-depth depth.png --out-cloud cloud.ply --preview preview.png
 """
+
+
+EPILOG = BATCH_EPILOG
 
 
 def _presets():
@@ -95,6 +100,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
     add_out_depth_scale(p)
     add_skip_missing(p)
+    add_batch_arguments(p)
     add_max_pixels(p)
     # --depth-scale is the scale of depth read everywhere; stereo reads none, so it refuses it
     # (it meant the output's scale before --out-depth-scale existed)
@@ -104,7 +110,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def run(args) -> int:
     from ..errors import RigkitError
     from ..pipeline import stereo_frames
-    from ._common import max_pixels, parse_sets, progress, report_skipped
+    from ._common import max_pixels, parse_sets, progress, report_batch, report_skipped
 
     if args.depth_scale is not None:
         raise RigkitError(
@@ -134,15 +140,19 @@ def run(args) -> int:
         out_depth_scale=args.out_depth_scale,
         skip_missing=args.skip_missing,
         max_pixels=max_pixels(args),
+        on_error=args.on_error,
+        resume=args.resume,
         progress=progress,
     )
     report_skipped(run.skipped)
-    where = run.written[0].parent if run.pairs > 1 else ", ".join(str(p) for p in run.written)
+    written = list(run.written)
+    where = run.record_path.parent if run.pairs > 1 else ", ".join(str(p) for p in written)
+    done = run.pairs - len(run.failed)
     print(
-        f"wrote {len(run.written)} file(s) for {run.pairs} pair(s) ({where}); "
+        f"wrote {len(written)} file(s) for {done} of {run.pairs} pair(s) ({where}); "
         f"conf in {run.record_path}"
     )
-    return 0
+    return report_batch(run, "pair")
 
 
 def _list_options(_name) -> str:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -17,6 +18,12 @@ def write_ply(path, points, colors=None) -> Path:
     points: (N, 3) metres. colors: optional (N, 3) uint8 **BGR** (as cv2 images are), stored as RGB.
     Rows with a non-finite coordinate are dropped.
     """
+    return atomic_write(path, ply_writer(points, colors))
+
+
+def ply_writer(points, colors=None) -> Callable[[Path], bool]:
+    """``write(path) -> bool``, writing the cloud of :func:`write_ply` (same arguments) to
+    ``path`` as it is, for a caller that commits several files together."""
     P = _check.as_points(points, "points", 3)
     keep = np.all(np.isfinite(P), axis=1)
     o3d = _deps.open3d("writing point clouds")
@@ -27,7 +34,7 @@ def write_ply(path, points, colors=None) -> Path:
             raise RigkitError(f"colors must have shape ({P.shape[0]}, 3), got {C.shape}")
         rgb = C[keep][:, ::-1].astype(np.float64) / 255.0
         pc.colors = o3d.utility.Vector3dVector(rgb)
-    return atomic_write(path, lambda p: o3d.io.write_point_cloud(str(p), pc, write_ascii=False))
+    return lambda p: o3d.io.write_point_cloud(str(p), pc, write_ascii=False)
 
 
 def read_ply(path) -> tuple[np.ndarray, np.ndarray | None]:

@@ -12,6 +12,7 @@ camera"); ``rigkit eval`` compares it with the ground truth's.
 
 from __future__ import annotations
 
+import io
 import logging
 import re
 from pathlib import Path
@@ -58,12 +59,17 @@ def read_pfm(path) -> np.ndarray:
 
 def write_pfm(path, arr: np.ndarray) -> Path:
     """Write an H x W float32 array as little-endian PFM (NaN written as ``inf``)."""
+    data = _pfm_bytes(arr)
+    return atomic_write(path, lambda p: p.write_bytes(data))
+
+
+def _pfm_bytes(arr: np.ndarray) -> bytes:
     a = np.asarray(arr, dtype=np.float32)
     if a.ndim != 2:
         raise RigkitError(f"write_pfm needs an H x W array, got shape {a.shape}")
     a = np.where(np.isnan(a), np.inf, a).astype("<f4")
     head = f"Pf\n{a.shape[1]} {a.shape[0]}\n-1.0\n".encode()
-    return atomic_write(path, lambda p: p.write_bytes(head + np.flipud(a).tobytes()))
+    return head + np.flipud(a).tobytes()
 
 
 def read_depth(
@@ -166,7 +172,16 @@ def _depth_rig(camera, shape):
 
 
 def _write_depth_file(path: Path, depth: np.ndarray, scale: float) -> Path:
-    ext = path.suffix.lower()
+    data = encode_depth(path, depth, scale)
+    return atomic_write(path, lambda p: p.write_bytes(data))
+
+
+def encode_depth(path, depth: np.ndarray, scale: float = 0.001) -> bytes:
+    """The bytes ``write_depth`` writes for H x W float32 metres (NaN unknown) in the format of
+    ``path``'s extension: ``.png`` (uint16 units of ``scale``; beyond its range: unknown),
+    ``.npy`` (float32 metres) or ``.pfm``. For a caller that commits several files together
+    (``rigkit.pipeline.batch``)."""
+    ext = Path(path).suffix.lower()
     if ext == ".png":
         units = np.round(np.nan_to_num(depth, nan=0.0) / scale)
         over = units > 65535
@@ -177,13 +192,18 @@ def _write_depth_file(path: Path, depth: np.ndarray, scale: float) -> Path:
                 65535 * scale,
             )
         units[over | (units < 0)] = 0
-        data = encode_image(path, units.astype(np.uint16))
-        return atomic_write(path, lambda p: p.write_bytes(data))
+        return encode_image(path, units.astype(np.uint16))
     if ext == ".npy":
-        return atomic_write(path, lambda p: np.save(p, depth.astype(np.float32)))
+        return _npy_bytes(depth.astype(np.float32))
     if ext == ".pfm":
-        return write_pfm(path, depth)
+        return _pfm_bytes(depth)
     raise RigkitError(f"unknown depth format {ext!r} for {path}; use .png, .npy or .pfm")
+
+
+def _npy_bytes(arr: np.ndarray) -> bytes:
+    buf = io.BytesIO()
+    np.save(buf, arr)  # the same bytes as np.save to a file
+    return buf.getvalue()
 
 
 def read_disparity(
@@ -235,10 +255,16 @@ def _load_npy(path: Path, max_pixels: int | None) -> np.ndarray:
 
 def write_disparity(path, disp: np.ndarray) -> Path:
     """Write float32 disparity (pixels, NaN unknown) as ``.npy`` or ``.pfm``, atomically."""
+    data = encode_disparity(path, disp)
+    return atomic_write(path, lambda p: p.write_bytes(data))
+
+
+def encode_disparity(path, disp: np.ndarray) -> bytes:
+    """The bytes ``write_disparity`` writes (``.npy`` or ``.pfm`` by ``path``'s extension)."""
     disp = np.asarray(disp, dtype=np.float32)
     ext = Path(path).suffix.lower()
     if ext == ".npy":
-        return atomic_write(path, lambda p: np.save(p, disp))
+        return _npy_bytes(disp)
     if ext == ".pfm":
-        return write_pfm(path, disp)
+        return _pfm_bytes(disp)
     raise RigkitError(f"unknown disparity format {ext!r} for {path}; use .npy or .pfm")

@@ -9,7 +9,8 @@ RealSense recording; both share the per-frame writer here.
 from __future__ import annotations
 
 import logging
-from collections.abc import Callable
+import time
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -19,6 +20,16 @@ from ..errors import RigkitError
 from ..io.decode import DEFAULT_MAX_PIXELS
 from ..io.realsense_frames import MAX_DEPTH_M
 from ..rig import Rig
+from .batch import (
+    BatchConfig,
+    FrameJob,
+    Outputs,
+    Prepared,
+    commit,
+    failed_row,
+    manifest_path,
+    run_batch,
+)
 from .outputs import DEPTH_EXTS, check_outputs, output_path
 from .record import record_path, to_plain, write_record
 
@@ -31,14 +42,18 @@ def _no_bar(iterable, desc: str = "", total: int | None = None):
 
 @dataclass
 class FitRun:
-    """What a fit stage wrote: the depth maps (one per fitted frame), the record's path and
-    the record itself."""
+    """What a fit stage did: the depth maps of its frames, the record's path and the record,
+    the frames that failed (``on_error="skip"``) or were resumed, and the manifest."""
 
-    written: list[Path]
+    written: Sequence[Path]  # the depth maps of the frames that are done (batch.Outputs)
     record_path: Path
     record: dict = field(default_factory=dict)
     inputs: int = 0  # mono frames given (fit_recording: some may find no recorded frame)
     skipped: dict = field(default_factory=dict)  # role -> stems it lacked (skip_missing)
+    failed: list[str] = field(default_factory=list)  # stems of failed frames (on_error="skip")
+    resumed: int = 0  # frames a manifest showed complete (resume=True), not redone
+    manifest: Path | None = None  # manifest.jsonl (docs/formats.md)
+    reasons: dict = field(default_factory=dict)  # stem -> sentence, for the first failures
 
 
 def make_fitter(method, options: dict | None = None, max_depth: float | None = None):
@@ -105,45 +120,146 @@ def check_frame(mono, color, depth, rig, names) -> None:
             )
 
 
-@dataclass
-class FrameWriter:
-    """Fits one frame and writes its outputs: depth (``out``: a file or a folder), and when
-    given the support codes (8-bit PNG plus a coloured copy with its legend) and a preview.
+def fit_outputs(stem: str, out, many: bool, support=None, preview=None, camera=False) -> dict:
+    """{role: path} of one fitted frame: ``depth`` (and ``depth_camera``, its camera record,
+    when the map has one), ``support`` and ``support_color``, ``preview``."""
+    from ..io.depth import depth_camera_path
 
-    out_depth_scale: metres per unit of 16-bit depth PNGs written (.npy is always metres).
-    mono_name: the mono camera's name, recorded in the rig file beside each depth map.
-    submit(fn, *args) runs each write (default: at once; ``fit_recording`` hands them to a
-    thread)."""
+    depth = output_path(out, stem, many, ".png")
+    outs = {"depth": str(depth)}
+    if camera:
+        outs["depth_camera"] = str(depth_camera_path(depth))
+    if support:
+        raw = output_path(support, stem, many, ".png")
+        outs["support"] = str(raw)
+        outs["support_color"] = str(raw.with_suffix(".color.png"))
+    if preview:
+        outs["preview"] = str(output_path(preview, stem, many, ".png"))
+    return outs
 
-    out: str | Path
-    many: bool
-    support: str | Path | None = None
-    preview: str | Path | None = None
-    out_depth_scale: float = 0.001
-    mono_name: str = "mono"
-    submit: Callable | None = None
 
-    def __call__(self, fitter, rig, stem: str, mono, color, depth) -> Path:
-        from .. import io, viz
+def fit_config(fitter, method, options, rig, rig_file, outputs: dict, **params) -> BatchConfig:
+    """The picklable configuration of a fit batch and its hash (``batch.config_hash``).
 
-        submit = self.submit or (lambda fn, *a: fn(*a))
-        result = fitter.fit(mono, color, depth, rig)
-        out = output_path(self.out, stem, self.many, ".png")
-        # the map lies on the mono camera's pixels: record that camera beside it for 'rigkit eval'
-        camera = None if rig is None else Rig({self.mono_name: rig[rig.role("mono")]})
-        submit(io.write_depth, out, result.depth, self.out_depth_scale, camera)
-        if self.support:
-            raw = output_path(self.support, stem, self.many, ".png")
-            submit(io.write_image, raw, result.support.astype(np.uint8))
-            # the raw codes (0-4) look black in a viewer: a coloured copy with its legend beside
-            pic = viz.support_picture(result.support)
-            submit(io.write_image, raw.with_suffix(".color.png"), pic)
-        if self.preview:
-            path = output_path(self.preview, stem, self.many, ".png")
-            submit(io.write_image, path, fitter.preview(result, mono, color, depth))
+    fitter: the fitter built (its name and resolved conf go into the hash); method / options:
+    what rebuilds it in another process (a name; an object fitter travels as itself). rig: the
+    fitter's Rig (or None); rig_file: the rig file read, whose bytes are hashed. outputs:
+    {role: path} of one frame (the roles and extensions are hashed). params: mono_name,
+    depth_scale, out_depth_scale, max_depth, max_pixels."""
+    from .batch import config_hash, file_digest, rig_fields
+
+    digest = config_hash(
+        {
+            "stage": "fit",
+            "method": fitter.name,
+            "conf": fitter.conf,
+            "rig": rig_fields(rig),
+            "rig_file": file_digest(rig_file),
+            "outputs": {role: Path(p).suffix.lower() for role, p in outputs.items()},
+            **{k: v for k, v in params.items() if k != "max_pixels"},  # it only refuses
+        }
+    )
+    build = {"method": method, "options": dict(options or {})}
+    if not isinstance(method, str):
+        build = {"method": fitter.name, "fitter": fitter}
+    return BatchConfig("fit", {**build, "rig": rig, **params}, digest)
+
+
+class FitWorker:
+    """The per-frame worker of the fit stages (``batch.build_worker``): reads a frame's files,
+    checks them, fits, and writes the depth (and its camera record, support codes with their
+    coloured copy, preview) together.
+
+    config.params: method, options (or fitter), rig (the fitter's two-camera Rig or None),
+    mono_name, depth_scale, out_depth_scale, max_depth, max_pixels. fitter: one already built
+    in this process (the local run), else it is built from the params."""
+
+    def __init__(self, config: BatchConfig, fitter=None):
+        p = config.params
+        self.config = config
+        self.fitter = (
+            fitter or p.get("fitter") or make_fitter(p["method"], p["options"], p["max_depth"])
+        )
+        self.rig = p["rig"]
+        rig = self.rig
+        # the map lies on the mono camera's pixels: its camera goes beside it for 'rigkit eval'
+        self.camera = None if rig is None else Rig({p["mono_name"]: rig[rig.role("mono")]})
+
+    def read(self, job: FrameJob):
+        """(mono, colour or None, depth in metres) of a job's files."""
+        from .. import io
+        from ..io.realsense_frames import limit_depth
+
+        p, f = self.config.params, job.inputs
+        m = io.read_image(f["image"], max_pixels=p["max_pixels"])
+        raw = io.read_depth(f["depth"], scale=p["depth_scale"], max_pixels=p["max_pixels"])
+        c = io.read_image(f["color"], max_pixels=p["max_pixels"]) if "color" in f else None
+        return m, c, limit_depth(raw, p["max_depth"])
+
+    def process(self, job: FrameJob, frame=None) -> dict:
+        """Fit and write one frame (``frame``: its arrays, else read from ``job.inputs``);
+        its manifest row."""
+        prep = self.prepare(job, frame)
+        return prep if isinstance(prep, dict) else commit(prep, self.config.digest)
+
+    def prepare(self, job: FrameJob, frame=None) -> Prepared | dict:
+        """Read, check and fit one frame: what ``batch.commit`` writes, or its failed row."""
+        t0 = time.perf_counter()
+        try:
+            return self._prepare(job, frame, t0)
+        except RigkitError as exc:
+            return failed_row(job, self.config.digest, exc, t0)
+
+    def _prepare(self, job: FrameJob, frame, t0: float) -> Prepared:
+        from .. import viz
+        from ..io.depth import _depth_rig, encode_depth
+        from ..io.images import encode_image
+
+        mono, color, depth = self.read(job) if frame is None else frame
+        src = job.inputs.get("recording")
+        names = {k: Path(job.inputs.get(k, src or "")) for k in ("image", "depth", "color")}
+        check_frame(mono, color, depth, self.rig, names)
+        result = self.fitter.fit(mono, color, depth, self.rig)
         known = np.isfinite(result.depth)
-        log.debug("%s: %.1f%% of pixels have depth", stem, 100 * known.mean())
-        return out
+        if not known.any():
+            raise RigkitError(blank_reason(self.fitter, result, names["image"].name))
+        outs, scale = job.outputs, self.config.params["out_depth_scale"]
+        z = result.depth
+        writes = [("depth", lambda t: t.write_bytes(encode_depth(outs["depth"], z, scale)))]
+        if "depth_camera" in outs:
+            cam = _depth_rig(self.camera, result.depth.shape)
+            writes.append(("depth_camera", lambda t: t.write_text(cam.to_yaml())))
+        if "support" in outs:
+            codes = result.support.astype(np.uint8)
+            writes.append(("support", lambda t: t.write_bytes(encode_image(t, codes))))
+            # the raw codes (0-4) look black in a viewer: a coloured copy with its legend beside
+            pic = lambda t: t.write_bytes(encode_image(t, viz.support_picture(result.support)))  # noqa: E731
+            writes.append(("support_color", pic))
+        if "preview" in outs:
+            shown = self.fitter.preview(result, mono, color, depth)
+            writes.append(("preview", lambda t: t.write_bytes(encode_image(t, shown))))
+        # without a camera, an old NAME.rig.yaml from an earlier run must not claim one
+        stale = [] if "depth_camera" in outs else [_camera_file(outs["depth"])]
+        log.debug("%s: %.1f%% of pixels have depth", job.stem, 100 * known.mean())
+        metrics = {"coverage": round(float(known.mean()), 4)}
+        return Prepared(job, [(outs[r], fn) for r, fn in writes], metrics, t0, stale)
+
+
+def _camera_file(depth_path) -> str:
+    from ..io.depth import depth_camera_path
+
+    return str(depth_camera_path(depth_path))
+
+
+def blank_reason(fitter, result, image: str) -> str:
+    """The sentence for a fit that found no depth anywhere (a blank or textureless pair): a
+    per-frame failure, never an all-unknown map written as a success."""
+    n = result.info.get("matches_with_depth") if isinstance(result.info, dict) else None
+    why = f"only {n} usable feature matches with depth" if n is not None else "no pixel had depth"
+    return (
+        f"method '{fitter.name}' found no depth for {image} ({why}: a blank or textureless "
+        "pair, or the cameras do not overlap), so nothing was written for it"
+    )
 
 
 def rig_source(fitter) -> dict:
@@ -215,6 +331,9 @@ def fit_frames(
     preview=None,
     skip_missing: bool = False,
     max_pixels: int | None = DEFAULT_MAX_PIXELS,
+    on_error: str = "stop",
+    resume: bool = False,
+    executor=None,
     progress=_no_bar,
 ) -> FitRun:
     """Fit depth for the mono camera from image / depth files, one frame or folders of them.
@@ -230,10 +349,17 @@ def fit_frames(
     ``progress(iterable, desc=..., total=...)`` wraps each loop (a progress bar).
     skip_missing: leave out frames that one input lacks (``FitRun.skipped``) instead of
     refusing (``io.pair_frames``). max_pixels: the largest image read, checked from each file's
-    header before it is decoded (None: no limit).
+    header before it is decoded (None: no limit). on_error: "stop" (the first failed frame
+    raises its RigkitError) or "skip" (it is named in ``FitRun.failed`` and the manifest, and
+    the batch goes on). resume: skip the frames the manifest shows complete under the same
+    configuration (``rigkit.pipeline.batch``). executor: ``executor(config, jobs) -> rows``
+    runs the frames elsewhere (``batch.run_chunk`` on a cluster); None: here, in order.
 
-    Writes each frame's outputs atomically and the configuration record beside them; returns
-    a :class:`FitRun`. Bad input raises RigkitError in one sentence, before any output.
+    Writes each frame's outputs together, atomically, one manifest row per frame
+    (``manifest.jsonl``) and the configuration record beside them; returns a :class:`FitRun`.
+    Bad input raises RigkitError in one sentence, before any output. A frame that fails (a
+    corrupt file, no valid depth, wrong sizes, a blank pair) leaves its old outputs as they
+    were.
     """
     from .. import io
     from ..io.realsense_frames import limit_depth
@@ -270,12 +396,21 @@ def fit_frames(
         many,
         {f"--{k}": v for k, v in inputs.items()},
     )  # fmt: skip
-    write = FrameWriter(out, many, support, preview, out_depth_scale, mono)
-    written = []
-    for fr in progress(frames, desc=f"fit {fitter.name}"):
-        m, c, d = read(fr)
-        check_frame(m, c, d, rig, fr)
-        written.append(write(fitter, rig, fr["image"].stem, m, c, d))
+    jobs = [
+        FrameJob(
+            fr["image"].stem,
+            {role: str(path) for role, path in fr.items()},
+            fit_outputs(fr["image"].stem, out, many, support, preview, rig is not None),
+        )
+        for fr in frames
+    ]
+    config = fit_config(
+        fitter, method, options, rig, rig_name, jobs[0].outputs, mono_name=mono,
+        depth_scale=depth_scale, out_depth_scale=out_depth_scale, max_depth=max_depth,
+        max_pixels=max_pixels,
+    )  # fmt: skip
+    manifest = manifest_path(out, many)
+    summary = run_batch(config, jobs, manifest, on_error, resume, progress, executor, fitter=fitter)
     record = {
         "method": fitter.name,
         "conf": fitter.conf,
@@ -287,8 +422,11 @@ def fit_frames(
         "skipped": pairing.missing,
         **rig_source(fitter),
     }
-    path = write_record(record_path(written, many, "fit"), record)
-    return FitRun(written, path, to_plain(record), len(frames), pairing.missing)
+    path = write_record(record_path([Path(jobs[0].outputs["depth"])], many, "fit"), record)
+    return FitRun(
+        Outputs(jobs, ("depth",), summary.failed), path, to_plain(record), len(frames),
+        pairing.missing, summary.failed, summary.resumed, summary.manifest, summary.reasons,
+    )  # fmt: skip
 
 
 def read_frames(

@@ -20,13 +20,14 @@ import numpy as np
 from ..errors import RigkitError
 from ..io.realsense_frames import MAX_DEPTH_M
 from ..rig import Rig
+from .batch import Batch, FrameJob, Outputs, build_worker, commit, manifest_path
 from .fit import (
     FitRun,
-    FrameWriter,
     _no_bar,
     calibration_frames,
-    check_frame,
     check_needs,
+    fit_config,
+    fit_outputs,
     load_rig,
     log,
     make_fitter,
@@ -117,6 +118,8 @@ def fit_recording(
     out_depth_scale: float = 0.001,
     support=None,
     preview=None,
+    on_error: str = "stop",
+    resume: bool = False,
     progress=_no_bar,
 ) -> FitRun:
     """Fit depth for each mono image from the recorded frame nearest in time.
@@ -127,8 +130,9 @@ def fit_recording(
     topics: {kind: topic} for ROS bags). align: "auto" | "rs" | "rigkit" | "none", how depth
     reaches the mono camera (:func:`bag_route`). max_skew / depth_skew / time_offset: ms (see
     the module docstring). The other arguments are those of ``fit_frames``; ``auto`` without
-    a rig self-calibrates from the first ``frames`` pairs. Returns a :class:`FitRun` whose
-    record holds the pairing's skews.
+    a rig self-calibrates from the first ``frames`` pairs; on_error and resume as there (one
+    manifest row per mono frame fitted). Returns a :class:`FitRun` whose record holds the
+    pairing's skews.
     """
     from .. import io
     from ..fit.align import depth_aligner
@@ -152,7 +156,7 @@ def fit_recording(
         many,
         {"--image": monos, "--bag": [Path(bag)]},
     )  # fmt: skip
-    written, skews = [], []
+    jobs, skews = [], []  # jobs: the frames fitted or resumed, small plain records
     nearest: dict = {}  # the mono frame skipped nearest to a recorded frame
 
     def on_skip(k, fr, skew):
@@ -179,51 +183,68 @@ def fit_recording(
         else:
             sorted_t = [times[i] + time_offset for i in order]
             pairs = assign_nearest(sorted_t, frames, lambda f: f.timestamp, mono_skew, on_skip)
+        outs = lambda stem: fit_outputs(stem, out, many, support, preview, fit_rig is not None)  # noqa: E731
+        config = fit_config(
+            fitter, method, options, fit_rig, rig_name, outs(monos[0].stem), mono_name=mono,
+            depth_scale=None, out_depth_scale=out_depth_scale, max_depth=max_depth,
+            max_pixels=None,
+            bag=_bag_fields(rec, mode, direct, (depth_skew, max_skew, time_offset)),
+        )  # fmt: skip
+        worker = build_worker(config, fitter=fitter)
         # Reading mono PNGs and writing outputs (cv2 releases the GIL) overlap with fitting.
         pool = ThreadPoolExecutor(max_workers=2, thread_name_prefix="rigkit-fit-io")
         reads: dict = {}
         pending: deque = deque()
 
-        def submit(fn, *a):
-            pending.append(pool.submit(fn, *a))
-            while len(pending) > 8:  # bound the memory held by queued writes
-                pending.popleft().result()
-
-        write = FrameWriter(out, many, support, preview, out_depth_scale, mono, submit)
-        try:
+        def rows():
             for k, fr, skew in progress(pairs, desc=f"fit {fitter.name} --bag", total=len(monos)):
                 for j in range(k, min(k + 3, len(order))):
                     if j not in reads:
                         reads[j] = pool.submit(io.read_image, monos[order[j]])
                 path = monos[order[k]]
-                image_k = reads.pop(k).result()
+                image_k = reads.pop(k)
                 for j in [j for j in reads if j < k]:  # mono frames skipped by the pairing
                     reads.pop(j)
                 if not fr.aligned and not direct:
                     raise RigkitError(
                         "--bag-align none leaves depth unaligned; fitting needs it aligned"
                     )
-                where = Path(f"{rec.path.name} frame {fr.frame_number}")
-                color = None if direct else fr.color
-                names = {"image": path, "depth": where, "color": where}
+                where = f"{rec.path.name} frame {fr.frame_number}"
                 if not np.isfinite(fr.depth).any():  # a RealSense's first frames can be empty
                     log.warning("%s holds no valid depth; skipped", where)
                     continue
-                check_frame(image_k, color, fr.depth, fit_rig, names)
-                written.append(write(fitter, fit_rig, path.stem, image_k, color, fr.depth))
+                job = FrameJob(path.stem, {"image": str(path), "recording": where}, outs(path.stem))
+                jobs.append(job)
                 skews.append(skew)
+                if batch.is_done(job):
+                    continue
+                color = None if direct else fr.color
+                prep = worker.prepare(job, (image_k.result(), color, fr.depth))
+                if isinstance(prep, dict):  # failed: its row after those queued before it
+                    while pending:
+                        yield pending.popleft().result()
+                    yield prep
+                    continue
+                pending.append(pool.submit(commit, prep, config.digest))
+                while len(pending) > 8:  # bound the memory held by queued writes
+                    yield pending.popleft().result()
             while pending:
-                pending.popleft().result()
+                yield pending.popleft().result()
+
+        folders = {Path(p).parent for p in outs(monos[0].stem).values()}
+        try:
+            with Batch(config, manifest_path(out, many), on_error, resume, folders) as batch:
+                summary = batch.consume(rows())
         finally:
             frames.close()  # stop the playback now if the mono frames ran out first
             pool.shutdown(wait=True, cancel_futures=True)
         stats = dict(rec.stats)
         name = rec.path.name
     unpaired = _unpaired_colour(stats, name, direct)
-    unmatched = _unmatched_mono(nearest, len(monos) - len(written), len(monos), mono_skew, direct)
-    if not written:
+    unmatched = _unmatched_mono(nearest, len(monos) - len(jobs), len(monos), mono_skew, direct)
+    if not jobs:
         raise RigkitError(unpaired if stats.get("pairs", 0) == 0 and unpaired else unmatched)
-    for msg in (unpaired, unmatched if len(written) < len(monos) else None):
+    for msg in (unpaired, unmatched if len(jobs) < len(monos) else None):
         if msg:
             log.warning("%s", msg)
     abs_skew = np.abs(np.asarray(skews, dtype=np.float64))
@@ -237,7 +258,7 @@ def fit_recording(
         else stats.get("align"),
         "out_depth_scale": out_depth_scale,
         "max_depth_m": max_depth,
-        "frames": len(written),
+        "frames": len(jobs),
         **rig_source(fitter),
         "pairing_skew_ms": {
             "median": float(np.median(abs_skew)) if abs_skew.size else None,
@@ -247,8 +268,21 @@ def fit_recording(
             "window_color_depth": None if direct else float(depth_skew),
         },
     }
-    path = write_record(record_path(written, many, "fit"), record)
-    return FitRun(written, path, to_plain(record), len(monos))
+    path = write_record(record_path([Path(jobs[0].outputs["depth"])], many, "fit"), record)
+    written = Outputs(jobs, ("depth",), summary.failed)
+    return FitRun(
+        written, path, to_plain(record), len(monos), {}, summary.failed, summary.resumed,
+        summary.manifest, summary.reasons,
+    )  # fmt: skip
+
+
+def _bag_fields(rec, mode: str, direct: bool, windows: tuple) -> dict:
+    """What of the recording changes the outputs, for the configuration hash: its file's
+    size and time (not its contents: hashing gigabytes would cost more than the fit), the
+    alignment route and the pairing's windows (depth_skew, max_skew, time_offset; ms)."""
+    st = rec.path.stat()
+    return {"name": rec.path.name, "bytes": st.st_size, "mtime_ns": st.st_mtime_ns,
+            "align": mode, "direct": direct, "windows_ms": list(windows)}  # fmt: skip
 
 
 def _unpaired_colour(stats: dict, name: str, direct: bool) -> str | None:

@@ -8,6 +8,8 @@ options and the rectified geometry) beside the outputs.
 from __future__ import annotations
 
 import logging
+import time
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -16,6 +18,19 @@ import numpy as np
 from ..errors import RigkitError
 from ..io.decode import DEFAULT_MAX_PIXELS
 from ..rig import Rig
+from .batch import (
+    BatchConfig,
+    FrameJob,
+    Outputs,
+    Prepared,
+    commit,
+    config_hash,
+    failed_row,
+    file_digest,
+    manifest_path,
+    rig_fields,
+    run_batch,
+)
 from .fit import _no_bar
 from .outputs import CLOUD_EXTS, DEPTH_EXTS, check_outputs, output_path
 from .record import record_path, to_plain, write_record
@@ -25,13 +40,18 @@ log = logging.getLogger("rigkit.stereo")
 
 @dataclass
 class StereoRun:
-    """What ``stereo_frames`` wrote: every output file, the record's path and the record."""
+    """What ``stereo_frames`` did: every output file of the pairs done, the record's path and
+    the record, the pairs that failed (``on_error="skip"``) or were resumed, the manifest."""
 
-    written: list[Path]
+    written: Sequence[Path]  # the outputs of the pairs that are done (batch.Outputs)
     record_path: Path
     record: dict = field(default_factory=dict)
     pairs: int = 0
     skipped: dict = field(default_factory=dict)  # role -> stems it lacked (skip_missing)
+    failed: list[str] = field(default_factory=list)  # stems of failed pairs (on_error="skip")
+    resumed: int = 0  # pairs a manifest showed complete (resume=True), not redone
+    manifest: Path | None = None
+    reasons: dict = field(default_factory=dict)  # stem -> sentence, for the first failures
 
 
 def camera_names(rig: Rig, left: str | None, right: str | None) -> tuple[str, str]:
@@ -105,6 +125,9 @@ def stereo_frames(
     out_depth_scale: float = 0.001,
     skip_missing: bool = False,
     max_pixels: int | None = DEFAULT_MAX_PIXELS,
+    on_error: str = "stop",
+    resume: bool = False,
+    executor=None,
     progress=_no_bar,
 ) -> StereoRun:
     """Depth for the left camera of each stereo pair.
@@ -117,11 +140,12 @@ def stereo_frames(
     (.png 16-bit in units of ``out_depth_scale`` metres, or .npy metres), out_cloud (.ply),
     preview (.png): a file or a folder each, at least one. skip_missing: leave out pairs that
     one side lacks (``StereoRun.skipped``) instead of refusing. max_pixels: the largest image
-    read, checked from each file's header (None: no limit). Returns a :class:`StereoRun`.
+    read, checked from each file's header (None: no limit). on_error, resume, executor: as
+    in ``fit_frames`` (a pair with no valid disparity is a failed frame). Each pair's outputs
+    are written together, one manifest row per pair. Returns a :class:`StereoRun`.
     """
     from .. import io
-    from ..io.cloud import write_ply
-    from ..stereo import StereoPipeline, point_cloud
+    from ..stereo import StereoPipeline
 
     if not any((out_disparity, out_depth, out_cloud, preview)):
         raise RigkitError(
@@ -131,7 +155,6 @@ def stereo_frames(
     rig = rig if isinstance(rig, Rig) else Rig.load(rig)
     left_cam, right_cam = camera_names(rig, left_camera, right_camera)
     pipe = StereoPipeline(rig, left_cam, right_cam, rectified, preset, dict(options or {}))
-    on_disk = depth_rig(rig, left_cam, pipe.rectification, rectified_grid)
     pairing = io.pair_frames(
         {
             "left": io.list_files(left, io.images.IMAGE_EXTS),
@@ -150,31 +173,33 @@ def stereo_frames(
         many,
         {"--left": [fr["left"] for fr in frames], "--right": [fr["right"] for fr in frames]},
     )  # fmt: skip
-    written = []
-    for fr in progress(frames, desc=f"stereo {preset}"):
-        stem = fr["left"].stem
-        image = io.read_image(fr["left"], max_pixels=max_pixels)
-        res = pipe.process(image, io.read_image(fr["right"], max_pixels=max_pixels))
-        if out_disparity:
-            path = output_path(out_disparity, stem, many, ".npy")
-            written.append(io.write_disparity(path, res.disparity))
-        depth = res.depth if rectified_grid else res.rect.to_left_grid(res.depth)
-        if out_depth:
-            path = output_path(out_depth, stem, many, ".png")
-            written.append(io.write_depth(path, depth, out_depth_scale, camera=on_disk))
-        if out_cloud:
-            pts, cols = point_cloud(res.disparity, res.rect.Q, res.left_rect, res.rect.R_left)
-            written.append(write_ply(output_path(out_cloud, stem, many, ".ply"), pts, cols))
-        if preview:
-            shown = res.left_rect if rectified_grid else image
-            pic = stereo_preview(left_cam, shown, depth, rectified_grid)
-            written.append(io.write_image(output_path(preview, stem, many, ".png"), pic))
-        log.debug(
-            "%s: %.1f%% of pixels have depth, %.0f ms",
-            stem,
-            100 * np.isfinite(depth).mean(),
-            1000 * res.info["timings"]["total"],
+    jobs = [
+        FrameJob(
+            fr["left"].stem,
+            {"left": str(fr["left"]), "right": str(fr["right"])},
+            stereo_outputs(fr["left"].stem, many, out_disparity, out_depth, out_cloud, preview),
         )
+        for fr in frames
+    ]
+    params = dict(
+        rig=rig, left_camera=left_cam, right_camera=right_cam, rectified=bool(rectified),
+        preset=preset, options=dict(options or {}), rectified_grid=bool(rectified_grid),
+        out_depth_scale=out_depth_scale, max_pixels=max_pixels,
+    )  # fmt: skip
+    digest = config_hash(
+        {
+            "stage": "stereo",
+            "conf": pipe.conf,
+            "rig": rig_fields(rig),
+            "rig_file": file_digest(rig_name),
+            "outputs": {role: Path(p).suffix.lower() for role, p in jobs[0].outputs.items()},
+            **{k: v for k, v in params.items() if k not in ("rig", "max_pixels", "options")},
+        }
+    )
+    config = BatchConfig("stereo", params, digest)
+    primary = next(s for s in (out_depth, out_disparity, out_cloud, preview) if s)
+    manifest = manifest_path(primary, many)
+    summary = run_batch(config, jobs, manifest, on_error, resume, progress, executor, pipe=pipe)
     rect = pipe.rectification
     record = {
         "preset": preset,
@@ -197,5 +222,97 @@ def stereo_frames(
         },
         "out_depth_scale": out_depth_scale,
     }
-    path = write_record(record_path(written, many, "stereo"), record)
-    return StereoRun(written, path, to_plain(record), len(frames), pairing.missing)
+    first = next(p for r, p in jobs[0].outputs.items() if r != "depth_camera")
+    path = write_record(record_path([Path(first)], many, "stereo"), record)
+    written = Outputs(jobs, ("disparity", "depth", "cloud", "preview"), summary.failed)
+    return StereoRun(
+        written, path, to_plain(record), len(frames), pairing.missing, summary.failed,
+        summary.resumed, summary.manifest, summary.reasons,
+    )  # fmt: skip
+
+
+def stereo_outputs(stem: str, many: bool, disparity, depth, cloud, preview) -> dict:
+    """{role: path} of one pair: ``disparity``, ``depth`` with ``depth_camera`` (the grid's
+    camera record beside it), ``cloud``, ``preview``, for those given."""
+    from ..io.depth import depth_camera_path
+
+    outs = {}
+    if disparity:
+        outs["disparity"] = str(output_path(disparity, stem, many, ".npy"))
+    if depth:
+        outs["depth"] = str(output_path(depth, stem, many, ".png"))
+        outs["depth_camera"] = str(depth_camera_path(outs["depth"]))
+    if cloud:
+        outs["cloud"] = str(output_path(cloud, stem, many, ".ply"))
+    if preview:
+        outs["preview"] = str(output_path(preview, stem, many, ".png"))
+    return outs
+
+
+class StereoWorker:
+    """The per-pair worker of ``stereo_frames`` (``batch.build_worker``): reads both images,
+    matches them, and writes the pair's outputs together. config.params: rig, left_camera,
+    right_camera, rectified, preset, options, rectified_grid, out_depth_scale, max_pixels.
+    pipe: a StereoPipeline already built in this process (its rectification maps)."""
+
+    def __init__(self, config: BatchConfig, pipe=None):
+        from ..stereo import StereoPipeline
+
+        p = self.params = config.params
+        self.config = config
+        self.pipe = pipe or StereoPipeline(
+            p["rig"], p["left_camera"], p["right_camera"], p["rectified"], p["preset"],
+            dict(p["options"]),
+        )  # fmt: skip
+        self.on_disk = depth_rig(p["rig"], p["left_camera"], self.pipe.rectification,
+                                 p["rectified_grid"])  # fmt: skip
+
+    def process(self, job: FrameJob, frame=None) -> dict:
+        """Match and write one pair (``frame``: (left, right) arrays, else read); its row."""
+        t0 = time.perf_counter()
+        try:
+            prep = self._prepare(job, frame, t0)
+        except RigkitError as exc:
+            return failed_row(job, self.config.digest, exc, t0)
+        return commit(prep, self.config.digest)
+
+    def _prepare(self, job: FrameJob, frame, t0: float) -> Prepared:
+        from .. import io
+        from ..io.cloud import ply_writer
+        from ..io.depth import _depth_rig, encode_depth, encode_disparity
+        from ..io.images import encode_image
+        from ..stereo import point_cloud
+
+        p, outs, mp = self.params, job.outputs, self.params["max_pixels"]
+        if frame is None:
+            frame = (io.read_image(job.inputs["left"], max_pixels=mp),
+                     io.read_image(job.inputs["right"], max_pixels=mp))  # fmt: skip
+        image, right = frame
+        res = self.pipe.process(image, right)
+        if not np.isfinite(res.disparity).any():
+            raise RigkitError(
+                f"stereo found no valid disparity between {Path(job.inputs['left']).name} and "
+                f"{Path(job.inputs['right']).name} (a blank or textureless pair, or --near / "
+                "--far miss the scene), so nothing was written for it"
+            )
+        depth = res.depth if p["rectified_grid"] else res.rect.to_left_grid(res.depth)
+        writes = []
+        if "disparity" in outs:
+            d = outs["disparity"]
+            writes.append((d, lambda t: t.write_bytes(encode_disparity(d, res.disparity))))
+        if "depth" in outs:
+            z, scale = outs["depth"], p["out_depth_scale"]
+            cam = _depth_rig(self.on_disk, depth.shape)
+            writes.append((z, lambda t: t.write_bytes(encode_depth(z, depth, scale))))
+            writes.append((outs["depth_camera"], lambda t: t.write_text(cam.to_yaml())))
+        if "cloud" in outs:
+            pts, cols = point_cloud(res.disparity, res.rect.Q, res.left_rect, res.rect.R_left)
+            writes.append((outs["cloud"], ply_writer(pts, cols)))
+        if "preview" in outs:
+            shown = res.left_rect if p["rectified_grid"] else image
+            pic = stereo_preview(p["left_camera"], shown, depth, p["rectified_grid"])
+            writes.append((outs["preview"], lambda t: t.write_bytes(encode_image(t, pic))))
+        coverage = float(np.isfinite(depth).mean())
+        log.debug("%s: %.1f%% of pixels have depth, %.0f ms", job.stem, 100 * coverage,
+                  1000 * res.info["timings"]["total"])  # fmt: skip
+        return Prepared(job, writes, {"coverage": round(coverage, 4)}, t0)

@@ -82,6 +82,7 @@ def test_every_cli_choice_comes_from_its_registry():
     from rigkit.calib.solve import MODELS
     from rigkit.commands._common import Registry
     from rigkit.io.realsense import ALIGN_MODES
+    from rigkit.pipeline.batch import ON_ERROR
     from rigkit.stereo import PRESETS
 
     expected = {
@@ -90,6 +91,7 @@ def test_every_cli_choice_comes_from_its_registry():
         "rigkit.stereo.PRESETS": list(PRESETS),
         "rigkit.calib.solve.MODELS": list(MODELS),
         "rigkit.io.realsense.ALIGN_MODES": list(ALIGN_MODES),
+        "rigkit.pipeline.batch.ON_ERROR": list(ON_ERROR),
     }
     seen = set()
     for name, p in _subparsers().items():

@@ -6,11 +6,10 @@ import json
 import subprocess
 import sys
 
-import numpy as np
 import pytest
 
 from rigkit import io
-from rigkit.synthetic import example_rig
+from rigkit.synthetic import default_scene, example_rig, render
 
 HEAVY = ("open3d", "pyrealsense2", "numba", "scipy.linalg", "tqdm", "PIL", "rerun")
 PROBE = """
@@ -26,10 +25,12 @@ def frame(tmp_path_factory):
     d = tmp_path_factory.mktemp("frame")
     rig = example_rig(mono_size=(160, 120), rs_size=(80, 60))
     rig.save(d / "rig.yaml")
-    rng = np.random.default_rng(0)
-    io.write_image(d / "mono.png", rng.integers(0, 255, (120, 160, 3), dtype=np.uint8))
-    io.write_image(d / "color.png", rng.integers(0, 255, (60, 80, 3), dtype=np.uint8))
-    io.write_depth(d / "depth.png", np.full((60, 80), 2.0, np.float32))
+    # a scene the two cameras share: feature refuses a pair it cannot match (issue 14, case 6)
+    scene = default_scene()
+    io.write_image(d / "mono.png", render(scene, rig["mono"])[0])
+    color, depth = render(scene, rig["realsense"], *rig.poses["realsense"])
+    io.write_image(d / "color.png", color)
+    io.write_depth(d / "depth.png", depth)
     return d
 
 

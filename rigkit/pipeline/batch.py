@@ -1,0 +1,421 @@
+"""The one batch core of ``fit_frames``, ``fit_recording`` and ``stereo_frames``.
+
+A batch is a list of frame jobs run by a per-frame worker, whose manifest rows a driver
+consumes (docs/reliability.md, "Keep-going, manifest, resume"; the manifest's format is in
+docs/formats.md).
+
+- :class:`FrameJob`: one frame as plain picklable data: its stem, its input paths by role
+  (``image``, ``depth``, ``color``; ``left``, ``right``) and its output paths by role
+  (``depth``, ``depth_camera``, ``support``, ``support_color``, ``preview``; ``disparity``,
+  ``cloud``).
+- :class:`BatchConfig`: what builds the worker, picklable: the stage (``"fit"`` or
+  ``"stereo"``), its parameters (method name, options, the fitter's Rig, scales, max_depth,
+  max_pixels, ...) and ``digest``, the configuration hash (:func:`config_hash`: sha256 of the
+  canonical JSON of everything that changes the outputs, never the frame list).
+- The worker (``build_worker(config)``: ``fit.FitWorker`` or ``stereo.StereoWorker``) reads,
+  checks, fits and writes the outputs of one frame together (``atomic_paths``), and returns
+  its manifest row: ``worker.process(job) -> row``. A ``RigkitError`` of the frame (a corrupt
+  or cut file, all-zero depth, wrong sizes, a blank pair) becomes a failed row with its
+  sentence; any other exception is a bug and propagates.
+- :class:`Batch`: the driver. It alone writes ``manifest.jsonl``: one JSON line per frame,
+  appended and flushed as each row arrives, so a SIGKILL loses at most the rows in flight. It
+  applies ``--resume`` (frames whose row is ok under the same digest and whose outputs all
+  exist with their recorded sizes are not redone), removes rigkit's own stray temporary files
+  of dead runs, and applies ``--on-error``: ``stop`` raises the first failure's sentence,
+  ``skip`` counts it, names it and goes on.
+
+Executor seam (for a distributed engine such as Dask, issue 16)::
+
+    config, jobs, batch = plan                      # built by a stage on the client
+    todo = batch.todo(jobs)                         # resume applied; temporaries removed
+    for chunk in chunks(todo):                      # ~1 s of work each
+        future = client.submit(run_chunk, config, chunk)
+    rows = (row for f in as_completed(futures) for row in f.result())
+    summary = batch.consume(rows, total=len(todo))  # manifest, on_error, counts
+
+:func:`run_chunk` ``(config, jobs) -> list[row]`` is module-level and takes picklable
+arguments only; its worker is built once per process and cached by ``config.digest``
+(:func:`worker_for`), so numba compilation, rectification maps and the fitter's caches are
+paid once per process, not per task. Rows may arrive in any order: the manifest is keyed by
+``frame``, and ``consume`` neither needs nor keeps them in order. Locally, :func:`local_rows`
+runs the jobs in this process, in order, lazily (so ``--on-error stop`` stops at once).
+
+Memory stays flat: nothing keeps a row after it is written; the summary keeps counts and the
+failed frames' stems.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import logging
+import os
+import time
+from collections.abc import Callable, Iterable, Iterator, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from .._atomic import atomic_paths, remove_stray_temporaries
+from ..errors import RigkitError
+
+log = logging.getLogger("rigkit.batch")
+
+MANIFEST = "manifest.jsonl"
+ON_ERROR = ("stop", "skip")
+MAX_REASONS = 20  # failures whose sentence the summary keeps (the manifest has them all)
+EXIT_FAILED_FRAMES = 3  # the CLI's exit code when --on-error skip left frames failed
+
+
+@dataclass(frozen=True)
+class FrameJob:
+    """One frame of a batch: ``stem``, ``inputs`` {role: path} and ``outputs`` {role: path},
+    all plain strings, so a job pickles small and reads the same on every machine."""
+
+    stem: str
+    inputs: dict[str, str]
+    outputs: dict[str, str]
+
+
+@dataclass(frozen=True)
+class BatchConfig:
+    """What a worker is built from: ``stage`` ("fit" | "stereo"), ``params`` (picklable: see
+    ``fit.FitWorker`` / ``stereo.StereoWorker``) and ``digest``, the configuration hash."""
+
+    stage: str
+    params: dict
+    digest: str
+
+
+def canonical_json(value) -> str:
+    """``value`` as JSON with sorted keys and no spaces (numpy values made plain)."""
+    from .record import to_plain
+
+    return json.dumps(to_plain(value), sort_keys=True, separators=(",", ":"), default=str)
+
+
+def config_hash(fields: dict) -> str:
+    """sha256 (hex) of the canonical JSON of ``fields``: everything that changes a batch's
+    outputs (method, resolved options, rig, scales, max_depth, which outputs), never the frame
+    list, so a resumed run with more frames keeps its hash."""
+    return hashlib.sha256(canonical_json(fields).encode()).hexdigest()
+
+
+def file_digest(path) -> str | None:
+    """sha256 of a file's bytes (a rig file's contents for the hash), None for None."""
+    if path is None:
+        return None
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+def rig_fields(rig) -> dict | None:
+    """A Rig as plain data for the hash: its file form plus which camera plays which role."""
+    if rig is None:
+        return None
+    return {"rig": rig.to_dict(), "roles": dict(getattr(rig, "roles", {}) or {})}
+
+
+def manifest_path(out, many: bool) -> Path:
+    """Where a batch's manifest goes: ``OUT/manifest.jsonl`` in an output folder, and
+    ``NAME.manifest.jsonl`` beside a single output file ``NAME.EXT`` (docs/formats.md)."""
+    p = Path(out)
+    if many or p.is_dir() or not p.suffix:
+        return p / MANIFEST
+    return p.with_name(p.stem + "." + MANIFEST)
+
+
+# -- the worker side ------------------------------------------------------------------------
+
+
+def build_worker(config: BatchConfig, **prebuilt):
+    """The per-frame worker of ``config.stage``; ``prebuilt`` hands objects already built on
+    this process to it (the fitter) instead of building them again."""
+    if config.stage == "fit":
+        from .fit import FitWorker
+
+        return FitWorker(config, **prebuilt)
+    if config.stage == "stereo":
+        from .stereo import StereoWorker
+
+        return StereoWorker(config, **prebuilt)
+    raise ValueError(f"config.stage must be 'fit' or 'stereo', got {config.stage!r}")
+
+
+_WORKERS: dict[str, object] = {}
+
+
+def worker_for(config: BatchConfig):
+    """This process's worker for ``config``, built on first use and kept (one per digest)."""
+    w = _WORKERS.get(config.digest)
+    if w is None:
+        if len(_WORKERS) >= 4:  # a long-lived process that saw many configurations
+            _WORKERS.clear()
+        w = _WORKERS[config.digest] = build_worker(config)
+    return w
+
+
+def run_chunk(config: BatchConfig, jobs: Sequence[FrameJob]) -> list[dict]:
+    """Run ``jobs`` with this process's worker for ``config``; their manifest rows, in the
+    jobs' order. The task of a distributed executor: picklable in, small rows out."""
+    worker = worker_for(config)
+    return [worker.process(job) for job in jobs]
+
+
+def local_rows(worker, jobs: Iterable[FrameJob]) -> Iterator[dict]:
+    """The local executor: each job run in this process, in order, as the driver asks."""
+    for job in jobs:
+        yield worker.process(job)
+
+
+@dataclass
+class Prepared:
+    """A frame fitted and checked, its outputs not yet written: ``writes`` [(path, fn)],
+    ``fn(tmp_path)`` writing one file; ``stale``: files to remove once committed (a depth
+    map's old camera record when the new one has none)."""
+
+    job: FrameJob
+    writes: list[tuple[str, Callable]]
+    metrics: dict
+    t0: float
+    stale: list[str] = field(default_factory=list)
+
+
+def row(job: FrameJob, digest: str, status: str, reason=None, sizes=None, metrics=None) -> dict:
+    """One manifest row (docs/formats.md, "manifest.jsonl")."""
+    outputs = {
+        role: {"path": path, "bytes": (sizes or {}).get(path)} for role, path in job.outputs.items()
+    }
+    return {
+        "frame": job.stem,
+        "status": status,
+        "reason": reason,
+        "inputs": dict(job.inputs),
+        "outputs": outputs,
+        **(metrics or {}),
+        "config": digest,
+    }
+
+
+def commit(prep: Prepared, digest: str) -> dict:
+    """Write every output of a prepared frame together (``atomic_paths``): its ok row, or a
+    failed row when a write fails (the old files are then left as they were)."""
+    paths = [p for p, _ in prep.writes]
+    try:
+        with atomic_paths(paths) as tmps:
+            for (path, fn), tmp in zip(prep.writes, tmps, strict=True):
+                if fn(tmp) is False:
+                    raise RigkitError(f"could not write {path}")
+    except RigkitError as exc:
+        return failed_row(prep.job, digest, exc, prep.t0)
+    for p in prep.stale:
+        if os.path.isfile(p):
+            os.unlink(p)
+    sizes = {p: os.path.getsize(p) for p in paths}
+    metrics = {**prep.metrics, "seconds": round(time.perf_counter() - prep.t0, 4)}
+    return row(prep.job, digest, "ok", None, sizes, metrics)
+
+
+def failed_row(job: FrameJob, digest: str, exc: Exception, t0: float) -> dict:
+    seconds = round(time.perf_counter() - t0, 4)
+    return row(job, digest, "failed", str(exc), None, {"coverage": None, "seconds": seconds})
+
+
+# -- the driver -----------------------------------------------------------------------------
+
+
+@dataclass
+class BatchSummary:
+    """What a batch did: frames ``ok`` (written now), ``resumed`` (left as a manifest said
+    they were complete), ``failed`` (stems, in the order they failed) and the manifest."""
+
+    manifest: Path
+    ok: int = 0
+    resumed: int = 0
+    failed: list[str] = field(default_factory=list)
+    removed: list[Path] = field(default_factory=list)  # stray temporaries of killed runs
+    reasons: dict[str, str] = field(default_factory=dict)  # stem -> sentence, first failures
+
+    @property
+    def done(self) -> int:
+        return self.ok + self.resumed
+
+
+class Batch:
+    """The driver of one batch: the manifest, ``--resume``, ``--on-error`` and the counts.
+
+    config: the batch's BatchConfig (its digest goes into every row). manifest: the path of
+    ``manifest.jsonl``. on_error: "stop" (the first failed frame raises its RigkitError; the
+    manifest keeps what was done) or "skip" (it is counted, named in the summary and the
+    batch goes on). resume: keep the manifest and skip the frames it shows complete.
+    folders: the output folders, where rigkit's own stray temporaries of dead runs are
+    removed at start. ``start()`` opens it; then ``todo(jobs)`` / ``is_done(job)`` and
+    ``consume(rows)`` or ``add(row)``; ``close()`` ends it (``with Batch(...) as b``)."""
+
+    def __init__(self, config: BatchConfig, manifest, on_error: str = "stop",
+                 resume: bool = False, folders: Iterable = ()):  # fmt: skip
+        if on_error not in ON_ERROR:
+            raise ValueError(f"on_error must be 'stop' or 'skip', got {on_error!r}")
+        self.config = config
+        self.on_error = on_error
+        self.resume = resume
+        self.folders = sorted({Path(f) for f in folders} | {Path(manifest).parent}, key=str)
+        self.summary = BatchSummary(Path(manifest))
+        self._done: set[str] = set()
+        self._file = None
+
+    def __enter__(self) -> Batch:
+        self.start()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def start(self) -> None:
+        path = self.summary.manifest
+        for folder in self.folders:
+            self.summary.removed += remove_stray_temporaries(folder)
+        if self.resume and path.is_file():
+            self._done = complete_frames(path, self.config.digest)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        # a new run starts a new manifest; a resumed one appends to the one it read
+        self._file = open(path, "a" if self.resume else "w", encoding="utf-8")  # noqa: SIM115
+
+    def close(self) -> None:
+        if self._file is not None:
+            self._file.close()
+            self._file = None
+
+    def is_done(self, job: FrameJob) -> bool:
+        """True when ``--resume`` found this frame complete (counted as resumed)."""
+        if job.stem in self._done:
+            self.summary.resumed += 1
+            return True
+        return False
+
+    def todo(self, jobs: Iterable[FrameJob]) -> list[FrameJob]:
+        """The jobs not already complete."""
+        return [j for j in jobs if not self.is_done(j)]
+
+    def add(self, r: dict) -> None:
+        """Write one row to the manifest (flushed), count it, apply ``on_error``."""
+        self._file.write(json.dumps(r, separators=(",", ":")) + "\n")
+        self._file.flush()
+        if r["status"] == "ok":
+            self.summary.ok += 1
+            return
+        self.summary.failed.append(r["frame"])
+        if len(self.summary.reasons) < MAX_REASONS:
+            self.summary.reasons[r["frame"]] = r["reason"]
+        if self.on_error == "stop":
+            raise RigkitError(r["reason"])
+        log.warning("frame %s failed: %s", r["frame"], r["reason"])
+
+    def consume(self, rows: Iterable[dict], progress=None, desc: str = "", total=None):
+        """``add`` every row of ``rows`` (an executor's), through ``progress`` (a bar)."""
+        it = progress(rows, desc=desc, total=total) if progress else rows
+        try:
+            for r in it:
+                self.add(r)
+        finally:
+            close = getattr(rows, "close", None)
+            if close:  # a lazy executor stops with the driver
+                close()
+        return self.summary
+
+
+def run_batch(config: BatchConfig, jobs: Sequence[FrameJob], manifest, on_error="stop",
+              resume=False, progress=None, executor=None, **prebuilt) -> BatchSummary:  # fmt: skip
+    """Run ``jobs`` through a :class:`Batch` writing ``manifest``; its summary.
+
+    executor: ``executor(config, jobs) -> iterable of rows`` (any order), e.g. chunks of
+    :func:`run_chunk` on a cluster; None runs them here, in order (:func:`local_rows`), with a
+    worker given ``prebuilt`` (the stage's fitter or stereo pipeline, already built)."""
+    folders = {Path(p).parent for j in jobs[:1] for p in j.outputs.values()}
+    with Batch(config, manifest, on_error, resume, folders) as batch:
+        todo = batch.todo(jobs)
+        what = config.params.get("method") or config.params.get("preset") or ""
+        if executor is None:
+            rows = local_rows(build_worker(config, **prebuilt), todo)
+        else:
+            rows = executor(config, todo)
+        return batch.consume(rows, progress, f"{config.stage} {what}", len(todo))
+
+
+def read_manifest(path) -> Iterator[dict]:
+    """The rows of a manifest. A last line cut by a kill (no newline) is dropped; any other
+    line that does not parse is an error naming the file and the line."""
+    with open(path, encoding="utf-8") as f:
+        for n, line in enumerate(f, 1):
+            if not line.endswith("\n"):
+                return  # the row in flight when the run was killed
+            try:
+                yield json.loads(line)
+            except json.JSONDecodeError:
+                raise RigkitError(
+                    f"{path} line {n} is not a JSON row; it is not a manifest rigkit wrote, so "
+                    "move it away or run without --resume"
+                ) from None
+
+
+def complete_frames(path: Path, digest: str) -> set[str]:
+    """The stems a manifest shows complete under ``digest``: the frame's last row is ok and
+    every output it lists exists with its recorded size. A manifest of another configuration
+    is refused. A cut last line is removed from the file, so rows appended after it parse."""
+    _drop_cut_line(path)
+    last: dict[str, dict] = {}
+    for r in read_manifest(path):
+        if r.get("config") != digest:
+            out = path.parent if path.name == MANIFEST else path
+            raise RigkitError(
+                f"{path} was written under another configuration (method, options, rig, scales "
+                f"or outputs differ), so --resume cannot reuse its frames; give another --out "
+                f"than {out}, or run without --resume to redo every frame"
+            )
+        last[r["frame"]] = r
+    done = set()
+    for stem, r in last.items():
+        outs = r.get("outputs") or {}
+        if r.get("status") == "ok" and all(_same_size(o) for o in outs.values()):
+            done.add(stem)
+    return done
+
+
+def _same_size(o: dict) -> bool:
+    try:
+        return os.path.getsize(o["path"]) == o["bytes"]
+    except (OSError, KeyError, TypeError):
+        return False
+
+
+def _drop_cut_line(path: Path) -> None:
+    with open(path, "rb+") as f:
+        data = f.read()
+        if data and not data.endswith(b"\n"):
+            f.truncate(data.rfind(b"\n") + 1)
+
+
+class Outputs(Sequence):
+    """The files a batch holds for its frames (``FitRun.written``): computed from the jobs
+    and the failed stems, so the summary keeps no per-frame list of its own."""
+
+    def __init__(self, jobs: Sequence[FrameJob], roles: Sequence[str], failed: Iterable[str]):
+        self._jobs, self._roles, self._failed = jobs, tuple(roles), set(failed)
+
+    def __iter__(self):
+        for j in self._jobs:
+            if j.stem not in self._failed:
+                for role in self._roles:
+                    if role in j.outputs:
+                        yield Path(j.outputs[role])
+
+    def __len__(self) -> int:
+        return sum(1 for _ in self)
+
+    def __getitem__(self, i):
+        items = list(self)
+        return items[i]
+
+    def __eq__(self, other) -> bool:
+        return isinstance(other, Sequence) and list(self) == list(other)
+
+    def __repr__(self) -> str:
+        return f"Outputs({list(self)!r})"

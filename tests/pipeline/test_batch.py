@@ -1,0 +1,173 @@
+"""The batch core (``rigkit.pipeline.batch``): manifest rows, resume under one configuration
+hash, the executor seam (``run_chunk`` on picklable jobs) and the outputs it writes."""
+
+from __future__ import annotations
+
+import functools
+import json
+import pickle
+
+import numpy as np
+import pytest
+
+from rigkit import synthetic as syn
+from rigkit.errors import RigkitError
+from rigkit.io import write_depth, write_image
+from rigkit.pipeline import batch, fit_frames, stereo_frames
+
+
+@functools.cache
+def _scene():
+    return syn.example_frame()[:4]  # rig (mono 160x120, RealSense 80x60), mono, colour, depth
+
+
+def _files(d, n):
+    rig, mono, color, depth = _scene()
+    rig.save(d / "rig.yaml")
+    for f in ("m", "c", "d"):
+        (d / f).mkdir(exist_ok=True)
+    for i in range(n):
+        # each frame differs (a shifted depth), so a mix-up of frames shows in the bytes
+        write_image(d / "m" / f"{i:03d}.png", mono)
+        write_image(d / "c" / f"{i:03d}.png", color)
+        write_depth(d / "d" / f"{i:03d}.png", depth + 0.01 * i)
+    return d
+
+
+def _rows(path):
+    return [json.loads(line) for line in path.read_text().splitlines()]
+
+
+def _fit(d, out, **kw):
+    kw = {"rig": str(d / "rig.yaml"), "preview": out / "p", **kw}
+    return fit_frames("reproject", d / "m", d / "d", out, **kw)
+
+
+def test_manifest_rows_are_complete_and_name_every_output_with_its_size(tmp_path):
+    d = _files(tmp_path, 3)
+    run = _fit(d, d / "o", support=d / "o" / "s")
+    rows = _rows(d / "o" / "manifest.jsonl")
+    assert run.manifest == d / "o" / "manifest.jsonl" and not run.failed
+    assert [r["frame"] for r in rows] == ["000", "001", "002"]
+    for r in rows:
+        assert set(r) == {"frame", "status", "reason", "inputs", "outputs", "coverage",
+                          "seconds", "config"}  # fmt: skip
+        assert r["status"] == "ok" and r["reason"] is None and r["config"] == rows[0]["config"]
+        assert r["inputs"] == {"image": str(d / "m" / f"{r['frame']}.png"),
+                               "depth": str(d / "d" / f"{r['frame']}.png")}  # fmt: skip
+        assert set(r["outputs"]) == {"depth", "depth_camera", "support", "support_color", "preview"}
+        for o in r["outputs"].values():
+            assert (d / o["path"]).stat().st_size == o["bytes"]
+        assert 0.9 < r["coverage"] <= 1 and r["seconds"] > 0
+    assert list(run.written) == [d / "o" / f"00{i}.png" for i in range(3)]
+
+
+def test_a_single_output_file_gets_its_manifest_beside_it(tmp_path):
+    d = _files(tmp_path, 1)
+    run = fit_frames("reproject", d / "m" / "000.png", d / "d" / "000.png", d / "x.npy",
+                     rig=str(d / "rig.yaml"))  # fmt: skip
+    assert run.manifest == d / "x.manifest.jsonl"
+    (row,) = _rows(run.manifest)
+    assert row["outputs"]["depth"] == {
+        "path": str(d / "x.npy"),
+        "bytes": (d / "x.npy").stat().st_size,
+    }
+
+
+def test_resume_redoes_only_failed_or_incomplete_frames_byte_identical_to_a_clean_run(tmp_path):
+    d = _files(tmp_path, 5)
+    clean = _fit(d, d / "clean")
+    good = (d / "d" / "002.png").read_bytes()
+    (d / "d" / "002.png").write_bytes(good[:100])
+    run = _fit(d, d / "o", on_error="skip")
+    assert run.failed == ["002"] and "cut short" in run.reasons["002"]
+    assert len(run.written) == 4 and d / "o" / "002.png" not in list(run.written)
+    (d / "d" / "002.png").write_bytes(good)
+    (d / "o" / "p" / "004.png").write_bytes(b"cut")  # an output changed since: its size differs
+    again = _fit(d, d / "o", resume=True)
+    assert again.resumed == 3 and not again.failed and len(again.written) == 5
+    rows = _rows(d / "o" / "manifest.jsonl")
+    assert [r["frame"] for r in rows[5:]] == ["002", "004"]  # appended: only the two redone
+    for sub in ("", "p"):
+        for i in range(5):
+            name = f"{sub}/00{i}.png".lstrip("/")
+            assert (d / "o" / name).read_bytes() == (d / "clean" / name).read_bytes(), name
+    assert clean.record == again.record
+
+
+def test_resume_refuses_a_manifest_of_another_configuration_naming_out_and_resume(tmp_path):
+    d = _files(tmp_path, 2)
+    _fit(d, d / "o")
+    with pytest.raises(RigkitError, match=r"another configuration.*--out.*--resume"):
+        _fit(d, d / "o", resume=True, out_depth_scale=0.0001)
+    # the frame list is not part of the configuration: more frames resume the same batch
+    _files(tmp_path, 3)
+    assert _fit(d, d / "o", resume=True).resumed == 2
+
+
+def test_a_cut_last_row_is_dropped_and_the_frame_redone(tmp_path):
+    d = _files(tmp_path, 3)
+    _fit(d, d / "o")
+    m = d / "o" / "manifest.jsonl"
+    text = m.read_text()
+    m.write_text(text[: len(text) - 40])  # killed while the last row was written
+    again = _fit(d, d / "o", resume=True)
+    assert again.resumed == 2
+    assert [r["frame"] for r in _rows(m)] == ["000", "001", "002"]
+
+
+def test_run_chunk_on_picklable_jobs_writes_what_the_local_run_writes(tmp_path):
+    """The executor seam: config and jobs pickle, a fresh worker (built from the config, as in
+    another process) writes the same bytes, and its rows carry the config's hash."""
+    d = _files(tmp_path, 3)
+    local = _fit(d, d / "a")
+    seen = []
+
+    def remote(config, jobs):  # a stand-in for a cluster: pickled there and back, 2 per task
+        config, jobs = pickle.loads(pickle.dumps((config, list(jobs))))
+        batch._WORKERS.clear()
+        for k in range(0, len(jobs), 2):
+            rows = pickle.loads(pickle.dumps(batch.run_chunk(config, jobs[k : k + 2])))
+            seen.append((config.digest, len(batch._WORKERS)))
+            yield from reversed(rows)  # rows may come back in any order
+
+    run = _fit(d, d / "b", executor=remote)
+    assert not run.failed and len(run.written) == 3 and seen[-1][1] == 1  # one worker, reused
+    rows = _rows(run.manifest)
+    assert [r["frame"] for r in rows] == ["001", "000", "002"]
+    assert {r["config"] for r in rows} == {seen[0][0], _rows(local.manifest)[0]["config"]}
+    for name in ("000.png", "001.png", "002.png", "p/001.png", "000.rig.yaml"):
+        assert (d / "b" / name).read_bytes() == (d / "a" / name).read_bytes(), name
+
+
+def test_stereo_frames_skips_a_corrupt_pair_and_resumes(tmp_path):
+    rig = syn.example_rig(mono_size=(160, 120), rs_size=(160, 120), angle_deg=0.0)
+    rig.save(tmp_path / "rig.yaml")
+    scene = syn.default_scene()
+    left, _ = syn.render(scene, rig["mono"])
+    right, _ = syn.render(scene, rig["realsense"], *rig.poses["realsense"])
+    for side, img in (("l", left), ("r", right)):
+        (tmp_path / side).mkdir()
+        for i in range(3):
+            write_image(tmp_path / side / f"{i}.png", img)
+    (tmp_path / "r" / "1.png").write_bytes(b"not a png")
+    kw = dict(left_camera="mono", right_camera="realsense", preset="fast",
+              out_depth=tmp_path / "z", out_disparity=tmp_path / "z")  # fmt: skip
+    run = stereo_frames(
+        tmp_path / "rig.yaml", tmp_path / "l", tmp_path / "r", on_error="skip", **kw
+    )
+    assert run.failed == ["1"] and len(run.written) == 4
+    write_image(tmp_path / "r" / "1.png", right)
+    again = stereo_frames(tmp_path / "rig.yaml", tmp_path / "l", tmp_path / "r", resume=True, **kw)
+    assert again.resumed == 2 and not again.failed
+    rows = _rows(tmp_path / "z" / "manifest.jsonl")
+    assert [r["frame"] for r in rows] == ["0", "1", "2", "1"]
+    assert set(rows[-1]["outputs"]) == {"disparity", "depth", "depth_camera"}
+    np.testing.assert_array_equal(
+        np.load(tmp_path / "z" / "1.npy"), np.load(tmp_path / "z" / "0.npy")
+    )
+
+
+def test_on_error_is_checked(tmp_path):
+    with pytest.raises(ValueError, match="on_error"):
+        batch.Batch(batch.BatchConfig("fit", {}, "x"), tmp_path / "m.jsonl", on_error="ignore")
