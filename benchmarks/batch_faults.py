@@ -163,6 +163,10 @@ def main() -> int:
             0.45 * n <= k["rows"] <= 0.6 * n
         )
         checks["every frame has a row"] = len(rows) == n
+        bad_before = sum(1 for s in bad if int(s[1:]) < k["rows"])
+        checks["--resume redid only what the kill left and the failed frames"] = (
+            r["rows"] <= n - k["rows"] + bad_before + 1  # +1: a row cut by the kill
+        )
         good = [f"f{i:05d}" for i in range(n) if f"f{i:05d}" not in bad]
         same = all(
             (out / f"{s}{ext}").read_bytes() == (clean / f"{s}{ext}").read_bytes()
@@ -178,10 +182,8 @@ def main() -> int:
         )
         temps = [p.name for p in out.iterdir() if ".rigkit-" in p.name]
         checks["no temporary file left"] = not temps
-        resumed_rows = r["rows"] - k["rows"]
-        print(
-            f"rows written by --resume: {resumed_rows} (frames left by the kill: {n - k['rows']})"
-        )
+        print(f"rows written by --resume: {r['rows']} (frames the kill left: {n - k['rows']}, "
+              f"plus the bad frames before it, redone as failed rows are)")  # fmt: skip
         h100, hn = c["at"].get(100, {}), c["at"].get(n) or c["last"]
         print("clean run, RSS (MiB):   frame  VmRSS  VmHWM (peak so far)")
         for label, s in (("100", h100), (str(n), hn)):
