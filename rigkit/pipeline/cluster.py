@@ -1,0 +1,297 @@
+"""A batch's chunks of frames on a Dask distributed cluster (``--scheduler``, rigkit[cluster]).
+
+The batch core (``batch.py``) owns the work: ``run_chunk(config, jobs) -> rows`` fits a chunk of
+frames and writes their outputs atomically, and its driver writes the manifest, the summary and
+the progress from the rows it is handed. This module only moves chunks to Dask workers and rows
+back (docs/scale.md):
+
+- :func:`parse_scheduler` / :func:`connect`: ``tcp://HOST:PORT`` (a running ``dask scheduler``)
+  or ``local[:N]`` (a ``LocalCluster`` of N single-threaded worker processes); the dashboard
+  link is printed at start.
+- :func:`check_paths`: every worker must see the inputs and the output folders (storage all
+  workers share); one sentence naming the worker and the path, before any work.
+- :class:`DaskExecutor`: submits chunks sized so a task lasts about ``target_s`` (measured from
+  the first chunks), keeps a bounded number in flight (client memory stays flat however many
+  frames), and yields each chunk's rows as it completes (``as_completed``).
+
+Faults. A worker that dies loses only its in-flight chunks: the scheduler reruns them elsewhere
+(up to ``distributed.scheduler.allowed-failures`` deaths per chunk, then ``KilledWorker``).
+Dask's ``retries=`` covers a task that *raises*, not a lost worker, and a raising chunk here is
+deterministic bad input, so it is not retried. A chunk may run twice (its worker was presumed
+dead but finished): its outputs are the same bytes renamed atomically onto the same names, and
+only one of the two results reaches the client, so the manifest gets each row once. A killed
+worker leaves its temporary files (named with its host and pid, ``rigkit._atomic``); at the end
+every worker host removes the dead processes' ones in the output folders (:func:`sweep`).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import os
+import re
+import time
+from collections.abc import Callable, Iterable, Iterator, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+from ..errors import RigkitError
+
+INSTALL = "pip install 'rigkit[cluster]'"
+_LOCAL_RE = re.compile(r"^local(?::(\d+))?$")
+_ADDR_RE = re.compile(r"^(tcp|tls)://([^\s:/]+|\[[0-9a-fA-F:]+\]):(\d{1,5})$")
+
+
+def distributed():
+    """The ``distributed`` module, or RigkitError saying to install rigkit[cluster]."""
+    try:
+        import distributed as dd
+    except ImportError:
+        raise RigkitError(
+            f"--scheduler needs Dask distributed, which is not installed; install it with: "
+            f"{INSTALL}"
+        ) from None
+    return dd
+
+
+@dataclass(frozen=True)
+class Scheduler:
+    """A parsed ``--scheduler``: ``address`` of a running scheduler, or ``workers`` local
+    worker processes (address None)."""
+
+    address: str | None
+    workers: int = 0
+
+    def __str__(self) -> str:
+        return self.address or f"local:{self.workers}"
+
+
+def parse_scheduler(spec: str) -> Scheduler:
+    """``tcp://HOST:PORT`` (or ``tls://``), ``local`` (one worker per core) or ``local:N``.
+    Raises RigkitError in one sentence for anything else."""
+    spec = str(spec).strip()
+    m = _LOCAL_RE.match(spec)
+    if m:
+        n = int(m[1]) if m[1] else (os.cpu_count() or 1)
+        if n < 1:
+            raise RigkitError("--scheduler local:N needs N >= 1 worker processes")
+        return Scheduler(None, n)
+    m = _ADDR_RE.match(spec)
+    if m and 0 < int(m[3]) < 65536:
+        return Scheduler(spec)
+    raise RigkitError(
+        f"--scheduler {spec!r} is neither tcp://HOST:PORT (a running 'dask scheduler', port "
+        "8786 by default) nor local[:N] (N worker processes on this machine)"
+    )
+
+
+@contextlib.contextmanager
+def connect(spec: str | Scheduler, say: Callable[[str], None] = print, timeout: float = 30.0):
+    """A ``distributed.Client`` for ``spec`` (:func:`parse_scheduler`), closed (and a local
+    cluster shut down) when the block ends. ``say`` gets the dashboard line. Refuses in one
+    sentence a scheduler it cannot reach or one with no worker after ``timeout`` seconds."""
+    dd = distributed()
+    sched = spec if isinstance(spec, Scheduler) else parse_scheduler(spec)
+    with contextlib.ExitStack() as stack:
+        if sched.address is None:
+            import logging
+
+            cluster = stack.enter_context(
+                dd.LocalCluster(
+                    n_workers=sched.workers,
+                    threads_per_worker=1,
+                    processes=True,
+                    dashboard_address=":0",  # a free port: several runs may share a machine
+                    silence_logs=logging.ERROR,
+                )
+            )
+            client = stack.enter_context(dd.Client(cluster))
+        else:
+            try:
+                client = stack.enter_context(dd.Client(sched.address, timeout=f"{timeout}s"))
+            except (OSError, TimeoutError) as exc:
+                raise RigkitError(
+                    f"cannot reach the Dask scheduler at {sched.address} ({exc}); start one "
+                    "with 'dask scheduler' and its workers with 'dask worker ADDRESS'"
+                ) from None
+        try:
+            client.wait_for_workers(1, timeout=timeout)
+        except (TimeoutError, dd.TimeoutError):
+            raise RigkitError(
+                f"the Dask scheduler at {sched} has no worker after {timeout:g} s; start them "
+                f"with 'dask worker {sched}'"
+            ) from None
+        say(f"Dask: {len(workers(client))} worker(s) at {sched}; dashboard {dashboard(client)}")
+        yield client
+
+
+def dashboard(client) -> str:
+    """The dashboard's link, or why there is none (bokeh missing: the scheduler serves none)."""
+    try:
+        import bokeh  # noqa: F401  (the dashboard is served only when bokeh imports)
+    except ImportError:
+        return "unavailable (install bokeh, which rigkit[cluster] includes)"
+    return client.dashboard_link
+
+
+def workers(client) -> dict:
+    """{address: info} of the workers connected now."""
+    return client.scheduler_info(n_workers=-1)["workers"]
+
+
+def _probe(inputs: list[str], outputs: list[str]) -> list[str]:
+    """On a worker: one sentence per input it cannot read or output folder it cannot write."""
+    import socket
+
+    host = socket.gethostname()
+    bad = []
+    for p in inputs:
+        if not os.access(p, os.R_OK):
+            what = "folder" if p.endswith(os.sep) else "input"
+            bad.append(f"cannot see the {what} {p.rstrip(os.sep)} (on host {host})")
+    for p in outputs:
+        d = Path(p)
+        while not d.exists() and d != d.parent:
+            d = d.parent  # the stage creates missing folders: the nearest existing must be ours
+        if not (d.is_dir() and os.access(d, os.W_OK | os.X_OK)):
+            bad.append(f"cannot write the output folder {p} (on host {host})")
+    return bad
+
+
+def check_paths(client, inputs: Iterable, outputs: Iterable) -> None:
+    """Refuse, before any work, a run whose inputs or output folders some worker cannot see.
+
+    inputs: files or folders the workers read; outputs: folders they write. Paths must be
+    absolute (a worker's working folder is not the client's). Raises RigkitError naming the
+    first worker and path."""
+    ins = sorted({_absolute(p) for p in inputs})
+    outs = sorted({_absolute(p) for p in outputs})
+    ins = [p + os.sep if Path(p).is_dir() else p for p in ins]
+    for address, bad in sorted(client.run(_probe, ins, outs).items()):
+        if bad:
+            raise RigkitError(
+                f"Dask worker {address} {bad[0]}: every worker must see the inputs and outputs "
+                "on storage they share, at the same path (docs/scale.md)"
+            )
+
+
+def _absolute(p) -> str:
+    p = Path(p)
+    if not p.is_absolute():
+        raise RigkitError(f"{p} is relative; a Dask worker needs absolute paths")
+    return str(p)
+
+
+def sweep(client, folders: Iterable) -> int:
+    """Remove rigkit's temporary files of dead processes (a killed worker's) from ``folders``
+    on every worker host and here; returns how many went. Live runs' files are never touched
+    (``rigkit._atomic.stray_temporaries``)."""
+    from .._atomic import remove_stray_temporaries
+
+    def one(paths):
+        return sum(len(remove_stray_temporaries(f)) for f in paths)
+
+    folders = sorted({str(f) for f in folders})
+    return one(folders) + sum(client.run(one, folders).values())
+
+
+def _timed(fn, config, jobs):
+    """The task: ``fn(config, jobs)`` and its wall time, so the client can size the chunks."""
+    t0 = time.perf_counter()
+    rows = fn(config, jobs)
+    return rows, time.perf_counter() - t0
+
+
+class DaskExecutor:
+    """Runs ``fn(config, chunk) -> rows`` over chunks of ``jobs`` on a Dask client and yields
+    the rows as chunks complete (completion order, not job order).
+
+    chunk: frames per task, or None to size them from the first chunks so a task lasts about
+    ``target_s`` seconds (starting at ``first`` frames, never more than a worker's fair share:
+    at least ``spread`` chunks per worker). in_flight: chunks submitted per worker at a time,
+    which bounds the client's memory. ``stats`` after the run: chunks, their sizes and
+    seconds."""
+
+    def __init__(
+        self,
+        client,
+        chunk: int | None = None,
+        target_s: float = 1.0,
+        first: int = 2,
+        spread: int = 4,
+        in_flight: int = 3,
+    ):
+        if chunk is not None and chunk < 1:
+            raise RigkitError("--chunk-frames N needs N >= 1")
+        self.client, self.chunk, self.target_s = client, chunk, target_s
+        self.first, self.spread, self.in_flight = first, spread, in_flight
+        self.stats: dict = {"chunks": 0, "sizes": [], "seconds": []}
+
+    def chunk_size(self, remaining: int, n_workers: int, per_frame_s: float | None) -> int:
+        """Frames for the next task: ``target_s`` worth at the measured ``per_frame_s``, capped
+        so the ``remaining`` frames still make ``spread`` chunks per worker."""
+        if self.chunk is not None:
+            return self.chunk
+        if per_frame_s is None:
+            size = self.first
+        else:
+            size = math.ceil(self.target_s / max(per_frame_s, 1e-6))
+        fair = math.ceil(remaining / max(1, n_workers * self.spread))
+        return max(1, min(size, fair))
+
+    def map(self, fn: Callable, config, jobs: Sequence) -> Iterator:
+        dd = distributed()
+        n_workers = max(1, len(workers(self.client)))
+        bound = n_workers * self.in_flight
+        futures = dd.as_completed()
+        pending: set = set()
+        spans: dict = {}  # key -> (start, stop) of jobs, for the message of a lost chunk
+        frames_s = [0, 0.0]  # frames and seconds of the chunks done: the per-frame estimate
+        start = 0
+
+        def submit():
+            nonlocal start
+            est = frames_s[1] / frames_s[0] if frames_s[0] else None
+            size = self.chunk_size(len(jobs) - start, n_workers, est)
+            part = list(jobs[start : start + size])
+            fut = self.client.submit(_timed, fn, config, part, pure=False, retries=0)
+            spans[fut.key] = (start, start + len(part))
+            start += len(part)
+            pending.add(fut)
+            futures.add(fut)
+
+        try:
+            while start < len(jobs) and len(pending) < bound:
+                submit()
+            for fut in futures:
+                pending.discard(fut)
+                span = spans.pop(fut.key)
+                rows, seconds = _result(dd, fut, span, jobs)
+                fut.release()
+                frames_s[0] += span[1] - span[0]
+                frames_s[1] += seconds
+                self.stats["chunks"] += 1
+                self.stats["sizes"].append(span[1] - span[0])
+                self.stats["seconds"].append(seconds)
+                while start < len(jobs) and len(pending) < bound:
+                    submit()
+                yield from rows
+        finally:
+            for fut in pending:  # an error or an interrupted driver: stop the rest
+                fut.cancel()
+
+
+def _result(dd, fut, span, jobs):
+    try:
+        return fut.result()
+    except dd.KilledWorker as exc:
+        raise RigkitError(
+            f"the Dask workers running frames {span[0] + 1}-{span[1]} of {len(jobs)} died more "
+            f"than {_allowed()} times ({exc}); look at the workers' logs (out of memory?)"
+        ) from None
+
+
+def _allowed() -> int:
+    import dask
+
+    return int(dask.config.get("distributed.scheduler.allowed-failures"))

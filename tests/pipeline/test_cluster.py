@@ -1,0 +1,240 @@
+"""rigkit.pipeline.cluster against a real Dask cluster: a ``dask scheduler`` and two ``dask
+worker`` processes on 127.0.0.1 (free ports), torn down even when a test fails."""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from rigkit.errors import RigkitError
+from rigkit.pipeline import cluster
+
+pytest.importorskip("distributed")
+DASK = Path(sys.executable).with_name("dask")
+
+
+def _stop(proc: subprocess.Popen) -> None:
+    """Kill a process group we started (dask scheduler / worker), then reap it."""
+    if proc.poll() is None:
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(proc.pid, signal.SIGKILL)
+    with contextlib.suppress(subprocess.TimeoutExpired):
+        proc.wait(10)
+
+
+class Cluster:
+    """A scheduler and its workers as subprocesses; ``address`` is tcp://127.0.0.1:PORT."""
+
+    def __init__(self, tmp: Path, n_workers: int = 2):
+        self.tmp, self.procs, self.workers = tmp, [], []
+        env = {**os.environ, "PYTHONPATH": str(Path(cluster.__file__).parents[2])}
+        env["DASK_DISTRIBUTED__WORKER__DAEMON"] = "False"
+        self.env = env
+        info = tmp / "scheduler.json"
+        self.scheduler = self._start(
+            [DASK, "scheduler", "--host", "127.0.0.1", "--port", "0", "--no-dashboard"]
+            + ["--scheduler-file", str(info)],
+            "scheduler",
+        )
+        deadline = time.monotonic() + 60
+        while not info.exists() or not info.read_text().strip():
+            if time.monotonic() > deadline or self.scheduler.poll() is not None:
+                raise RuntimeError("dask scheduler did not start: " + self.log("scheduler"))
+            time.sleep(0.1)
+        time.sleep(0.2)  # the file is written in one go, but give the write a moment
+        self.address = json.loads(info.read_text())["address"]
+        for i in range(n_workers):
+            self.add_worker(f"w{i}")
+        self.wait(n_workers)
+
+    def _start(self, argv, name) -> subprocess.Popen:
+        log = open(self.tmp / f"{name}.log", "w")  # noqa: SIM115 (closed with the process)
+        proc = subprocess.Popen(
+            [str(a) for a in argv], stdout=log, stderr=subprocess.STDOUT, env=self.env,
+            start_new_session=True, cwd=self.tmp,
+        )  # fmt: skip
+        self.procs.append(proc)
+        return proc
+
+    def add_worker(self, name: str) -> subprocess.Popen:
+        # no nanny: a SIGKILLed worker stays dead instead of being restarted
+        argv = [DASK, "worker", self.address, "--nthreads", "1", "--no-nanny", "--no-dashboard"]
+        argv += ["--host", "127.0.0.1", "--name", name, "--memory-limit", "0"]
+        proc = self._start(argv, name)
+        self.workers.append(proc)
+        return proc
+
+    def wait(self, n: int) -> None:
+        import distributed
+
+        with distributed.Client(self.address, timeout="30s") as c:
+            c.wait_for_workers(n, timeout=90)
+
+    def log(self, name: str) -> str:
+        return (self.tmp / f"{name}.log").read_text()[-2000:]
+
+    def close(self) -> None:
+        for proc in reversed(self.procs):
+            _stop(proc)
+
+
+@pytest.fixture
+def dask_cluster(tmp_path):
+    d = tmp_path / "dask"
+    d.mkdir()
+    c = Cluster(d)
+    try:
+        yield c
+    finally:
+        c.close()
+
+
+# --- the scheduler flag ---------------------------------------------------------------------
+
+
+def test_parse_scheduler_takes_addresses_and_local_n_and_refuses_the_rest():
+    assert cluster.parse_scheduler("tcp://127.0.0.1:8786").address == "tcp://127.0.0.1:8786"
+    assert cluster.parse_scheduler("tls://node-3.lab:9000").address == "tls://node-3.lab:9000"
+    assert cluster.parse_scheduler("local:3") == cluster.Scheduler(None, 3)
+    assert cluster.parse_scheduler("local").workers == (os.cpu_count() or 1)
+    for bad in ("127.0.0.1:8786", "tcp://host", "tcp://h:99999", "local:0", "local:x", ""):
+        with pytest.raises(RigkitError, match="neither tcp://HOST:PORT|N >= 1"):
+            cluster.parse_scheduler(bad)
+
+
+def test_without_distributed_one_sentence_says_install_rigkit_cluster(monkeypatch):
+    monkeypatch.setitem(sys.modules, "distributed", None)  # import now raises ImportError
+    with pytest.raises(RigkitError, match=r"install it with: pip install 'rigkit\[cluster\]'"):
+        cluster.distributed()
+    with pytest.raises(RigkitError, match=r"rigkit\[cluster\]"), cluster.connect("local:1"):
+        pass
+
+
+def test_an_unreachable_scheduler_is_one_sentence():
+    import socket
+
+    with socket.socket() as s:  # a free port nobody listens on
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    with pytest.raises(
+        RigkitError, match=f"cannot reach the Dask scheduler at tcp://127.0.0.1:{port}"
+    ):
+        with cluster.connect(f"tcp://127.0.0.1:{port}", timeout=2):
+            pass
+
+
+def test_chunk_size_aims_at_the_target_and_keeps_every_worker_busy():
+    ex = cluster.DaskExecutor(client=None, target_s=1.0, first=2, spread=4)
+    assert ex.chunk_size(1000, 2, None) == 2  # nothing measured yet
+    assert ex.chunk_size(1000, 2, 0.005) == 125  # 8 chunks over 2 workers = fair share
+    assert ex.chunk_size(100_000, 2, 0.005) == 200  # 1 s of 5 ms frames
+    assert ex.chunk_size(100_000, 2, 3.0) == 1  # slow frames: one per task
+    assert ex.chunk_size(3, 8, 0.001) == 1
+    assert cluster.DaskExecutor(None, chunk=7).chunk_size(10**6, 2, 0.001) == 7
+    with pytest.raises(RigkitError, match="N >= 1"):
+        cluster.DaskExecutor(None, chunk=0)
+
+
+# --- a real scheduler and two real workers ----------------------------------------------------
+
+
+def _rows(config, jobs):
+    """A chunk's task for the executor tests: one row per job, saying which process ran it."""
+    time.sleep(config["sleep"] * len(jobs))
+    return [{"job": j, "pid": os.getpid()} for j in jobs]
+
+
+def _client(c):
+    import cloudpickle
+    import distributed
+
+    cloudpickle.register_pickle_by_value(sys.modules[__name__])  # workers cannot import tests
+    return distributed.Client(c.address, timeout="30s")
+
+
+def test_executor_yields_every_row_once_from_both_workers(dask_cluster):
+    with _client(dask_cluster) as client:
+        ex = cluster.DaskExecutor(client, target_s=0.2)
+        rows = list(ex.map(_rows, {"sleep": 0.01}, list(range(120))))
+    assert sorted(r["job"] for r in rows) == list(range(120))
+    assert len({r["pid"] for r in rows}) == 2  # both workers took chunks
+    assert ex.stats["sizes"][0] == 2 and max(ex.stats["sizes"]) > 2  # sized from the first ones
+    assert sum(ex.stats["sizes"]) == 120
+
+
+def test_a_worker_killed_mid_run_loses_no_row(dask_cluster):
+    """SIGKILL one worker after about a third of the rows: its in-flight chunks rerun on the
+    other one and every job comes back exactly once."""
+    with _client(dask_cluster) as client:
+        ex = cluster.DaskExecutor(client, chunk=4)
+        rows, killed = [], None
+        for row in ex.map(_rows, {"sleep": 0.02}, list(range(150))):
+            rows.append(row)
+            if killed is None and len(rows) >= 50:
+                killed = dask_cluster.workers[0]
+                os.kill(killed.pid, signal.SIGKILL)
+    assert killed.wait(10) == -signal.SIGKILL
+    assert sorted(r["job"] for r in rows) == list(range(150))
+    assert {r["pid"] for r in rows[60:]} == {dask_cluster.workers[1].pid}
+
+
+def test_a_worker_that_cannot_see_the_input_fails_before_any_work(dask_cluster, tmp_path):
+    inp, out = tmp_path / "in", tmp_path / "out"
+    inp.mkdir()
+    with _client(dask_cluster) as client:
+        cluster.check_paths(client, [inp], [out / "depth"])  # both seen: no error
+        with pytest.raises(RigkitError, match=r"Dask worker tcp://127\.0\.0\.1:\d+ cannot see "
+                           rf"the input {tmp_path}/gone \(on host"):  # fmt: skip
+            cluster.check_paths(client, [inp, tmp_path / "gone"], [out])
+        (out).mkdir()
+        out.chmod(0o500)
+        try:
+            if not os.access(out, os.W_OK):  # root writes anywhere: nothing to test then
+                with pytest.raises(RigkitError, match=f"cannot write the output folder {out}"):
+                    cluster.check_paths(client, [inp], [out])
+        finally:
+            out.chmod(0o700)
+        with pytest.raises(RigkitError, match="is relative"):
+            cluster.check_paths(client, ["in"], [out])
+
+
+def _write_then_hang(config, jobs):
+    from rigkit._atomic import atomic_paths
+
+    with atomic_paths([Path(config["out"]) / f"{j}.png" for j in jobs]) as tmps:
+        for t in tmps:
+            t.write_bytes(b"x")
+        Path(config["flag"]).write_text("ready")
+        time.sleep(600)  # killed here, with its temporary files on disk
+    return []
+
+
+def test_sweep_removes_a_killed_workers_temporaries_and_nothing_else(dask_cluster, tmp_path):
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / ".mine.tmp").write_text("not rigkit's")
+    flag = tmp_path / "flag"
+    with _client(dask_cluster) as client:
+        fut = client.submit(_write_then_hang, {"out": str(out), "flag": str(flag)}, [1, 2])
+        deadline = time.monotonic() + 60
+        while not flag.exists() and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert len([p for p in out.iterdir() if ".rigkit-" in p.name]) == 2
+        who = [w for w, keys in client.processing().items() if fut.key in keys]
+        pids = client.run(os.getpid, workers=who)
+        fut.cancel()  # else the scheduler reruns it on the other worker, which hangs as well
+        for pid in pids.values():
+            os.kill(pid, signal.SIGKILL)
+        for w in dask_cluster.workers:
+            if w.pid in pids.values():
+                w.wait(10)
+        assert cluster.sweep(client, [out]) == 2
+    assert sorted(p.name for p in out.iterdir()) == [".mine.tmp"]
