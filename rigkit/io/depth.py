@@ -59,14 +59,14 @@ def read_pfm(path) -> np.ndarray:
 
 def write_pfm(path, arr: np.ndarray) -> Path:
     """Write an H x W float32 array as little-endian PFM (NaN written as ``inf``)."""
-    a = np.asarray(arr, dtype=np.float32)
-    if a.ndim != 2:
-        raise RigkitError(f"write_pfm needs an H x W array, got shape {a.shape}")
-    data = _pfm_bytes(a)
+    data = _pfm_bytes(arr)
     return atomic_write(path, lambda p: p.write_bytes(data))
 
 
-def _pfm_bytes(a: np.ndarray) -> bytes:
+def _pfm_bytes(arr: np.ndarray) -> bytes:
+    a = np.asarray(arr, dtype=np.float32)
+    if a.ndim != 2:
+        raise RigkitError(f"write_pfm needs an H x W array, got shape {a.shape}")
     a = np.where(np.isnan(a), np.inf, a).astype("<f4")
     head = f"Pf\n{a.shape[1]} {a.shape[0]}\n-1.0\n".encode()
     return head + np.flipud(a).tobytes()
@@ -133,48 +133,6 @@ def write_depth(path, depth: np.ndarray, scale: float = 0.001, camera=None) -> P
     return out
 
 
-def depth_files(path, depth: np.ndarray, scale: float = 0.001, camera=None) -> dict:
-    """What :func:`write_depth` writes, encoded in memory and not written: {path: bytes} of
-    the map and, with a camera, its ``NAME.rig.yaml``; {side path: None} when a stale one is
-    to be removed. For callers that commit several outputs of a frame together
-    (``rigkit._atomic.commit_files``)."""
-    import yaml
-
-    depth = _check.depth(depth, "depth")
-    path = Path(path)
-    rig = _depth_rig(camera, depth.shape)
-    ext = path.suffix.lower()
-    if ext == ".png":
-        data = encode_image(path, _png_units(depth, scale))
-    elif ext == ".npy":
-        buf = io.BytesIO()
-        np.save(buf, depth.astype(np.float32))
-        data = buf.getvalue()
-    elif ext == ".pfm":
-        data = _pfm_bytes(depth)
-    else:
-        raise RigkitError(f"unknown depth format {ext!r} for {path}; use .png, .npy or .pfm")
-    side = depth_camera_path(path)
-    if rig is None:
-        return {path: data, side: None}
-    text = yaml.safe_dump(rig.to_dict(), sort_keys=False, default_flow_style=None)
-    return {path: data, side: text.encode()}
-
-
-def _png_units(depth: np.ndarray, scale: float) -> np.ndarray:
-    """Metres as uint16 units of ``scale``; depth beyond the range is unknown (0)."""
-    units = np.round(np.nan_to_num(depth, nan=0.0) / scale)
-    over = units > 65535
-    if np.any(over):
-        log.warning(
-            "%d pixels lie beyond %.1f m, the 16-bit PNG range; written as unknown (0)",
-            int(over.sum()),
-            65535 * scale,
-        )
-    units[over | (units < 0)] = 0
-    return units.astype(np.uint16)
-
-
 def depth_camera_path(path) -> Path:
     """Where the camera of depth file ``NAME.EXT`` is recorded: ``NAME.rig.yaml`` beside it."""
     path = Path(path)
@@ -214,15 +172,38 @@ def _depth_rig(camera, shape):
 
 
 def _write_depth_file(path: Path, depth: np.ndarray, scale: float) -> Path:
-    ext = path.suffix.lower()
+    data = encode_depth(path, depth, scale)
+    return atomic_write(path, lambda p: p.write_bytes(data))
+
+
+def encode_depth(path, depth: np.ndarray, scale: float = 0.001) -> bytes:
+    """The bytes ``write_depth`` writes for H x W float32 metres (NaN unknown) in the format of
+    ``path``'s extension: ``.png`` (uint16 units of ``scale``; beyond its range: unknown),
+    ``.npy`` (float32 metres) or ``.pfm``. For a caller that commits several files together
+    (``rigkit.pipeline.batch``)."""
+    ext = Path(path).suffix.lower()
     if ext == ".png":
-        data = encode_image(path, _png_units(depth, scale))
-        return atomic_write(path, lambda p: p.write_bytes(data))
+        units = np.round(np.nan_to_num(depth, nan=0.0) / scale)
+        over = units > 65535
+        if np.any(over):
+            log.warning(
+                "%d pixels lie beyond %.1f m, the 16-bit PNG range; written as unknown (0)",
+                int(over.sum()),
+                65535 * scale,
+            )
+        units[over | (units < 0)] = 0
+        return encode_image(path, units.astype(np.uint16))
     if ext == ".npy":
-        return atomic_write(path, lambda p: np.save(p, depth.astype(np.float32)))
+        return _npy_bytes(depth.astype(np.float32))
     if ext == ".pfm":
-        return write_pfm(path, depth)
+        return _pfm_bytes(depth)
     raise RigkitError(f"unknown depth format {ext!r} for {path}; use .png, .npy or .pfm")
+
+
+def _npy_bytes(arr: np.ndarray) -> bytes:
+    buf = io.BytesIO()
+    np.save(buf, arr)  # the same bytes as np.save to a file
+    return buf.getvalue()
 
 
 def read_disparity(
@@ -274,10 +255,16 @@ def _load_npy(path: Path, max_pixels: int | None) -> np.ndarray:
 
 def write_disparity(path, disp: np.ndarray) -> Path:
     """Write float32 disparity (pixels, NaN unknown) as ``.npy`` or ``.pfm``, atomically."""
+    data = encode_disparity(path, disp)
+    return atomic_write(path, lambda p: p.write_bytes(data))
+
+
+def encode_disparity(path, disp: np.ndarray) -> bytes:
+    """The bytes ``write_disparity`` writes (``.npy`` or ``.pfm`` by ``path``'s extension)."""
     disp = np.asarray(disp, dtype=np.float32)
     ext = Path(path).suffix.lower()
     if ext == ".npy":
-        return atomic_write(path, lambda p: np.save(p, disp))
+        return _npy_bytes(disp)
     if ext == ".pfm":
-        return write_pfm(path, disp)
+        return _pfm_bytes(disp)
     raise RigkitError(f"unknown disparity format {ext!r} for {path}; use .npy or .pfm")

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import functools
 import hashlib
+import json
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -72,6 +73,33 @@ def snapshot():
     (temporary files) included: equal snapshots before and after a refused command mean it
     wrote, changed and left behind nothing."""
     return _snapshot
+
+
+@pytest.fixture
+def unchanged_but_manifest():
+    """``unchanged_but_manifest(folder, before) -> rows``: a refused command left every file as
+    ``before`` (a snapshot) said, but for the batch's manifest (``manifest.jsonl`` /
+    ``NAME.manifest.jsonl``) where a frame failed while the batch ran: its last row (this
+    run's) is returned, and names the frame as failed with rigkit's sentence as the reason.
+    A refusal before the work writes no manifest and returns []."""
+
+    def check(root, before) -> list[dict]:
+        root = Path(root)
+        after = _snapshot(root)
+        added = [k for k in after if k.endswith("manifest.jsonl") and after[k] != before.get(k)]
+        assert {k: v for k, v in after.items() if k not in added} == {
+            k: v for k, v in before.items() if k not in added
+        }
+        rows = [
+            json.loads(line)
+            for name in added
+            for line in (root / name).read_text().splitlines()[-1:]  # this run's row
+            if line.strip()
+        ]
+        assert all(r["status"] == "failed" and r["reason"] for r in rows), rows
+        return rows
+
+    return check
 
 
 @functools.cache

@@ -34,7 +34,9 @@ def _peak_mb():
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024  # Linux: kB
 
 
-def test_case10_a_png_claiming_900_mp_is_refused_from_its_header(frames, rigkit, snapshot):
+def test_case10_a_png_claiming_900_mp_is_refused_from_its_header(
+    frames, rigkit, snapshot, unchanged_but_manifest
+):
     f = frames(1)
     _png_claiming(f.mono / "000.png", 30000, 30000)
     before, peak = snapshot(f.root), _peak_mb()
@@ -45,11 +47,13 @@ def test_case10_a_png_claiming_900_mp_is_refused_from_its_header(frames, rigkit,
         "raise --max-pixels if it is meant to be this large"
     )
     assert _peak_mb() - peak < 200
-    assert snapshot(f.root) == before
+    unchanged_but_manifest(f.root, before)
 
 
 @pytest.mark.parametrize("command", ["fit", "stereo"])
-def test_case10_max_pixels_lowers_the_limit(frames, rigkit, snapshot, command):
+def test_case10_max_pixels_lowers_the_limit(
+    frames, rigkit, snapshot, command, unchanged_but_manifest
+):
     f = frames(1)
     _png_claiming(f.mono / "000.png", 10000, 10000)
     before, peak = snapshot(f.root), _peak_mb()
@@ -65,10 +69,12 @@ def test_case10_max_pixels_lowers_the_limit(frames, rigkit, snapshot, command):
     )
     assert "over the limit of 50 MP" in r.sentence()
     assert _peak_mb() - peak < 200
-    assert snapshot(f.root) == before
+    unchanged_but_manifest(f.root, before)
 
 
-def test_case10_a_npy_claiming_400_mp_is_refused_from_its_shape(frames, rigkit):
+def test_case10_a_npy_claiming_400_mp_is_refused_from_its_shape(
+    frames, rigkit, unchanged_but_manifest
+):
     f = frames(1)
     (f.depth / "000.png").unlink()
     big = np.lib.format.open_memmap(f.depth / "000.npy", "w+", np.float32, (20000, 20000))
@@ -79,7 +85,8 @@ def test_case10_a_npy_claiming_400_mp_is_refused_from_its_shape(frames, rigkit):
         r.sentence()
     )
     assert _peak_mb() - peak < 200
-    assert sorted(f.root.rglob("*")) == names
+    left = [p for p in sorted(f.root.rglob("*")) if not p.name.endswith("manifest.jsonl")]
+    assert left == names
 
 
 def test_case10_board_dpi_is_bounded_before_any_allocation(tmp_path, rigkit, snapshot):

@@ -20,7 +20,7 @@ def _no_fit(monkeypatch):
     def boom(*_a, **_k):
         raise AssertionError("the fit ran although the outputs were refused")
 
-    monkeypatch.setattr("rigkit.pipeline.fit.FrameWriter.__call__", boom)
+    monkeypatch.setattr("rigkit.pipeline.fit.FitWorker._prepare", boom)
 
 
 def test_case1_out_and_preview_one_file(frames, rigkit, snapshot, monkeypatch):
@@ -137,7 +137,7 @@ def _fail_writes(monkeypatch, prefix: str):
 
 
 def test_case9_a_full_disk_is_reported_as_such_and_the_old_output_kept(
-    frames, rigkit, snapshot, monkeypatch
+    frames, rigkit, snapshot, monkeypatch, unchanged_but_manifest
 ):
     f = frames(1)
     out = f.root / "o.png"
@@ -148,11 +148,11 @@ def test_case9_a_full_disk_is_reported_as_such_and_the_old_output_kept(
     assert r.rc == 2 and "unsupported extension" not in r.err
     assert r.sentence() == f"rigkit fit: error: cannot write {out}: the disk is full"
     assert TEMP_MARK not in r.err
-    assert snapshot(f.root) == before
+    unchanged_but_manifest(f.root, before)
 
 
 def test_case9_when_the_second_output_fails_the_first_keeps_its_old_file(
-    frames, rigkit, snapshot, monkeypatch
+    frames, rigkit, snapshot, monkeypatch, unchanged_but_manifest
 ):
     f = frames(1)
     out, preview = f.root / "o.png", f.root / "p.png"
@@ -162,4 +162,4 @@ def test_case9_when_the_second_output_fails_the_first_keeps_its_old_file(
     _fail_writes(monkeypatch, ".p")
     r = rigkit(*f.fit(out=out, preview=preview))
     assert r.rc == 2 and "the disk is full" in r.sentence() and str(preview) in r.sentence()
-    assert snapshot(f.root) == before
+    unchanged_but_manifest(f.root, before)
