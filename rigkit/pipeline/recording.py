@@ -11,6 +11,7 @@ a depth frame directly, within the sum of the two: the same budget as through a 
 
 from __future__ import annotations
 
+import time
 from collections import deque
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
@@ -20,7 +21,15 @@ import numpy as np
 from ..errors import RigkitError, given_by
 from ..io.realsense_frames import MAX_DEPTH_M
 from ..rig import Rig
-from .batch import Batch, FrameJob, Outputs, build_worker, commit, manifest_path
+from .batch import (
+    Batch,
+    FrameJob,
+    Outputs,
+    build_worker,
+    commit,
+    failed_row,
+    manifest_path,
+)
 from .fit import (
     FitRun,
     _no_bar,
@@ -225,9 +234,13 @@ def fit_recording(
                 if batch.is_done(job):
                     continue
                 color = None if direct else fr.color
-                with given_by("--image"):
-                    mono_k = image_k.result()
-                prep = worker.prepare(job, (mono_k, color, fr.depth))
+                try:  # a mono file that does not read fails its frame, as in fit_frames
+                    with given_by("--image"):
+                        mono_k = image_k.result()
+                except RigkitError as exc:
+                    prep = failed_row(job, config.digest, exc, time.perf_counter())
+                else:
+                    prep = worker.prepare(job, (mono_k, color, fr.depth))
                 if isinstance(prep, dict):  # failed: its row after those queued before it
                     while pending:
                         yield pending.popleft().result()

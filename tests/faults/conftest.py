@@ -50,7 +50,7 @@ def rigkit(capfd):
             assert raw not in err, f"{raw!r} on stderr:\n{err}"
         for line in err.splitlines():
             assert not line.lstrip().startswith(RAW_STARTS), f"a raw line on stderr:\n{err}"
-        if rc != 0:
+        if rc == 2:  # refused: one sentence (3, frames skipped, names each in its line)
             errors = [ln for ln in err.splitlines() if "error:" in ln]
             assert len(errors) == 1, err
         return res

@@ -7,6 +7,8 @@ ROS1 .bag or an .mcap that the readers cannot open."""
 from __future__ import annotations
 
 import functools
+import json
+import re
 import shutil
 import sqlite3
 
@@ -77,8 +79,12 @@ def test_case11_frame_data_damage_is_called_damage_not_a_timestamp_problem(
     before = snapshot(bag.parent)
     r = rigkit(*_fit_bag(rig, mono, bag, bag.parent / "o"))
     assert r.rc == 2
-    assert f"--bag {bag} played 0 of its 10 colour frames" in r.sentence()
-    assert "the recording may be damaged" in r.sentence()
+    # librealsense drops the colour frames that do not decompress (and, here, stops playing)
+    assert re.search(
+        re.escape(f"--bag {bag} played 0 of its 10 colour frames and ") + r"\d+ of its 10 depth "
+        r"frames, so no mono frame could be paired: the recording may be damaged",
+        r.sentence(),
+    ), r.sentence()
     assert "within 50" not in r.err
     assert snapshot(bag.parent) == before
 
@@ -144,3 +150,22 @@ def test_case11_an_mcap_that_rosbags_cannot_read_is_called_damaged(tmp_path, rig
     r = rigkit("realsense-info", "--bag", bag, "--out", tmp_path / "r.yaml")
     assert r.rc == 2 and f"recording {bag} cannot be read, it may be damaged" in r.sentence()
     assert not (tmp_path / "r.yaml").exists()
+
+
+def test_a_cut_mono_image_fails_its_frame_under_on_error_skip(recording, rigkit):
+    """fit --bag reads the mono images ahead, in threads: a bad one is still its frame's
+    failure (named, in the manifest, exit 3), not the end of the batch."""
+    bag, rig, mono_src = recording
+    mono = bag.parent / "m"
+    shutil.copytree(mono_src, mono)
+    bad = sorted(mono.glob("*.png"))[4]
+    bad.write_bytes(bad.read_bytes()[:200])
+    out = bag.parent / "o"
+    r = rigkit(*_fit_bag(rig, mono, bag, out), "--on-error", "skip")
+    assert r.rc == 3, r.err
+    assert f"1 frame(s) failed and were skipped: {bad.stem}" in r.err
+    rows = [json.loads(line) for line in (out / "manifest.jsonl").read_text().splitlines()]
+    failed = [row for row in rows if row["status"] == "failed"]
+    assert [row["frame"] for row in failed] == [bad.stem]
+    assert failed[0]["reason"].startswith(f"--image: image {bad} is cut short")
+    assert len(list(out.glob("*.png"))) == 9 and not (out / f"{bad.stem}.png").exists()
