@@ -1,0 +1,281 @@
+"""Scaling of ``rigkit fit --scheduler`` (issue 16, docs/scale.md), in four parts:
+
+- ``overhead``: what a Dask task costs on this machine (``local:2``): no-op tasks, one at a
+  time (round trip) and many at once (throughput), then small real frames (reproject,
+  160x120, in memory) in chunks of 1..64 frames against the same frames fitted inline; the
+  break-even chunk size is where the per-task cost falls under 5 % of the chunk's work.
+- ``scaling``: ``--frames`` frames of 640x480 RealSense + 1920x1080 mono with ``feature``
+  through the CLI: the plain local batch (1 process, and 2 processes on half the frames each),
+  ``--scheduler local:1`` and ``--scheduler local:2``. Prints frames/s and the two ratios of
+  the issue: local:2 / local:1 (target >= 1.7) and the cluster / the plain batch with the same
+  number of processes (target >= 0.95).
+- ``memory``: the client's peak RSS for ``--tiny`` counts of tiny frames (8x6 reproject)
+  through ``--scheduler tcp://`` (a scheduler and 2 workers as their own processes, so the
+  client's RSS is the client's alone).
+- ``recording``: a recording's frames to the workers, by time range (each task opens the
+  recording and seeks) against chunks written on the client (``--rec-frames`` frames).
+
+Every figure is printed with the load average; run it on a quiet machine for docs/scale.md.
+
+usage: nice -n 10 .venv/bin/python benchmarks/scale.py [--frames 1000] [--tiny 1000,100000]
+       [--parts overhead,scaling,memory,recording] [--work DIR]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import shutil
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from rigkit import io
+from rigkit import synthetic as syn
+
+RIGKIT = [sys.executable, "-m", "rigkit"]
+
+
+def load() -> str:
+    return "load average " + ", ".join(f"{x:.2f}" for x in os.getloadavg())
+
+
+# --- part 1: the cost of a task ---------------------------------------------------------------
+
+_SMALL: dict = {}
+
+
+def _noop(config, jobs):
+    return [None] * len(jobs)
+
+
+def _small_frame():
+    """A 160x120 mono / 80x60 RealSense reproject frame and its fitter, built once a process."""
+    if not _SMALL:
+        from rigkit.pipeline.fit import make_fitter
+
+        rig = syn.example_rig(mono_size=(160, 120), rs_size=(80, 60))
+        scene = syn.default_scene()
+        mono, _ = syn.render(scene, rig["mono"])
+        R, t = rig.poses["realsense"]
+        color, depth = syn.render(scene, rig["realsense"], R, t)
+        _SMALL.update(fitter=make_fitter("reproject"), rig=rig.pair("mono", "realsense"))
+        _SMALL.update(frame=(mono, color, depth))
+        _fit_small(None, [0])  # numba compiled before the clock runs
+    return _SMALL
+
+
+def _fit_small(config, jobs):
+    s = _small_frame()
+    for _ in jobs:
+        s["fitter"].fit(*s["frame"], s["rig"])
+    return [None] * len(jobs)
+
+
+def _inline(repeats: int = 5, n: int = 100) -> list[float]:
+    """Seconds per small frame fitted in a plain loop, ``repeats`` times."""
+    out = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        _fit_small(None, range(n))
+        out.append((time.perf_counter() - t0) / n)
+    return out
+
+
+def overhead(args) -> None:
+    import cloudpickle
+
+    from rigkit.pipeline import cluster
+
+    cloudpickle.register_pickle_by_value(sys.modules[__name__])  # workers cannot import this
+    print(f"\n## Per-task overhead (local:2, {load()})\n")
+    with cluster.connect("local:2", say=lambda s: None) as client:
+        client.run(lambda: len(_small_frame()))  # every worker warm (its fitter stays there)
+        rt = []
+        for _ in range(60):
+            t0 = time.perf_counter()
+            client.submit(_noop, None, [0], pure=False).result()
+            rt.append(time.perf_counter() - t0)
+        n = 1000
+        t0 = time.perf_counter()
+        list(cluster.DaskExecutor(client, chunk=1).map(_noop, None, range(n)))
+        per_task = (time.perf_counter() - t0) / n
+        print(f"- no-op task, one at a time (round trip): median {1e3 * statistics.median(rt):.2f} ms")
+        print(f"- no-op tasks, {n} through the executor (2 workers): {1e3 * per_task:.2f} ms each")
+        # inline on a worker process (never here: the module travels by value, with _SMALL)
+        t_f = statistics.median(client.submit(_inline, pure=False).result())
+        ideal = 2 / t_f
+        print(f"- small frame (reproject 160x120) inline: {1e3 * t_f:.2f} ms, so 2 workers "
+              f"could reach {ideal:.0f} frames/s\n")  # fmt: skip
+        print("| frames per task | frames/s | of 2 x inline | overhead per task (ms) |")
+        print("| ---: | ---: | ---: | ---: |")
+        frames = 2000
+        for size in (1, 2, 4, 8, 16, 32, 64):
+            t0 = time.perf_counter()
+            list(cluster.DaskExecutor(client, chunk=size).map(_fit_small, None, range(frames)))
+            fps = frames / (time.perf_counter() - t0)
+            # 2 workers: each task's wall time is 2 / fps * size; what is not fitting is overhead
+            o = max(0.0, 2 * size / fps - size * t_f)
+            print(f"| {size} | {fps:.0f} | {fps / ideal:.2f} | {1e3 * o:.2f} |")
+    o_ms = 1e3 * per_task * 2  # a task's cost in worker-seconds, two workers sharing the wall
+    print(f"\nbreak-even (task overhead under 5 % of its work): chunk >= overhead / (0.05 x "
+          f"frame time); at {o_ms:.1f} ms per task that is {o_ms / 50:.2f} s of work per task, "
+          f"{max(1, round(o_ms / (50 * 1e3 * t_f)))} frames of {1e3 * t_f:.1f} ms")  # fmt: skip
+
+
+# --- part 2: throughput on real-size frames ---------------------------------------------------
+
+
+def frame_files(d: Path, n: int, mono_size, rs_size, method: str) -> list[str]:
+    """``n`` frames as hard links of one rendered frame (m/, c/, d/ and a rig): the same bytes
+    each time, so the figures measure the pipeline, not a disk full of copies."""
+    one = d / "one"
+    if not one.is_dir():
+        one.mkdir(parents=True)
+        rig = syn.example_rig(mono_size=mono_size, rs_size=rs_size)
+        scene = syn.default_scene()
+        mono, _ = syn.render(scene, rig["mono"])
+        R, t = rig.poses["realsense"]
+        color, depth = syn.render(scene, rig["realsense"], R, t)
+        rig.save(one / "rig.yaml")
+        io.write_image(one / "m.png", mono)
+        io.write_image(one / "c.png", color)
+        io.write_depth(one / "d.png", depth)
+    frames = d / f"n{n}"
+    if not frames.is_dir():
+        for k in "mcd":
+            (frames / k).mkdir(parents=True)
+            for i in range(n):
+                os.link(one / f"{k}.png", frames / k / f"{i:06d}.png")
+    argv = ["fit", "--method", method, "--image", str(frames / "m"), "--depth", str(frames / "d")]
+    if method == "feature":
+        return argv + ["--color", str(frames / "c")]
+    return argv + ["--rig", str(one / "rig.yaml")]
+
+
+def timed(argv_list: list[list[str]]) -> float:
+    """Run the commands at once (one process each); wall seconds until the last ends."""
+    t0 = time.perf_counter()
+    procs = [subprocess.Popen(RIGKIT + a, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                              text=True) for a in argv_list]  # fmt: skip
+    for p, a in zip(procs, argv_list, strict=True):
+        out, err = p.communicate()
+        if p.returncode != 0:
+            raise SystemExit(f"rigkit {' '.join(a)} failed ({p.returncode}):\n{err[-2000:]}")
+    return time.perf_counter() - t0
+
+
+def scaling(args, work: Path) -> None:
+    n = args.frames
+    base = frame_files(work / "big", n, (1920, 1080), (640, 480), "feature")
+    half = frame_files(work / "big", n // 2, (1920, 1080), (640, 480), "feature")
+    out = work / "big" / "out"
+    runs = {
+        "plain, 1 process": [base + ["--out", str(out / "p1")]],
+        "plain, 2 processes (half each)": [
+            half + ["--out", str(out / "p2a")],
+            half + ["--out", str(out / "p2b")],
+        ],
+        "--scheduler local:1": [base + ["--out", str(out / "c1"), "--scheduler", "local:1"]],
+        "--scheduler local:2": [base + ["--out", str(out / "c2"), "--scheduler", "local:2"]],
+    }
+    frames = {"plain, 2 processes (half each)": 2 * (n // 2)}
+    print(f"\n## {n} frames, feature, 1920x1080 mono + 640x480 RealSense ({load()} at start)\n")
+    print("| run | seconds | frames/s |")
+    print("| --- | ---: | ---: |")
+    fps = {}
+    for name, argv_list in runs.items():
+        seconds = timed(argv_list)
+        fps[name] = frames.get(name, n) / seconds
+        print(f"| {name} | {seconds:.1f} | {fps[name]:.2f} |")
+        shutil.rmtree(out, ignore_errors=True)
+    r2 = fps["--scheduler local:2"] / fps["--scheduler local:1"]
+    r_c1 = fps["--scheduler local:1"] / fps["plain, 1 process"]
+    r_c2 = fps["--scheduler local:2"] / fps["plain, 2 processes (half each)"]
+    print(f"\nlocal:2 / local:1 = {r2:.2f}x (target >= 1.7); cluster / plain: 1 process "
+          f"{r_c1:.2f}x, 2 processes {r_c2:.2f}x (target >= 0.95); {load()} at the end")  # fmt: skip
+
+
+# --- part 3: the client's memory --------------------------------------------------------------
+
+CLIENT = (
+    "import resource, sys; from rigkit import cli; rc = cli.main(sys.argv[1:]); "
+    "print('MAXRSS', resource.getrusage(resource.RUSAGE_SELF).ru_maxrss, file=sys.stderr); "
+    "sys.exit(rc)"
+)
+
+
+def memory(args, work: Path) -> None:
+    dask = Path(sys.executable).with_name("dask")
+    d = work / "tiny"
+    info = d / "scheduler.json"
+    d.mkdir(parents=True, exist_ok=True)
+    procs = [subprocess.Popen([str(dask), "scheduler", "--host", "127.0.0.1", "--port", "0",
+                               "--no-dashboard", "--scheduler-file", str(info)],
+                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)]  # fmt: skip
+    try:
+        while not info.exists() or not info.read_text().strip():
+            time.sleep(0.2)
+        time.sleep(0.3)
+        import json
+
+        address = json.loads(info.read_text())["address"]
+        for i in range(2):
+            procs.append(subprocess.Popen(
+                [str(dask), "worker", address, "--nthreads", "1", "--name", f"w{i}",
+                 "--no-dashboard", "--host", "127.0.0.1"],
+                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))  # fmt: skip
+        print(f"\n## Client memory, tiny frames (8x6 reproject), tcp scheduler + 2 workers "
+              f"({load()})\n")  # fmt: skip
+        print("| frames | seconds | client peak RSS (MiB) |")
+        print("| ---: | ---: | ---: |")
+        for n in args.tiny:
+            argv = frame_files(d, n, (8, 6), (8, 6), "reproject")
+            argv += ["--out", str(d / "out"), "--scheduler", address]
+            t0 = time.perf_counter()
+            r = subprocess.run([sys.executable, "-c", CLIENT, *argv], capture_output=True,
+                               text=True)  # fmt: skip
+            if r.returncode != 0:
+                raise SystemExit(f"tiny run of {n} frames failed:\n{r.stderr[-2000:]}")
+            rss = int(r.stderr.rsplit("MAXRSS", 1)[1].split()[0]) / 1024
+            print(f"| {n} | {time.perf_counter() - t0:.1f} | {rss:.0f} |")
+            shutil.rmtree(d / "out", ignore_errors=True)
+            shutil.rmtree(d / f"n{n}", ignore_errors=True)
+    finally:
+        for p in reversed(procs):
+            p.kill()
+            p.wait()
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--frames", type=int, default=1000, help="frames of the scaling part")
+    ap.add_argument("--tiny", default="1000,100000", help="frame counts of the memory part")
+    ap.add_argument("--rec-frames", type=int, default=120, help="frames of the recording part")
+    ap.add_argument("--parts", default="overhead,scaling,memory,recording")
+    ap.add_argument("--work", type=Path, help="scratch folder (default: a temporary one)")
+    args = ap.parse_args()
+    args.tiny = [int(x) for x in args.tiny.split(",")]
+    parts = args.parts.split(",")
+    with tempfile.TemporaryDirectory(dir=args.work) as tmp:
+        work = Path(tmp)
+        print(f"rigkit benchmarks/scale.py on {os.cpu_count()} cores; {load()}")
+        if "overhead" in parts:
+            overhead(args)
+        if "scaling" in parts:
+            scaling(args, work)
+        if "memory" in parts:
+            memory(args, work)
+        if "recording" in parts:
+            from rigkit_bench_recording import recording  # noqa: F401  (placeholder)
+    return 0
+
+
+if __name__ == "__main__":
+    np.seterr(all="ignore")
+    sys.exit(main())
