@@ -105,7 +105,9 @@ def overhead(args) -> None:
         t0 = time.perf_counter()
         list(cluster.DaskExecutor(client, chunk=1).map(_noop, None, range(n)))
         per_task = (time.perf_counter() - t0) / n
-        print(f"- no-op task, one at a time (round trip): median {1e3 * statistics.median(rt):.2f} ms")
+        print(
+            f"- no-op task, one at a time (round trip): median {1e3 * statistics.median(rt):.2f} ms"
+        )
         print(f"- no-op tasks, {n} through the executor (2 workers): {1e3 * per_task:.2f} ms each")
         # inline on a worker process (never here: the module travels by value, with _SMALL)
         t_f = statistics.median(client.submit(_inline, pure=False).result())
@@ -197,8 +199,10 @@ def scaling(args, work: Path) -> None:
     r2 = fps["--scheduler local:2"] / fps["--scheduler local:1"]
     r_c1 = fps["--scheduler local:1"] / fps["plain, 1 process"]
     r_c2 = fps["--scheduler local:2"] / fps["plain, 2 processes (half each)"]
-    print(f"\nlocal:2 / local:1 = {r2:.2f}x (target >= 1.7); cluster / plain: 1 process "
-          f"{r_c1:.2f}x, 2 processes {r_c2:.2f}x (target >= 0.95); {load()} at the end")  # fmt: skip
+    print(
+        f"\nlocal:2 / local:1 = {r2:.2f}x (target >= 1.7); cluster / plain: 1 process "
+        f"{r_c1:.2f}x, 2 processes {r_c2:.2f}x (target >= 0.95); {load()} at the end"
+    )
 
 
 # --- part 3: the client's memory --------------------------------------------------------------

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import sys
 
 from ..errors import RigkitError
@@ -219,3 +220,38 @@ def report_batch(run, what: str = "frame") -> int:
         file=sys.stderr,
     )
     return 3
+
+
+def add_scheduler_arguments(p) -> None:
+    """--scheduler and --chunk-frames: the batch on a Dask cluster (rigkit.pipeline.cluster)."""
+    p.add_argument(
+        "--scheduler",
+        metavar="ADDRESS",
+        help="run the frames on a Dask cluster: tcp://HOST:PORT of a running 'dask scheduler', "
+        "or local[:N] for N worker processes on this machine (default: one per core); inputs "
+        "and outputs must lie on storage every worker sees (docs/scale.md). Needs "
+        "rigkit[cluster]. Default: no cluster, the frames run here",
+    )
+    p.add_argument(
+        "--chunk-frames",
+        type=int,
+        metavar="N",
+        help="with --scheduler: frames per task (default: sized from the first tasks so each "
+        "lasts about a second)",
+    )
+
+
+@contextlib.contextmanager
+def executor(args):
+    """The stages' executor for ``--scheduler`` (a Dask cluster, connected for the block), or
+    None: the frames run in this process."""
+    if not getattr(args, "scheduler", None):
+        if getattr(args, "chunk_frames", None) is not None:
+            raise RigkitError("--chunk-frames needs --scheduler")
+        yield None
+        return
+    from ..pipeline import cluster
+
+    sched = cluster.parse_scheduler(args.scheduler)  # a bad flag before any connection
+    with cluster.connect(sched, say=lambda s: print(s, file=sys.stderr)) as client:
+        yield cluster.DaskExecutor(client, chunk=args.chunk_frames)

@@ -14,6 +14,7 @@ from ._common import (
     add_max_depth,
     add_max_pixels,
     add_out_depth_scale,
+    add_scheduler_arguments,
     add_skip_missing,
 )
 from .fit_bag import add_bag_arguments, parse_topics
@@ -107,6 +108,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     add_depth_scale(p, "read (--depth)")
     add_skip_missing(p)
     add_batch_arguments(p)
+    add_scheduler_arguments(p)
     add_max_pixels(p)
     add_out_depth_scale(p)
     add_max_depth(p)
@@ -179,7 +181,7 @@ def list_options(method: str | None) -> str:
 def run(args) -> int:
     from ..errors import RigkitError
     from ..pipeline import fit_frames, fit_recording
-    from ._common import max_pixels, parse_sets, progress, report_batch, report_skipped
+    from ._common import executor, max_pixels, parse_sets, progress, report_batch, report_skipped
     from .selfcal import load_intrinsics
 
     options = parse_sets(args.set)
@@ -201,6 +203,11 @@ def run(args) -> int:
     if args.bag:
         if args.depth or args.color:
             raise RigkitError("give either --bag or --depth/--color, not both")
+        if args.scheduler:
+            raise RigkitError(
+                "--scheduler does not take --bag yet: a recording is played on one machine "
+                "(docs/scale.md, 'Recordings'); run without --scheduler"
+            )
         run = fit_recording(
             args.method,
             args.image,
@@ -225,19 +232,21 @@ def run(args) -> int:
         return report_batch(run)
     if not args.depth:
         raise RigkitError("--depth is required (or give a RealSense recording with --bag)")
-    run = fit_frames(
-        args.method,
-        args.image,
-        args.depth,
-        args.out,
-        color=args.color,
-        **common,
-        intrinsics=known,
-        depth_scale=args.depth_scale,
-        skip_missing=args.skip_missing,
-        max_pixels=max_pixels(args),
-        **outputs,
-    )
+    with executor(args) as ex:
+        run = fit_frames(
+            args.method,
+            args.image,
+            args.depth,
+            args.out,
+            color=args.color,
+            **common,
+            intrinsics=known,
+            depth_scale=args.depth_scale,
+            skip_missing=args.skip_missing,
+            max_pixels=max_pixels(args),
+            executor=ex,
+            **outputs,
+        )
     report_skipped(run.skipped)
     print(
         f"wrote {len(run.written)} depth map(s) ({_where(run)}); configuration in {run.record_path}"

@@ -11,6 +11,7 @@ from ._common import (  # stdlib only: keeps --help fast
     add_batch_arguments,
     add_max_pixels,
     add_out_depth_scale,
+    add_scheduler_arguments,
     add_skip_missing,
 )
 
@@ -101,6 +102,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     add_out_depth_scale(p)
     add_skip_missing(p)
     add_batch_arguments(p)
+    add_scheduler_arguments(p)
     add_max_pixels(p)
     # --depth-scale is the scale of depth read everywhere; stereo reads none, so it refuses it
     # (it meant the output's scale before --out-depth-scale existed)
@@ -110,7 +112,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def run(args) -> int:
     from ..errors import RigkitError
     from ..pipeline import stereo_frames
-    from ._common import max_pixels, parse_sets, progress, report_batch, report_skipped
+    from ._common import executor, max_pixels, parse_sets, progress, report_batch, report_skipped
 
     if args.depth_scale is not None:
         raise RigkitError(
@@ -123,27 +125,29 @@ def run(args) -> int:
             options[key] = getattr(args, key)
     if args.left_grid and args.rectified_grid:
         raise RigkitError("--left-grid (the default) and --rectified-grid exclude each other")
-    run = stereo_frames(
-        args.rig,
-        args.left,
-        args.right,
-        left_camera=args.left_camera,
-        right_camera=args.right_camera,
-        rectified=args.rectified,
-        rectified_grid=args.rectified_grid,
-        preset=args.preset,
-        options=options,
-        out_disparity=args.out_disparity,
-        out_depth=args.out_depth,
-        out_cloud=args.out_cloud,
-        preview=args.preview,
-        out_depth_scale=args.out_depth_scale,
-        skip_missing=args.skip_missing,
-        max_pixels=max_pixels(args),
-        on_error=args.on_error,
-        resume=args.resume,
-        progress=progress,
-    )
+    with executor(args) as ex:
+        run = stereo_frames(
+            args.rig,
+            args.left,
+            args.right,
+            left_camera=args.left_camera,
+            right_camera=args.right_camera,
+            rectified=args.rectified,
+            rectified_grid=args.rectified_grid,
+            preset=args.preset,
+            options=options,
+            out_disparity=args.out_disparity,
+            out_depth=args.out_depth,
+            out_cloud=args.out_cloud,
+            preview=args.preview,
+            out_depth_scale=args.out_depth_scale,
+            skip_missing=args.skip_missing,
+            max_pixels=max_pixels(args),
+            on_error=args.on_error,
+            resume=args.resume,
+            progress=progress,
+            executor=ex,
+        )
     report_skipped(run.skipped)
     written = list(run.written)
     where = run.record_path.parent if run.pairs > 1 else ", ".join(str(p) for p in written)

@@ -126,11 +126,10 @@ def connect(spec: str | Scheduler, say: Callable[[str], None] = print, timeout: 
 
 
 def dashboard(client) -> str:
-    """The dashboard's link, or why there is none (bokeh missing: the scheduler serves none)."""
-    try:
-        import bokeh  # noqa: F401  (the dashboard is served only when bokeh imports)
-    except ImportError:
-        return "unavailable (install bokeh, which rigkit[cluster] includes)"
+    """The dashboard's link, or why there is none (a scheduler started with --no-dashboard,
+    or without bokeh, which rigkit[cluster] includes, serves none)."""
+    if "dashboard" not in client.scheduler_info(n_workers=0).get("services", {}):
+        return "none (the scheduler serves no dashboard: it needs bokeh, rigkit[cluster] has it)"
     return client.dashboard_link
 
 
@@ -195,6 +194,16 @@ def sweep(client, folders: Iterable) -> int:
     return one(folders) + sum(client.run(one, folders).values())
 
 
+def _resolved(job):
+    """``job`` with absolute paths (FrameJob holds them as the user gave them)."""
+    from dataclasses import replace
+
+    def absolute(paths: dict) -> dict:
+        return {role: os.path.abspath(p) for role, p in paths.items()}
+
+    return replace(job, inputs=absolute(job.inputs), outputs=absolute(job.outputs))
+
+
 def _timed(fn, config, jobs):
     """The task: ``fn(config, jobs)`` and its wall time, so the client can size the chunks."""
     t0 = time.perf_counter()
@@ -239,7 +248,42 @@ class DaskExecutor:
         fair = math.ceil(remaining / max(1, n_workers * self.spread))
         return max(1, min(size, fair))
 
-    def map(self, fn: Callable, config, jobs: Sequence) -> Iterator:
+    def __call__(self, config, jobs: Sequence) -> Iterator[dict]:
+        """The stages' executor (``fit_frames(..., executor=)``): ``batch.run_chunk`` over
+        ``jobs`` on the workers, after :func:`check_paths`. The tasks get absolute paths (a
+        worker's working folder is not the client's); the rows come back with the paths as
+        the client gave them, and the killed workers' temporaries are swept at the end."""
+        from .batch import run_chunk
+
+        if not jobs:
+            return
+        check_paths(
+            self.client,
+            {os.path.dirname(os.path.abspath(p)) for j in jobs for p in j.inputs.values()},
+            {os.path.dirname(os.path.abspath(p)) for j in jobs for p in j.outputs.values()},
+        )
+        given: dict = {}  # stem -> the job as given, for the chunks in flight
+
+        def prepare(part):
+            given.update((j.stem, j) for j in part)
+            return [_resolved(j) for j in part]
+
+        rows = self.map(run_chunk, config, jobs, prepare)
+        try:
+            for row in rows:
+                job = given.pop(row["frame"])
+                row["inputs"] = dict(job.inputs)
+                for role, o in row["outputs"].items():
+                    o["path"] = job.outputs[role]
+                yield row
+        finally:
+            rows.close()  # the driver stopped (--on-error stop): cancel the chunks in flight
+            folders = {os.path.dirname(os.path.abspath(p)) for p in jobs[0].outputs.values()}
+            sweep(self.client, folders)
+
+    def map(self, fn: Callable, config, jobs: Sequence, prepare: Callable | None = None):
+        """``fn(config, chunk)`` over chunks of ``jobs``; yields their rows as chunks
+        complete. prepare: ``prepare(chunk) -> chunk`` just before it is submitted."""
         dd = distributed()
         n_workers = max(1, len(workers(self.client)))
         bound = n_workers * self.in_flight
@@ -254,6 +298,7 @@ class DaskExecutor:
             est = frames_s[1] / frames_s[0] if frames_s[0] else None
             size = self.chunk_size(len(jobs) - start, n_workers, est)
             part = list(jobs[start : start + size])
+            part = prepare(part) if prepare else part
             fut = self.client.submit(_timed, fn, config, part, pure=False, retries=0)
             spans[fut.key] = (start, start + len(part))
             start += len(part)

@@ -4,18 +4,28 @@ worker`` processes on 127.0.0.1 (free ports), torn down even when a test fails."
 from __future__ import annotations
 
 import contextlib
+import functools
 import json
 import os
 import signal
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
+import cv2
+import numpy as np
 import pytest
 
+from rigkit import cli, io
+from rigkit import synthetic as syn
+from rigkit._atomic import TEMP_MARK
+from rigkit.datasets import bundled_scene
 from rigkit.errors import RigkitError
 from rigkit.pipeline import cluster
+from rigkit.pipeline.batch import MANIFEST
+from rigkit.rig import Rig
 
 pytest.importorskip("distributed")
 DASK = Path(sys.executable).with_name("dask")
@@ -88,7 +98,7 @@ class Cluster:
 
 @pytest.fixture
 def dask_cluster(tmp_path):
-    d = tmp_path / "dask"
+    d = tmp_path / "dask-cluster"
     d.mkdir()
     c = Cluster(d)
     try:
@@ -238,3 +248,155 @@ def test_sweep_removes_a_killed_workers_temporaries_and_nothing_else(dask_cluste
                 w.wait(10)
         assert cluster.sweep(client, [out]) == 2
     assert sorted(p.name for p in out.iterdir()) == [".mine.tmp"]
+
+
+# --- rigkit fit / stereo --scheduler: the same outputs as one machine --------------------------
+
+
+@functools.cache
+def _scene():
+    """A small rig (mono 160x120, RealSense 80x60) and its frame, rendered once."""
+    rig = syn.example_rig(mono_size=(160, 120), rs_size=(80, 60))
+    scene = syn.default_scene()
+    mono, _ = syn.render(scene, rig["mono"])
+    R, t = rig.poses["realsense"]
+    color, depth = syn.render(scene, rig["realsense"], R, t)
+    return rig, mono, color, depth
+
+
+def _frames(d: Path, n: int) -> list[str]:
+    """``n`` frames whose depth differs from frame to frame (so a mix-up shows), and the fit
+    arguments reading them."""
+    rig, mono, color, depth = _scene()
+    rig.save(d / "rig.yaml")
+    for k in "mcd":
+        (d / k).mkdir(parents=True)
+    for i in range(n):
+        io.write_image(d / "m" / f"{i:03d}.png", mono)
+        io.write_image(d / "c" / f"{i:03d}.png", color)
+        io.write_depth(d / "d" / f"{i:03d}.png", depth * (1 + 0.002 * i))
+    return ["fit", "--method", "reproject", "--rig", str(d / "rig.yaml"), "--image", str(d / "m"),
+            "--depth", str(d / "d")]  # fmt: skip
+
+
+def _files(folder: Path) -> dict:
+    """{name: bytes} of every file in ``folder``, hidden ones (temporaries) included."""
+    return {p.name: p.read_bytes() for p in sorted(folder.iterdir()) if p.name != MANIFEST}
+
+
+def _outputs(folder: Path) -> dict:
+    """A run's outputs (``_files``) and its manifest as {frame: row without its timing}."""
+    files = _files(folder)
+    rows = [json.loads(line) for line in (folder / MANIFEST).read_text().splitlines()]
+    for r in rows:
+        r.pop("seconds")
+        for o in r["outputs"].values():  # the two runs write to two folders
+            o["path"] = Path(o["path"]).relative_to(folder.parent).parts[1:]
+    return {"files": files, "rows": {r["frame"]: r for r in rows}, "n_rows": len(rows)}
+
+
+def _same_as_reference(got: dict, ref: dict, n: int) -> None:
+    assert got["files"].keys() == ref["files"].keys()
+    for name, data in ref["files"].items():
+        assert got["files"][name] == data, name
+    assert not [k for k in got["files"] if TEMP_MARK in k]
+    assert got["n_rows"] == n and got["rows"] == ref["rows"]  # complete, each frame once
+    assert all(r["status"] == "ok" for r in got["rows"].values())
+
+
+def test_fit_through_a_tcp_scheduler_writes_what_one_machine_writes(dask_cluster, tmp_path):
+    argv = _frames(tmp_path, 200)
+    assert cli.main([*argv, "--out", str(tmp_path / "ref")]) == 0
+    rc = cli.main([*argv, "--out", str(tmp_path / "dask"), "--scheduler", dask_cluster.address])
+    assert rc == 0
+    ref = _outputs(tmp_path / "ref")
+    assert len([k for k in ref["files"] if k.endswith(".png")]) == 200
+    _same_as_reference(_outputs(tmp_path / "dask"), ref, 200)
+
+
+def test_a_worker_killed_after_a_third_loses_nothing(dask_cluster, tmp_path):
+    """SIGKILL one worker once about a third of the depth maps exist: the run still exits 0,
+    with every output identical to one machine's, no temporary file and a complete manifest."""
+    argv = _frames(tmp_path, 200)
+    argv += ["--preview", str(tmp_path / "ref_p")]
+    assert cli.main([*argv, "--out", str(tmp_path / "ref")]) == 0
+    out = tmp_path / "dask"
+    argv[-1] = str(tmp_path / "dask_p")
+    victim = dask_cluster.workers[0]
+    seen = []
+
+    def kill_after_a_third():
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline:
+            n = len(list(out.glob("*.png"))) if out.is_dir() else 0
+            if n >= 66:
+                os.kill(victim.pid, signal.SIGKILL)
+                seen.append(n)
+                victim.wait(10)  # reaped, as its parent would: a zombie's pid looks alive
+                return
+            time.sleep(0.005)
+
+    watcher = threading.Thread(target=kill_after_a_third)
+    watcher.start()
+    try:
+        argv += ["--out", str(out), "--scheduler", dask_cluster.address, "--chunk-frames", "3"]
+        rc = cli.main(argv)
+    finally:
+        watcher.join()
+    assert rc == 0
+    assert victim.returncode == -signal.SIGKILL and 66 <= seen[0] < 200  # killed mid-run
+    _same_as_reference(_outputs(out), _outputs(tmp_path / "ref"), 200)
+    assert _files(tmp_path / "dask_p") == _files(tmp_path / "ref_p")
+
+
+def test_resume_across_cluster_runs_redoes_only_what_is_missing(dask_cluster, tmp_path):
+    argv = _frames(tmp_path, 60)
+    assert cli.main([*argv, "--out", str(tmp_path / "ref")]) == 0
+    argv += ["--out", str(tmp_path / "dask"), "--scheduler", dask_cluster.address]
+    assert cli.main(argv) == 0
+    gone = [f"{i:03d}" for i in (3, 17, 41, 59)]
+    for stem in gone:
+        (tmp_path / "dask" / f"{stem}.png").unlink()
+    assert cli.main([*argv, "--resume"]) == 0
+    lines = (tmp_path / "dask" / MANIFEST).read_text().splitlines()
+    assert sorted(json.loads(line)["frame"] for line in lines[60:]) == gone  # only those redone
+    got = _outputs(tmp_path / "dask")
+    assert got["files"] == _outputs(tmp_path / "ref")["files"]
+
+
+def test_stereo_through_a_tcp_scheduler_writes_what_one_machine_writes(dask_cluster, tmp_path):
+    s = bundled_scene()
+    cams = {name: cam.scaled(370, 248) for name, cam in s.rig.cameras.items()}
+    Rig(cams, s.rig.poses, reference=s.rig.reference).save(tmp_path / "rig.yaml")
+    for k in ("l", "r"):
+        (tmp_path / k).mkdir()
+    left, right = (
+        cv2.resize(im, (370, 248), interpolation=cv2.INTER_AREA) for im in (s.left, s.right)
+    )
+    for i in range(40):
+        shift = i % 5  # pairs that differ, so a mix-up shows
+        io.write_image(tmp_path / "l" / f"{i:03d}.png", np.roll(left, shift, axis=0))
+        io.write_image(tmp_path / "r" / f"{i:03d}.png", np.roll(right, shift, axis=0))
+    argv = ["stereo", "--rig", str(tmp_path / "rig.yaml"), "--left", str(tmp_path / "l"),
+            "--right", str(tmp_path / "r"), "--rectified", "--preset", "fast"]  # fmt: skip
+    for name, extra in (("ref", []), ("dask", ["--scheduler", dask_cluster.address])):
+        outs = ["--out-depth", str(tmp_path / name), "--out-disparity", str(tmp_path / f"{name}_d")]
+        assert cli.main([*argv, *outs, *extra]) == 0
+    _same_as_reference(_outputs(tmp_path / "dask"), _outputs(tmp_path / "ref"), 40)
+    assert _files(tmp_path / "dask_d") == _files(tmp_path / "ref_d")
+
+
+def test_scheduler_flags_refuse_in_one_sentence(tmp_path, capsys, monkeypatch):
+    argv = _frames(tmp_path, 2)
+    assert cli.main([*argv, "--out", str(tmp_path / "o"), "--chunk-frames", "4"]) == 2
+    assert "--chunk-frames needs --scheduler" in capsys.readouterr().err
+    assert cli.main([*argv, "--out", str(tmp_path / "o"), "--scheduler", "tcp:/x"]) == 2
+    assert "neither tcp://HOST:PORT" in capsys.readouterr().err
+    bag = ["fit", "--method", "reproject", "--image", str(tmp_path / "m"), "--bag", "x.db3"]
+    assert cli.main([*bag, "--out", str(tmp_path / "o"), "--scheduler", "local:1"]) == 2
+    assert "--scheduler does not take --bag yet" in capsys.readouterr().err
+    monkeypatch.setitem(sys.modules, "distributed", None)
+    assert cli.main([*argv, "--out", str(tmp_path / "o"), "--scheduler", "local:1"]) == 2
+    err = capsys.readouterr().err
+    assert "install it with: pip install 'rigkit[cluster]'" in err and "Traceback" not in err
+    assert not (tmp_path / "o").exists()
