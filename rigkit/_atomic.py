@@ -22,11 +22,17 @@ import tempfile
 from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 
-from .errors import RigkitError
+from .errors import DiskFullError, RigkitError
 
 TEMP_MARK = ".rigkit-"
 _HOST = re.sub(r"[^A-Za-z0-9]", "", socket.gethostname())[:32] or "host"
 _TEMP_RE = re.compile(r"^\..+\.rigkit-(?P<host>[A-Za-z0-9]+)-(?P<pid>\d+)-[^.]+(\.[^.]+)?$")
+
+
+def _error(message: str, exc: OSError) -> RigkitError:
+    """The error of a failed write: a DiskFullError when the disk is full."""
+    full = exc.errno in (errno.ENOSPC, errno.EDQUOT)
+    return (DiskFullError if full else RigkitError)(message)
 
 
 def _why(exc: OSError) -> str:
@@ -45,7 +51,7 @@ def _temp_in(parent: Path, path: Path) -> Path:
             prefix=f".{path.stem}{TEMP_MARK}{_HOST}-{os.getpid()}-", suffix=path.suffix, dir=parent
         )
     except OSError as exc:
-        raise RigkitError(f"cannot write {path}: {_why(exc)} in {parent}") from None
+        raise _error(f"cannot write {path}: {_why(exc)} in {parent}", exc) from None
     os.close(fd)
     return Path(tmp)
 
@@ -56,7 +62,7 @@ def _parent(path: Path) -> Path:
         try:
             parent.mkdir(parents=True, exist_ok=True)
         except OSError as exc:
-            raise RigkitError(f"cannot create the folder {parent}: {_why(exc)}") from None
+            raise _error(f"cannot create the folder {parent}: {_why(exc)}", exc) from None
     return parent
 
 
@@ -76,7 +82,7 @@ def atomic_paths(paths: Sequence) -> Iterator[list[Path]]:
         except OSError as exc:
             which = next((p for p, t in zip(paths, tmps, strict=True) if _names(exc, t)), None)
             where = which or (paths[0] if len(paths) == 1 else ", ".join(map(str, paths)))
-            raise RigkitError(f"cannot write {where}: {_why(exc)}") from None
+            raise _error(f"cannot write {where}: {_why(exc)}", exc) from None
         mode = 0o666 & ~_umask()  # mkstemp makes 0600; outputs get the usual mode
         for p, t in zip(paths, tmps, strict=True):
             if not t.exists() or t.stat().st_size == 0:

@@ -12,3 +12,8 @@ class RigkitError(Exception):
 
 class InputError(RigkitError, ValueError):
     """Bad input data (wrong shape, dtype, size or value). Also a ValueError for API callers."""
+
+
+class DiskFullError(RigkitError):
+    """A write failed because the disk (or the user's quota) is full. No later frame can be
+    written either, so a batch stops on it even under ``--on-error skip``."""

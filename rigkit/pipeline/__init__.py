@@ -11,7 +11,8 @@ the examples and the demo call the same functions.
 
 from __future__ import annotations
 
-from .fit import FitRun, check_frame, fit_frames, read_frames
+from .fit import FitRun, fit_frames, read_frames
+from .fit_worker import check_frame
 from .record import record_path, to_plain, write_record
 from .recording import fit_recording, recording_frames
 from .stereo import StereoRun, stereo_frames

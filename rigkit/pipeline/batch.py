@@ -12,11 +12,11 @@ docs/formats.md).
   ``"stereo"``), its parameters (method name, options, the fitter's Rig, scales, max_depth,
   max_pixels, ...) and ``digest``, the configuration hash (:func:`config_hash`: sha256 of the
   canonical JSON of everything that changes the outputs, never the frame list).
-- The worker (``build_worker(config)``: ``fit.FitWorker`` or ``stereo.StereoWorker``) reads,
+- The worker (``build_worker(config)``: ``fit_worker.FitWorker`` or ``stereo.StereoWorker``) reads,
   checks, fits and writes the outputs of one frame together (``atomic_paths``), and returns
   its manifest row: ``worker.process(job) -> row``. A ``RigkitError`` of the frame (a corrupt
   or cut file, all-zero depth, wrong sizes, a blank pair) becomes a failed row with its
-  sentence; any other exception is a bug and propagates.
+  sentence; a full disk (``DiskFullError``) and any other exception propagate.
 - :class:`Batch`: the driver. It alone writes ``manifest.jsonl``: one JSON line per frame,
   appended and flushed as each row arrives, so a SIGKILL loses at most the rows in flight. It
   applies ``--resume`` (frames whose row is ok under the same digest and whose outputs all
@@ -56,7 +56,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from .._atomic import atomic_paths, remove_stray_temporaries
-from ..errors import RigkitError
+from ..errors import DiskFullError, RigkitError
 
 log = logging.getLogger("rigkit.batch")
 
@@ -130,7 +130,7 @@ def build_worker(config: BatchConfig, **prebuilt):
     """The per-frame worker of ``config.stage``; ``prebuilt`` hands objects already built on
     this process to it (the fitter) instead of building them again."""
     if config.stage == "fit":
-        from .fit import FitWorker
+        from .fit_worker import FitWorker
 
         return FitWorker(config, **prebuilt)
     if config.stage == "stereo":
@@ -197,13 +197,16 @@ def row(job: FrameJob, digest: str, status: str, reason=None, sizes=None, metric
 
 def commit(prep: Prepared, digest: str) -> dict:
     """Write every output of a prepared frame together (``atomic_paths``): its ok row, or a
-    failed row when a write fails (the old files are then left as they were)."""
+    failed row when a write fails (the old files are then left as they were). A full disk
+    raises (DiskFullError): no later frame could be written, so the batch stops."""
     paths = [p for p, _ in prep.writes]
     try:
         with atomic_paths(paths) as tmps:
             for (path, fn), tmp in zip(prep.writes, tmps, strict=True):
                 if fn(tmp) is False:
                     raise RigkitError(f"could not write {path}")
+    except DiskFullError:
+        raise
     except RigkitError as exc:
         return failed_row(prep.job, digest, exc, prep.t0)
     for p in prep.stale:

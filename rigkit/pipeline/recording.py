@@ -219,7 +219,10 @@ def fit_recording(
                 if batch.is_done(job):
                     continue
                 color = None if direct else fr.color
-                prep = worker.prepare(job, (image_k.result(), color, fr.depth))
+                # the mono read's error (a corrupt image) is the frame's, caught in prepare
+                prep = worker.prepare(
+                    job, lambda f=image_k, c=color, z=fr.depth: (f.result(), c, z)
+                )
                 if isinstance(prep, dict):  # failed: its row after those queued before it
                     while pending:
                         yield pending.popleft().result()

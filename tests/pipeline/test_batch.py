@@ -171,3 +171,58 @@ def test_stereo_frames_skips_a_corrupt_pair_and_resumes(tmp_path):
 def test_on_error_is_checked(tmp_path):
     with pytest.raises(ValueError, match="on_error"):
         batch.Batch(batch.BatchConfig("fit", {}, "x"), tmp_path / "m.jsonl", on_error="ignore")
+
+
+def test_a_full_disk_stops_the_batch_even_under_skip(tmp_path, monkeypatch):
+    """Every later frame would fail the same way: the batch stops with the disk's sentence
+    instead of naming each frame as failed; the old outputs are left as they were."""
+    import errno
+    from pathlib import Path
+
+    d = _files(tmp_path, 3)
+    _fit(d, d / "o")
+    before = (d / "o" / "000.png").read_bytes()
+    real = Path.write_bytes
+
+    def full(self, data):
+        if ".rigkit-" in self.name:
+            raise OSError(errno.ENOSPC, "No space left on device", str(self))
+        return real(self, data)
+
+    monkeypatch.setattr(Path, "write_bytes", full)
+    with pytest.raises(RigkitError, match=r"cannot write .*000\.png: the disk is full"):
+        _fit(d, d / "o", on_error="skip", out_depth_scale=0.0001)
+    monkeypatch.undo()
+    assert (d / "o" / "000.png").read_bytes() == before
+    assert not [p for p in (d / "o").iterdir() if ".rigkit-" in p.name]
+
+
+def test_fit_recording_skips_a_bad_mono_frame_and_resumes_it(tmp_path):
+    """--bag goes through the same driver: a corrupt mono image is a failed row, the others are
+    written through the write queue, and --resume redoes only that frame."""
+    from rigkit.io.realsense_record import write_bag
+    from rigkit.pipeline import fit_recording
+
+    rig, mono, color, depth = _scene()
+    frames = [{"color": color, "depth": depth + 0.01 * i, "timestamp": 1000.0 + 100 * i}
+              for i in range(4)]  # fmt: skip
+    bag = write_bag(tmp_path / "r.db3", frames, rig["realsense"], rig["realsense"], fps=10)
+    (tmp_path / "m").mkdir()
+    for i in range(4):
+        write_image(tmp_path / "m" / f"{1000 + 100 * i}.png", mono)
+    kw = {"rig": rig.pair(), "preview": tmp_path / "p"}
+    clean = fit_recording("reproject", tmp_path / "m", bag, tmp_path / "clean", **kw)
+    bad = tmp_path / "m" / "1100.png"
+    bad.write_text("not an image")
+    run = fit_recording("reproject", tmp_path / "m", bag, tmp_path / "o", on_error="skip", **kw)
+    assert run.failed == ["1100"] and len(run.written) == 3
+    rows = _rows(tmp_path / "o" / "manifest.jsonl")
+    assert [r["frame"] for r in rows] == ["1000", "1100", "1200", "1300"]
+    assert rows[1]["inputs"]["image"] == str(bad) and "cannot read image" in rows[1]["reason"]
+    assert rows[1]["inputs"]["recording"].startswith("r.db3 frame ")
+    write_image(bad, mono)
+    again = fit_recording("reproject", tmp_path / "m", bag, tmp_path / "o", resume=True, **kw)
+    assert again.resumed == 3 and not again.failed
+    assert [r["frame"] for r in _rows(tmp_path / "o" / "manifest.jsonl")][4:] == ["1100"]
+    for p in clean.written:
+        assert (tmp_path / "o" / p.name).read_bytes() == p.read_bytes()
