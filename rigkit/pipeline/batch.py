@@ -1,5 +1,8 @@
 """The one batch core of ``fit_frames``, ``fit_recording`` and ``stereo_frames``.
 
+(Some 420 lines: the job, the worker seam, the driver and the manifest it reads back are one
+contract, read together; the stages' workers live beside their stages.)
+
 A batch is a list of frame jobs run by a per-frame worker, whose manifest rows a driver
 consumes (docs/reliability.md, "Keep-going, manifest, resume"; the manifest's format is in
 docs/formats.md).
