@@ -28,3 +28,8 @@ def given_by(flag: str):
         if msg.startswith("--"):
             raise
         raise type(exc)(f"{flag}: {msg}") from None
+
+
+class DiskFullError(RigkitError):
+    """A write failed because the disk (or the user's quota) is full. No later frame can be
+    written either, so a batch stops on it even under ``--on-error skip``."""

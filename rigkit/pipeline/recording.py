@@ -11,7 +11,6 @@ a depth frame directly, within the sum of the two: the same budget as through a 
 
 from __future__ import annotations
 
-import time
 from collections import deque
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
@@ -21,15 +20,7 @@ import numpy as np
 from ..errors import RigkitError, given_by
 from ..io.realsense_frames import MAX_DEPTH_M
 from ..rig import Rig
-from .batch import (
-    Batch,
-    FrameJob,
-    Outputs,
-    build_worker,
-    commit,
-    failed_row,
-    manifest_path,
-)
+from .batch import Batch, FrameJob, Outputs, build_worker, commit, manifest_path
 from .fit import (
     FitRun,
     _no_bar,
@@ -234,13 +225,8 @@ def fit_recording(
                 if batch.is_done(job):
                     continue
                 color = None if direct else fr.color
-                try:  # a mono file that does not read fails its frame, as in fit_frames
-                    with given_by("--image"):
-                        mono_k = image_k.result()
-                except RigkitError as exc:
-                    prep = failed_row(job, config.digest, exc, time.perf_counter())
-                else:
-                    prep = worker.prepare(job, (mono_k, color, fr.depth))
+                # the mono read's error (a corrupt image) is the frame's, caught in prepare
+                prep = worker.prepare(job, lambda f=image_k, c=color, z=fr.depth: (_mono(f), c, z))
                 if isinstance(prep, dict):  # failed: its row after those queued before it
                     while pending:
                         yield pending.popleft().result()
@@ -313,6 +299,12 @@ def fit_recording(
         written, path, to_plain(record), len(monos), {}, summary.failed, summary.resumed,
         summary.manifest, summary.reasons,
     )  # fmt: skip
+
+
+def _mono(future):
+    """A mono image read ahead in a thread; its error names --image."""
+    with given_by("--image"):
+        return future.result()
 
 
 def _drop_empty(manifest: Path, made: list[Path]) -> None:

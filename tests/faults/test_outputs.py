@@ -20,7 +20,7 @@ def _no_fit(monkeypatch):
     def boom(*_a, **_k):
         raise AssertionError("the fit ran although the outputs were refused")
 
-    monkeypatch.setattr("rigkit.pipeline.fit.FitWorker._prepare", boom)
+    monkeypatch.setattr("rigkit.pipeline.fit_worker.FitWorker._prepare", boom)
 
 
 def test_case1_out_and_preview_one_file(frames, rigkit, snapshot, monkeypatch):
