@@ -142,8 +142,11 @@ class Rig:
         """Write the rig file (YAML, version 1) atomically. Returns the path."""
         from ._atomic import atomic_write_text
 
-        text = yaml.safe_dump(self.to_dict(), sort_keys=False, default_flow_style=None)
-        return atomic_write_text(path, text)
+        return atomic_write_text(path, self.to_yaml())
+
+    def to_yaml(self) -> str:
+        """The rig file's text (YAML, version 1), as :meth:`save` writes it."""
+        return yaml.safe_dump(self.to_dict(), sort_keys=False, default_flow_style=None)
 
     @classmethod
     def from_dict(cls, data, source: str = "rig file") -> Rig:
@@ -202,6 +205,8 @@ class Rig:
         ``image_height``) becomes a one-camera rig named after the file stem.
         """
         path = Path(path)
+        if path.is_dir():
+            raise RigkitError(f"rig file {path} is a folder, not a file")
         if not path.is_file():
             raise RigkitError(f"rig file {path} does not exist")
         text = path.read_text(errors="replace")

@@ -9,17 +9,19 @@ RealSense recording; both share the per-frame writer here.
 from __future__ import annotations
 
 import logging
-from collections.abc import Callable
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from ..errors import RigkitError
+from ..errors import RigkitError, given_by
 from ..io.decode import DEFAULT_MAX_PIXELS
 from ..io.realsense_frames import MAX_DEPTH_M
 from ..rig import Rig
-from .outputs import DEPTH_EXTS, check_outputs, output_path
+from .batch import FrameJob, Outputs, manifest_path, run_batch
+from .fit_worker import fit_config, fit_outputs, make_fitter
+from .outputs import DEPTH_EXTS, check_outputs
 from .record import record_path, to_plain, write_record
 
 log = logging.getLogger("rigkit.fit")
@@ -31,30 +33,18 @@ def _no_bar(iterable, desc: str = "", total: int | None = None):
 
 @dataclass
 class FitRun:
-    """What a fit stage wrote: the depth maps (one per fitted frame), the record's path and
-    the record itself."""
+    """What a fit stage did: the depth maps of its frames, the record's path and the record,
+    the frames that failed (``on_error="skip"``) or were resumed, and the manifest."""
 
-    written: list[Path]
+    written: Sequence[Path]  # the depth maps of the frames that are done (batch.Outputs)
     record_path: Path
     record: dict = field(default_factory=dict)
     inputs: int = 0  # mono frames given (fit_recording: some may find no recorded frame)
     skipped: dict = field(default_factory=dict)  # role -> stems it lacked (skip_missing)
-
-
-def make_fitter(method, options: dict | None = None, max_depth: float | None = None):
-    """``method``: a registered name (built with ``options``) or a fitter already built. A
-    method with a ``max_depth`` option gets the stage's ``max_depth`` unless options set it
-    (its range test then knows the depth cut-off)."""
-    from ..fit import FITTERS
-
-    if not isinstance(method, str):
-        return method
-    if method not in FITTERS:
-        raise RigkitError(f"unknown method {method!r}; choose one of {', '.join(sorted(FITTERS))}")
-    options = dict(options or {})
-    if max_depth is not None and "max_depth" in FITTERS[method].default_conf:
-        options.setdefault("max_depth", max_depth)
-    return FITTERS[method](**options)
+    failed: list[str] = field(default_factory=list)  # stems of failed frames (on_error="skip")
+    resumed: int = 0  # frames a manifest showed complete (resume=True), not redone
+    manifest: Path | None = None  # manifest.jsonl (docs/formats.md)
+    reasons: dict = field(default_factory=dict)  # stem -> sentence, for the first failures
 
 
 def load_rig(rig, mono: str, realsense: str) -> tuple[Rig | None, Rig | None, str | None]:
@@ -65,8 +55,10 @@ def load_rig(rig, mono: str, realsense: str) -> tuple[Rig | None, Rig | None, st
     name = None
     if not isinstance(rig, Rig):
         name = str(rig)
-        rig = Rig.load(rig)
-    return rig, rig.pair(mono, realsense), name
+        with given_by("--rig"):
+            rig = Rig.load(rig)
+    with given_by("--rig"):
+        return rig, rig.pair(mono, realsense), name
 
 
 def check_needs(fitter, rig, has_color: bool) -> None:
@@ -75,75 +67,6 @@ def check_needs(fitter, rig, has_color: bool) -> None:
         raise RigkitError(f"method '{fitter.name}' needs --rig (make one with 'rigkit calibrate')")
     if not has_color and fitter.needs_color:
         raise RigkitError(f"method '{fitter.name}' needs --color, the RealSense colour image")
-
-
-def check_frame(mono, color, depth, rig, names) -> None:
-    """Refuse, in one sentence naming the file, a frame whose depth holds no valid pixel or
-    whose sizes disagree with each other or with the rig's two cameras (``rig.pair``), before
-    the fitter runs (its own checks name only the argument).
-
-    names: {"image" | "depth" | "color": path} the frame was read from, for the message."""
-    if not np.isfinite(depth).any():
-        raise RigkitError(
-            f"{names['depth'].name} holds no valid depth (every pixel is 0 or unknown); check "
-            "that it is the depth image, its --depth-scale, and that the RealSense emitter was on"
-        )
-    if color is not None and color.shape[:2] != depth.shape[:2]:
-        raise RigkitError(
-            f"{names['depth'].name} is {depth.shape[1]}x{depth.shape[0]} but the colour image "
-            f"{names['color'].name} is {color.shape[1]}x{color.shape[0]}; the depth must be "
-            "aligned to the RealSense colour image"
-        )
-    if rig is None:
-        return
-    for key, img, role in (("depth", depth, "realsense"), ("image", mono, "mono")):
-        w, h = rig[rig.role(role)].size
-        if img.shape[:2] != (h, w):
-            raise RigkitError(
-                f"{names[key].name} is {img.shape[1]}x{img.shape[0]} but the rig's {role} camera "
-                f"is {w}x{h}; give images at the calibrated resolution"
-            )
-
-
-@dataclass
-class FrameWriter:
-    """Fits one frame and writes its outputs: depth (``out``: a file or a folder), and when
-    given the support codes (8-bit PNG plus a coloured copy with its legend) and a preview.
-
-    out_depth_scale: metres per unit of 16-bit depth PNGs written (.npy is always metres).
-    mono_name: the mono camera's name, recorded in the rig file beside each depth map.
-    submit(fn, *args) runs each write (default: at once; ``fit_recording`` hands them to a
-    thread)."""
-
-    out: str | Path
-    many: bool
-    support: str | Path | None = None
-    preview: str | Path | None = None
-    out_depth_scale: float = 0.001
-    mono_name: str = "mono"
-    submit: Callable | None = None
-
-    def __call__(self, fitter, rig, stem: str, mono, color, depth) -> Path:
-        from .. import io, viz
-
-        submit = self.submit or (lambda fn, *a: fn(*a))
-        result = fitter.fit(mono, color, depth, rig)
-        out = output_path(self.out, stem, self.many, ".png")
-        # the map lies on the mono camera's pixels: record that camera beside it for 'rigkit eval'
-        camera = None if rig is None else Rig({self.mono_name: rig[rig.role("mono")]})
-        submit(io.write_depth, out, result.depth, self.out_depth_scale, camera)
-        if self.support:
-            raw = output_path(self.support, stem, self.many, ".png")
-            submit(io.write_image, raw, result.support.astype(np.uint8))
-            # the raw codes (0-4) look black in a viewer: a coloured copy with its legend beside
-            pic = viz.support_picture(result.support)
-            submit(io.write_image, raw.with_suffix(".color.png"), pic)
-        if self.preview:
-            path = output_path(self.preview, stem, self.many, ".png")
-            submit(io.write_image, path, fitter.preview(result, mono, color, depth))
-        known = np.isfinite(result.depth)
-        log.debug("%s: %.1f%% of pixels have depth", stem, 100 * known.mean())
-        return out
 
 
 def rig_source(fitter) -> dict:
@@ -215,6 +138,9 @@ def fit_frames(
     preview=None,
     skip_missing: bool = False,
     max_pixels: int | None = DEFAULT_MAX_PIXELS,
+    on_error: str = "stop",
+    resume: bool = False,
+    executor=None,
     progress=_no_bar,
 ) -> FitRun:
     """Fit depth for the mono camera from image / depth files, one frame or folders of them.
@@ -230,30 +156,41 @@ def fit_frames(
     ``progress(iterable, desc=..., total=...)`` wraps each loop (a progress bar).
     skip_missing: leave out frames that one input lacks (``FitRun.skipped``) instead of
     refusing (``io.pair_frames``). max_pixels: the largest image read, checked from each file's
-    header before it is decoded (None: no limit).
+    header before it is decoded (None: no limit). on_error: "stop" (the first failed frame
+    raises its RigkitError) or "skip" (it is named in ``FitRun.failed`` and the manifest, and
+    the batch goes on). resume: skip the frames the manifest shows complete under the same
+    configuration (``rigkit.pipeline.batch``). executor: ``executor(config, jobs) -> rows``
+    runs the frames elsewhere (``batch.run_chunk`` on a cluster); None: here, in order.
 
-    Writes each frame's outputs atomically and the configuration record beside them; returns
-    a :class:`FitRun`. Bad input raises RigkitError in one sentence, before any output.
+    Writes each frame's outputs together, atomically, one manifest row per frame
+    (``manifest.jsonl``) and the configuration record beside them; returns a :class:`FitRun`.
+    Bad input raises RigkitError in one sentence, before any output. A frame that fails (a
+    corrupt file, no valid depth, wrong sizes, a blank pair) leaves its old outputs as they
+    were.
     """
     from .. import io
     from ..io.realsense_frames import limit_depth
 
     full_rig, rig, rig_name = load_rig(rig, mono, realsense)
-    inputs = {
-        "image": io.list_files(image, io.images.IMAGE_EXTS),
-        "depth": io.list_files(depth, io.depth.DEPTH_EXTS),
-    }
+    specs = {"image": (image, io.images.IMAGE_EXTS), "depth": (depth, io.depth.DEPTH_EXTS)}
     if color:
-        inputs["color"] = io.list_files(color, io.images.IMAGE_EXTS)
+        specs["color"] = (color, io.images.IMAGE_EXTS)
+    inputs = {}
+    for role, (spec, exts) in specs.items():
+        with given_by(f"--{role}"):
+            inputs[role] = io.list_files(spec, exts)
     fitter = make_fitter(method, options, max_depth)
     check_needs(fitter, rig, "color" in inputs)
     pairing = io.pair_frames(inputs, skip_missing=skip_missing)
     frames = pairing.frames
 
     def read(fr):
-        m = io.read_image(fr["image"], max_pixels=max_pixels)
-        raw = io.read_depth(fr["depth"], scale=depth_scale, max_pixels=max_pixels)
-        c = io.read_image(fr["color"], max_pixels=max_pixels) if "color" in fr else None
+        with given_by("--image"):
+            m = io.read_image(fr["image"], max_pixels=max_pixels)
+        with given_by("--depth"):
+            raw = io.read_depth(fr["depth"], scale=depth_scale, max_pixels=max_pixels)
+        with given_by("--color"):
+            c = io.read_image(fr["color"], max_pixels=max_pixels) if "color" in fr else None
         return m, c, limit_depth(raw, max_depth)
 
     if fitter.name == "auto" and rig is None:
@@ -270,12 +207,21 @@ def fit_frames(
         many,
         {f"--{k}": v for k, v in inputs.items()},
     )  # fmt: skip
-    write = FrameWriter(out, many, support, preview, out_depth_scale, mono)
-    written = []
-    for fr in progress(frames, desc=f"fit {fitter.name}"):
-        m, c, d = read(fr)
-        check_frame(m, c, d, rig, fr)
-        written.append(write(fitter, rig, fr["image"].stem, m, c, d))
+    jobs = [
+        FrameJob(
+            fr["image"].stem,
+            {role: str(path) for role, path in fr.items()},
+            fit_outputs(fr["image"].stem, out, many, support, preview, rig is not None),
+        )
+        for fr in frames
+    ]
+    config = fit_config(
+        fitter, method, options, rig, rig_name, jobs[0].outputs, mono_name=mono,
+        depth_scale=depth_scale, out_depth_scale=out_depth_scale, max_depth=max_depth,
+        max_pixels=max_pixels,
+    )  # fmt: skip
+    manifest = manifest_path(out, many)
+    summary = run_batch(config, jobs, manifest, on_error, resume, progress, executor, fitter=fitter)
     record = {
         "method": fitter.name,
         "conf": fitter.conf,
@@ -287,8 +233,11 @@ def fit_frames(
         "skipped": pairing.missing,
         **rig_source(fitter),
     }
-    path = write_record(record_path(written, many, "fit"), record)
-    return FitRun(written, path, to_plain(record), len(frames), pairing.missing)
+    path = write_record(record_path([Path(jobs[0].outputs["depth"])], many, "fit"), record)
+    return FitRun(
+        Outputs(jobs, ("depth",), summary.failed), path, to_plain(record), len(frames),
+        pairing.missing, summary.failed, summary.resumed, summary.manifest, summary.reasons,
+    )  # fmt: skip
 
 
 def read_frames(
@@ -306,35 +255,30 @@ def read_frames(
     from .. import io
     from ..io.realsense_frames import limit_depth
 
-    files = {
-        "image": io.list_files(image, io.images.IMAGE_EXTS),
-        "color": io.list_files(color, io.images.IMAGE_EXTS),
-        "depth": io.list_files(depth, io.depth.DEPTH_EXTS),
-    }
-    counts = {k: len(v) for k, v in files.items()}
-    if len(set(counts.values())) > 1:
-        raise RigkitError(
-            f"the frame counts differ ({counts['image']} mono images, {counts['color']} colour "
-            f"images, {counts['depth']} depth maps): selfcal needs one of each per frame"
-        )
-    pairs = io.pair_by_stem(files)
-    if len(pairs) < counts["image"]:
-        raise RigkitError(
-            f"only {len(pairs)} of {counts['image']} frames pair by file name between --image, "
-            "--color and --depth; give each frame's three files the same stem"
-        )
+    files = {}
+    for role, spec, exts in (
+        ("image", image, io.images.IMAGE_EXTS),
+        ("color", color, io.images.IMAGE_EXTS),
+        ("depth", depth, io.depth.DEPTH_EXTS),
+    ):
+        with given_by(f"--{role}"):
+            files[role] = io.list_files(spec, exts)
+    pairs = io.pair_frames(files).frames  # the pairing rules of every batch (io.pairing)
     frames = []
     for fr in progress(pairs[:max_frames], desc="read frames"):
-        mono = io.read_image(fr["image"])
-        rs_color = io.read_image(fr["color"])
-        rs_depth = limit_depth(io.read_depth(fr["depth"], scale=depth_scale), max_depth)
+        with given_by("--image"):
+            mono = io.read_image(fr["image"])
+        with given_by("--color"):
+            rs_color = io.read_image(fr["color"])
+        with given_by("--depth"):
+            rs_depth = limit_depth(io.read_depth(fr["depth"], scale=depth_scale), max_depth)
         if rs_color.shape[:2] != rs_depth.shape:
             raise RigkitError(
-                f"{fr['depth'].name} is {rs_depth.shape[1]}x{rs_depth.shape[0]} but "
-                f"{fr['color'].name} is {rs_color.shape[1]}x{rs_color.shape[0]}; the depth "
+                f"--depth {fr['depth']} is {rs_depth.shape[1]}x{rs_depth.shape[0]} but "
+                f"--color {fr['color']} is {rs_color.shape[1]}x{rs_color.shape[0]}; the depth "
                 "must be aligned to colour"
             )
         if frames and mono.shape != frames[0][0].shape:
-            raise RigkitError(f"{fr['image'].name} differs in size from the first mono image")
+            raise RigkitError(f"--image {fr['image']} differs in size from the first mono image")
         frames.append((mono, rs_color, rs_depth))
     return frames
