@@ -14,10 +14,12 @@ Parts (all by default, or name some with --parts):
               --textures and --degrade-seeds add unseen variants (low texture, other noise).
 
 The mono renders (1920x1200, the slow part) are cached in --cache; the RealSense views are
-rendered for each seed (its pose differs).
+rendered for each seed (its pose differs). (Over 400 lines: the four parts of issue 15's
+closing figures share the setup and the argument parsing, so they stay in one script.)
 
 usage: .venv/bin/python benchmarks/selfcal.py [--parts synthetic,drift,speed,middlebury]
-           [--seeds 20] [--jobs 2] [--cache /tmp/rigkit-selfcal-cache] [--json out.json]
+           [--seeds 20] [--first-seed 0] [--jobs 2] [--cache /tmp/rigkit-selfcal-cache]
+           [--json out.json]
            [--textures original,contrast,blur,patches] [--degrade-seeds 0,1,2]
 """
 
@@ -80,6 +82,8 @@ def errors(true: Rig, est: Rig) -> dict:
     return {
         "rotation_deg": angle_deg(T1[:3, :3], T0[:3, :3]),
         "translation_mm": float(np.linalg.norm(T1[:3, 3] - T0[:3, 3]) * 1000),
+        # per axis of the rig's t (the RealSense's position in its own frame), in mm
+        "translation_mm_xyz": [float(v) for v in np.abs(T1[:3, 3] - T0[:3, 3]) * 1000],
         "fx_pct": float(abs(est["mono"].fx / true["mono"].fx - 1) * 100),
         **{f"px_at_{d:g}m": float(v) for d, v in zip(DEPTHS, px, strict=True)},
     }
@@ -150,6 +154,16 @@ def synthetic(seeds, cache: Path, conf: dict | None = None, jobs: int = 1) -> li
                 f"  {k}: max error {err.max():.4f}, median {np.median(err):.4f}; 1-sigma covers "
                 f"the error in {int(np.sum(err <= sig))} of {len(rs)} (median sigma "
                 f"{np.median(sig):.4f}, median error / sigma {np.median(err / sig):.2f})"
+            )
+        if all("translation_mm_xyz" in r["sigma"] for r in rs):
+            err = np.array([r["err"]["translation_mm_xyz"] for r in rs])
+            sig = np.array([r["sigma"]["translation_mm_xyz"] for r in rs])
+            print(
+                "  translation per axis x, y, z: 1-sigma covers the error in "
+                + ", ".join(f"{int(v)}" for v in np.sum(err <= sig, axis=0))
+                + f" of {len(rs)} (median error / sigma "
+                + ", ".join(f"{v:.2f}" for v in np.median(err / sig, axis=0))
+                + ")"
             )
     return rows
 
@@ -292,10 +306,13 @@ def middlebury(
                         res = fitter.fit(mono, color, f.rs_depth, only_rs)
                         g[label] = depth_metrics(res.depth, f.gt, f.mask)["good_rate"]
                     g["auto_source"] = res.info["rig_source"]["source"]
+                    auto_fill = res  # the last of autos
                     for label, (method, opts) in others.items():
                         try:
                             res = FITTERS[method](**opts).fit(mono, color, f.rs_depth, f.rig)
                             g[label] = depth_metrics(res.depth, f.gt, f.mask)["good_rate"]
+                            if label == "robust":
+                                g["pixels"] = breakdown(auto_fill, res.depth, f.gt, f.mask)
                         except RigkitError as exc:
                             print(f"# {name} {texture} {cond} {seed} {label}: {exc}")
                             g[label] = 0.0
@@ -308,6 +325,8 @@ def middlebury(
                         f"{g['auto-fill'] - g['robust']:+.3f} |",
                         flush=True,
                     )
+                    if "pixels" in g:
+                        print("#   auto-fill's pixels: " + _pixels_line(g["pixels"]), flush=True)
     for texture in textures:
         for cond in ("clean", "degraded"):
             rs = [r for r in rows if r["condition"] == cond and r["texture"] == texture]
@@ -316,6 +335,13 @@ def middlebury(
             above = sum(r["auto-fill"] > r["robust"] for r in rs)
             as_good = sum(r["auto-fill"] >= r["robust"] - 0.0005 for r in rs)
             fell = sum(r["auto_source"] != "selfcal" for r in rs)
+            with_px = [r["pixels"] for r in rs if "pixels" in r]
+            if with_px:
+                mean_px = {
+                    k: {q: float(np.mean([p[k][q] for p in with_px])) for q in with_px[0][k]}
+                    for k in with_px[0]
+                }
+                print(f"#   mean ({texture}, {cond}) auto-fill's pixels: " + _pixels_line(mean_px))
             print(
                 f"mean ({texture}, {cond}, {len(rs)} frames): "
                 + ", ".join(f"{k} {v:.3f}" for k, v in m.items())
@@ -325,10 +351,52 @@ def middlebury(
     return rows
 
 
+def breakdown(auto_res, robust_depth, gt, mask) -> dict:
+    """Where auto-fill's good rate comes from: for its pixels that reproject saw (observed),
+    that its fill reached (filled) and that stayed unknown, each one's share of the evaluated
+    pixels (those with ground truth, as ``depth_metrics``) and the shares of good pixels there
+    for auto-fill and for ``robust`` (within 5%)."""
+    from rigkit.support import Support
+
+    ev = mask & np.isfinite(gt) & (gt > 0)
+    n = max(int(ev.sum()), 1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        good_a = ev & (np.abs(auto_res.depth / gt - 1) <= 0.05)
+        good_r = ev & (np.abs(robust_depth / gt - 1) <= 0.05)
+    known = np.isfinite(auto_res.depth)
+    parts = {
+        "observed": known & (auto_res.support == Support.OBSERVED),
+        "filled": known & (auto_res.support == Support.FILLED),
+        "unknown": ~known,
+    }
+    parts["other"] = known & ~parts["observed"] & ~parts["filled"]
+    return {
+        k: {
+            "share": float((ev & m).sum() / n),
+            "auto_good": float((good_a & m).sum() / n),
+            "robust_good": float((good_r & m).sum() / n),
+        }
+        for k, m in parts.items()
+    }
+
+
+def _pixels_line(px: dict) -> str:
+    return ", ".join(
+        f"{k} {v['share']:.3f} (good: auto {v['auto_good']:.3f}, robust {v['robust_good']:.3f})"
+        for k, v in px.items()
+    )
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     p.add_argument("--parts", default="synthetic,drift,speed,middlebury")
     p.add_argument("--seeds", type=int, default=20)
+    p.add_argument(
+        "--first-seed",
+        type=int,
+        default=0,
+        help="synthetic: seeds FIRST .. FIRST + SEEDS - 1 (20 for a check on unseen seeds)",
+    )
     p.add_argument("--repeats", type=int, default=5)
     p.add_argument("--jobs", type=int, default=1, help="synthetic: seeds run side by side")
     p.add_argument("--cache", type=Path, default=Path("/tmp/rigkit-selfcal-cache"))
@@ -357,7 +425,8 @@ def main(argv=None) -> int:
     conf = {k: yaml.safe_load(v) for k, v in (x.split("=", 1) for x in a.set)}
     out = {}
     if "synthetic" in parts:
-        out["synthetic"] = synthetic(range(a.seeds), a.cache, conf, a.jobs)
+        seeds = range(a.first_seed, a.first_seed + a.seeds)
+        out["synthetic"] = synthetic(seeds, a.cache, conf, a.jobs)
     if "drift" in parts:
         out["drift"] = drift(a.cache)
     if "speed" in parts:

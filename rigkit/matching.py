@@ -52,7 +52,9 @@ def resize_to(img: np.ndarray, size: tuple[int, int], fast: bool = False, interp
 
 def _detector(name: str, n_features: int):
     if name == "sift":
-        return cv2.SIFT_create(nfeatures=n_features), cv2.NORM_L2
+        # precise upscaling: without it OpenCV's doubled first octave puts every keypoint
+        # 0.25 px right of and below the feature (tests/test_matching.py; docs/facts.md)
+        return cv2.SIFT_create(nfeatures=n_features, enable_precise_upscale=True), cv2.NORM_L2
     if name == "orb":
         # FAST threshold 10 (OpenCV's 20 finds too few corners in soft, low-contrast images)
         return cv2.ORB_create(nfeatures=n_features, fastThreshold=10), cv2.NORM_HAMMING

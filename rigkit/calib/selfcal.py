@@ -12,7 +12,7 @@ intrinsics. The rig is rigid, so one model explains every frame:
    RQ decomposition without) starts SciPy ``least_squares`` with a robust loss and per-point
    weights from the RealSense depth noise (~ z^2) over the pose, and with unknown intrinsics
    fx, fy, cx, cy, k1, k2 (p1, p2, k3 when the data support them) jointly;
-4. a bootstrap over blocks of points (frame x image cell) gives the standard deviations.
+4. a jackknife over blocks of points (frame x image cell) gives the standard deviations.
 
 Every degenerate case is refused in one sentence (``SelfCalError``). docs/selfcal.md has the
 method, its refusals and its measured accuracy.
@@ -50,11 +50,15 @@ DEFAULTS = {
     "min_depth_ratio": 1.5,  # unknown intrinsics: 90th / 10th depth percentile at least this
     "narrow_depth": "hold_tz",  # below it: hold t_z at 0 ("hold_tz") or "refuse"
     "max_fx_std": 0.02,  # unknown intrinsics: refuse when fx is known worse than 2%
+    # refuse when the rig carries the depth into the mono camera only to worse than this
+    # (1 sigma, relative, RMS over the points); None: no limit (auto sets 2%)
+    "max_depth_std": None,
     "max_effect_px": 3.0,  # fix a parameter whose uncertainty moves the corner more than this
     "sigma_px": 1.0,  # matching noise before it is measured from the residuals
     "depth_noise_at_1m": 0.0024,  # D415 depth standard deviation at 1 m (m), grows as z^2
+    "uncertainty": "jackknife",  # or "sandwich", "bootstrap" (selfcal_boot; docs/selfcal.md)
     "bootstrap": 40,
-    "block_cells": 0,  # bootstrap blocks: frame x (n x n) image cells; 0: n for >= 25 blocks
+    "block_cells": 0,  # blocks: frame x (n x n) image cells; 0: n for >= 25 blocks
     "seed": 0,
 }
 
@@ -63,9 +67,10 @@ DEFAULTS = {
 class SelfCal:
     """The result. rig: cameras mono (reference) and realsense; mode "known" or "unknown" mono
     intrinsics; rms_px: inlier RMS reprojection error; n_points / n_frames used; per_frame:
-    points kept per frame; sigma: bootstrap standard deviations (rotation_deg, translation_mm,
-    fx_pct, px_at_1m / 3m / 10m); fixed: parameter -> why it was held; drift: against a start
-    rig, or None."""
+    points kept per frame; sigma: standard deviations (rotation_deg, translation_mm: RMS
+    lengths of the 3-D errors, translation_mm_xyz per axis, fx_pct, px_at_1m / 3m / 10m: RMS
+    lengths of the 2-D errors; docs/selfcal.md); fixed: parameter -> why it was held; drift:
+    against a start rig, or None."""
 
     rig: Rig
     mode: str
@@ -89,9 +94,13 @@ class SelfCal:
             "points_per_frame": [int(n) for n in self.per_frame],
             "solved_for": list(self.free),
             "fixed": dict(self.fixed),
-            "sigma": {k: round(float(v), 6) for k, v in self.sigma.items()},
+            "sigma": {k: _round(v) for k, v in self.sigma.items()},
             **({"drift": self.drift} if self.drift is not None else {}),
         }
+
+
+def _round(v):
+    return [round(float(a), 6) for a in v] if isinstance(v, list) else round(float(v), 6)
 
 
 def self_calibrate(
@@ -116,6 +125,11 @@ def self_calibrate(
     unknown_keys = sorted(set(c) - set(DEFAULTS))
     if unknown_keys:
         raise RigkitError(f"unknown selfcal option(s) {', '.join(unknown_keys)}")
+    if c["uncertainty"] not in ("jackknife", "sandwich", "bootstrap"):
+        raise RigkitError(
+            "selfcal option uncertainty must be jackknife, sandwich or bootstrap, got "
+            f"{c['uncertainty']!r}"
+        )
     W, H = mono_size
     if start is not None and mono_cam is None:
         mono_cam = start["mono"]
@@ -160,14 +174,23 @@ def self_calibrate(
             f"the matches do not fit one rigid rig (RMS {rms:.1f} px over {int(inl.sum())} "
             "points): did the mount move between frames, or are the frames mismatched?"
         )
-    from .selfcal_boot import bootstrap, drift
+    from .selfcal_boot import drift, uncertainty
 
-    sigma = bootstrap(x, free, pts.take(inl), sig[inl], c, rng, (W, H))
+    sigma = uncertainty(x, free, pts.take(inl), sig[inl], c, rng, (W, H))
     if not known and sigma["fx_pct"] > 100 * c["max_fx_std"]:
         raise SelfCalError(
             f"the frames determine the mono focal length only to {sigma['fx_pct']:.1f}% "
             f"(need {100 * c['max_fx_std']:.0f}%): show more frames with near and far things, or "
             "give the mono intrinsics (--intrinsics mono=FILE)"
+        )
+    if c["max_depth_std"] is not None and sigma["depth_pct"] > 100 * c["max_depth_std"]:
+        # a few clustered matches can agree on a wrong camera whose fit looks fine (books,
+        # strongly blurred, degraded depth: 34-36 points, RMS 2.2-2.5 px): its translation
+        # is so uncertain that the depth it carries is too (docs/selfcal.md)
+        raise SelfCalError(
+            f"the frames determine the rig only well enough to carry depth to within "
+            f"{sigma['depth_pct']:.1f}% (1 sigma; need {100 * c['max_depth_std']:g}%) from "
+            f"{int(inl.sum())} matched points: show more frames, or frames with more texture"
         )
     R, t, K, dist = so.unpack(x)
     mono_out = mono_cam if known else Camera(W, H, K, dist if np.any(dist) else [])

@@ -12,15 +12,6 @@ from ..camera import Camera
 from ..errors import RigkitError
 from . import selfcal_solve as so
 
-# OpenCV's SIFT (firstOctave -1, enable_precise_upscale off) reports every keypoint 0.25 px
-# right of and below the feature, in each image's own pixels: it doubles the image with pixel
-# centres mapped as (u + 0.5) * 2 - 0.5 and halves the coordinates back as u / 2. A Gaussian
-# blob at (100, 80) is found at (100.24, 80.24) (tests/calib/test_selfcal.py). Uncorrected, the
-# RealSense depth is read one pixel off whenever the fraction lies in [0.25, 0.5), a bias on
-# every slanted surface, and mono and RealSense pixels differ in size: together they turned the
-# synthetic rigs by about 0.003 degrees, as much as the rotation's own standard deviation.
-SIFT_OFFSET_PX = 0.25
-
 
 class SelfCalError(RigkitError):
     """Self-calibration refused: the frames do not determine the rig (one sentence why)."""
@@ -61,11 +52,12 @@ def frame_points(mono, rs_color, rs_depth, rs_cam: Camera, conf: dict):
     for det in (conf["detector"], conf["retry"]):
         n = conf["n_features"] if det == conf["detector"] else 0
         m = match_features(g1, g2, det, n or (2000 if det == "orb" else 0), conf["ratio"])
-        off = SIFT_OFFSET_PX if det == "sift" else 0.0
-        z = sample_depth(rs_depth, m.rs - off, conf["edge_jump"])
+        # the shared matcher's SIFT upscales precisely: its keypoints carry no offset (without
+        # that, a 0.25 px one turned the synthetic rigs by about 0.003 degrees)
+        z = sample_depth(rs_depth, m.rs, conf["edge_jump"])
         ok = np.isfinite(z) & (z > 0)
-        mono_pts.append(m.mono[ok] - off)
-        rs_pts.append(np.column_stack([m.rs[ok] - off, z[ok]]))
+        mono_pts.append(m.mono[ok])
+        rs_pts.append(np.column_stack([m.rs[ok], z[ok]]))
         if det is None or ok.sum() >= conf["retry_below"] or conf["retry"] is None:
             break
     mp, rz = np.concatenate(mono_pts), np.concatenate(rs_pts)

@@ -64,9 +64,12 @@ class AutoFitter(FitterBase):
         ),
         "frames": Option(10, "how many frames the CLI self-calibrates from, at most", int, low=1),
         # fx known to 10% is enough here: the depth it carries depends on fx and t_z together,
-        # which the frames do determine (a rig file for other scenes wants selfcal's 2%)
+        # which the frames do determine (a rig file for other scenes wants selfcal's 2%); the
+        # depth itself must be carried to 2% (1 sigma), selfcal's standard for fx
         "selfcal": Option(
-            {"max_fx_std": 0.10}, "options over rigkit.calib.selfcal.DEFAULTS (a mapping)", dict
+            {"max_fx_std": 0.10, "max_depth_std": 0.02},
+            "options over rigkit.calib.selfcal.DEFAULTS (a mapping)",
+            dict,
         ),
     }
     default_conf = defaults(options)
@@ -79,29 +82,47 @@ class AutoFitter(FitterBase):
         # auto fills itself (below), so that the fill may reach outside the RealSense's view
         self._reproject = ReprojectFitter(**{**opts, "fill": False})
         self.calibration = None  # a rigkit.calib.selfcal.SelfCal once calibrated
+        self.refused = None  # why calibrate() was refused, when every frame falls back
 
-    def calibrate(self, frames, rs_cam, mono_cam=None):
+    def calibrate(self, frames, rs_cam, mono_cam=None, fall_back: bool = False):
         """Self-calibrate from frames [(mono, rs_color, rs_depth), ...] with the RealSense colour
         camera ``rs_cam`` (and known mono intrinsics ``mono_cam``, else solved for); later
-        ``fit`` calls use the result. Returns the SelfCal."""
-        from ..calib.selfcal import self_calibrate
+        ``fit`` calls use the result. Returns the SelfCal.
+
+        fall_back: when the self-calibration is refused (SelfCalError) and the ``fallback``
+        option names a preset, return None instead of raising; every later ``fit`` then uses
+        that ``feature`` preset, and its ``info["rig_source"]`` says so with the reason."""
+        from ..calib.selfcal import SelfCalError, self_calibrate
 
         frames = list(frames)
         if not frames:
             raise RigkitError("auto: no frames to self-calibrate from")
         size = frames[0][0].shape[1::-1]
-        self.calibration = self_calibrate(
-            frames, rs_cam, size, mono_cam, conf=dict(self.conf["selfcal"])
-        )
+        self.calibration, self.refused = None, None
+        try:
+            self.calibration = self_calibrate(
+                frames, rs_cam, size, mono_cam, conf=dict(self.conf["selfcal"])
+            )
+        except SelfCalError as exc:
+            if not (fall_back and self.conf["fallback"]):
+                raise
+            self.refused = str(exc)
         return self.calibration
 
     def fit(self, mono, rs_color, rs_depth, rig: Rig | None = None) -> DepthResult:
         t0 = time.perf_counter()
         selfcal_s = None
-        if rig is not None and {_name(rig, "mono"), _name(rig, "realsense")} <= set(rig.cameras):
+        own = self.calibration is not None and rig is self.calibration.rig  # calibrate()'s
+        if (
+            not own
+            and rig is not None
+            and {_name(rig, "mono"), _name(rig, "realsense")} <= set(rig.cameras)
+        ):
             use, source = rig, {"source": "rig"}
         else:
             cal = self.calibration
+            if cal is None and self.refused is not None:  # calibrate() was refused: said once
+                return self._fall_back(mono, rs_color, rs_depth, self.refused, t0, warn=False)
             if cal is None:
                 if rig is None or _name(rig, "realsense") not in rig.cameras:
                     raise RigkitError(
@@ -136,16 +157,18 @@ class AutoFitter(FitterBase):
             res.info["timings"]["total"] = time.perf_counter() - t0
         return res
 
-    def _fall_back(self, mono, rs_color, rs_depth, exc, t0: float) -> DepthResult:
+    def _fall_back(self, mono, rs_color, rs_depth, exc, t0: float, warn=True) -> DepthResult:
         """The frame does not self-calibrate: ``feature`` with the ``fallback`` preset (checked
-        against the feature presets when the fitter was built)."""
+        against the feature presets when the fitter was built). warn: log it (once per frame;
+        after a refused :meth:`calibrate` the caller has said it once for all frames)."""
         from .feature import FeatureFitter
 
         preset = self.conf["fallback"]
         selfcal_s = time.perf_counter() - t0
-        log.warning("auto: %s; falling back to feature %s for this frame", exc, preset)
+        if warn:
+            log.warning("auto: %s; falling back to feature %s for this frame", exc, preset)
         res = FeatureFitter(preset=preset, fill=self.conf["fill"]).fit(mono, rs_color, rs_depth)
-        res.info["rig_source"] = {"source": f"feature {preset} (fallback)", "reason": str(exc)}
+        res.info["rig_source"] = fallback_source(preset, str(exc))
         res.info["conf"] = dict(self.conf)
         # the failed self-calibration is a stage of this result too
         res.info["timings"] = {"selfcal": selfcal_s, **res.info["timings"]}
@@ -174,6 +197,11 @@ class AutoFitter(FitterBase):
         info["timings"] = {**t, "fill": fill_s, "total": total}
         info["counts"] = support_counts(support)
         return DepthResult(depth, support, info)
+
+
+def fallback_source(preset: str, reason: str) -> dict:
+    """``info["rig_source"]`` (and the run record) of a frame that fell back to ``feature``."""
+    return {"source": f"feature {preset} (fallback)", "reason": reason}
 
 
 def _name(rig: Rig, role: str) -> str:

@@ -122,12 +122,17 @@ class FrameWriter:
     out_depth_scale: float = 0.001
     mono_name: str = "mono"
     submit: Callable | None = None
+    # auto: {route (the result's info["rig_source"]["source"]): [output stems]}, for the record
+    routes: dict = field(default_factory=dict)
 
     def __call__(self, fitter, rig, stem: str, mono, color, depth) -> Path:
         from .. import io, viz
 
         submit = self.submit or (lambda fn, *a: fn(*a))
         result = fitter.fit(mono, color, depth, rig)
+        src = result.info.get("rig_source")
+        if isinstance(src, dict) and "source" in src:
+            self.routes.setdefault(src["source"], []).append(stem)
         out = output_path(self.out, stem, self.many, ".png")
         # the map lies on the mono camera's pixels: record that camera beside it for 'rigkit eval'
         camera = None if rig is None else Rig({self.mono_name: rig[rig.role("mono")]})
@@ -146,20 +151,32 @@ class FrameWriter:
         return out
 
 
-def rig_source(fitter) -> dict:
-    """For the record of ``auto``: where its rig came from (a self-calibration's summary)."""
+def rig_source(fitter, routes: dict | None = None) -> dict:
+    """For the record of ``auto``: where its rig came from (a self-calibration's summary, or
+    why it was refused) and ``routes``, which outputs took which route ({route: [stems]}:
+    "selfcal", "rig", or "feature robust (fallback)")."""
     if getattr(fitter, "name", "") != "auto":
         return {}
+    return {**_rig_source(fitter), **({"routes": routes} if routes is not None else {})}
+
+
+def _rig_source(fitter) -> dict:
     cal = getattr(fitter, "calibration", None)
+    if cal is None and getattr(fitter, "refused", None) is not None:
+        from ..fit.auto import fallback_source
+
+        return {"rig_source": fallback_source(fitter.conf["fallback"], fitter.refused)}
     if cal is None:
         return {"rig_source": "rig file"}
     return {"rig_source": to_plain(cal.summary()), "selfcal_rig": cal.rig.to_dict()}
 
 
-def self_calibrate(fitter, frames, factory=None, intrinsics: dict | None = None) -> Rig:
+def self_calibrate(fitter, frames, factory=None, intrinsics: dict | None = None) -> Rig | None:
     """``auto`` without a rig: self-calibrate ``fitter`` from ``frames`` [(mono, colour,
     depth)] with the RealSense intrinsics (``intrinsics["realsense"]``, else ``factory``: a
-    recording's) and known mono ones if given. Returns the rig it found."""
+    recording's) and known mono ones if given. Returns the rig it found, or None when the
+    self-calibration is refused and every frame falls back to ``feature`` (auto's
+    ``fallback`` preset; said once on stderr, and in the record)."""
     known = intrinsics or {}
     rs_cam = known.get("realsense") or factory
     if rs_cam is None:
@@ -174,7 +191,16 @@ def self_calibrate(fitter, frames, factory=None, intrinsics: dict | None = None)
                 f"{color.shape[1]}x{color.shape[0]}) but the RealSense intrinsics are for "
                 f"{rs_cam.width}x{rs_cam.height}"
             )
-    cal = fitter.calibrate(frames, rs_cam, known.get("mono"))
+    cal = fitter.calibrate(frames, rs_cam, known.get("mono"), fall_back=True)
+    if cal is None:
+        log.warning(
+            "auto: the self-calibration from %d frame(s) was refused: %s; every frame falls back "
+            "to feature %s (the record's rig_source and routes say so)",
+            len(frames),
+            fitter.refused.rstrip("."),
+            fitter.conf["fallback"],
+        )
+        return None
     s = cal.sigma
     log.info(
         "auto: self-calibrated from %d frame(s): RMS %.2f px, 1-sigma rotation %.3f deg, "
@@ -285,7 +311,7 @@ def fit_frames(
         "max_depth_m": max_depth,
         "frames": len(frames),
         "skipped": pairing.missing,
-        **rig_source(fitter),
+        **rig_source(fitter, write.routes),
     }
     path = write_record(record_path(written, many, "fit"), record)
     return FitRun(written, path, to_plain(record), len(frames), pairing.missing)

@@ -238,7 +238,7 @@ def fit_recording(
         "out_depth_scale": out_depth_scale,
         "max_depth_m": max_depth,
         "frames": len(written),
-        **rig_source(fitter),
+        **rig_source(fitter, write.routes),
         "pairing_skew_ms": {
             "median": float(np.median(abs_skew)) if abs_skew.size else None,
             "max": float(abs_skew.max()) if abs_skew.size else None,

@@ -19,6 +19,7 @@ from rigkit.calib import selfcal_synthetic as ss
 from rigkit.calib.selfcal import SelfCalError, self_calibrate
 from rigkit.calib.selfcal_boot import angle_deg
 from rigkit.cli import main
+from rigkit.errors import RigkitError
 from rigkit.fit import FITTERS
 from rigkit.rig import Rig
 
@@ -58,7 +59,7 @@ def test_known_intrinsics_recover_the_pose_with_an_honest_sigma(rig, frames):
     assert res.mode == "known" and res.n_frames == 3 and res.n_points > 100
     assert rot < 0.3 and tr < 5.0
     assert res.rms_px < 2.5  # matched at 350x219: a pixel there is 1.8 here
-    # the bootstrap is neither zero nor absurd, and within a few sigma of the true error
+    # the uncertainty is neither zero nor absurd, and within a few sigma of the true error
     s = res.sigma
     assert 0 < s["rotation_deg"] < 0.3 and 0 < s["translation_mm"] < 5
     assert rot < 5 * s["rotation_deg"] + 0.01 and tr < 5 * s["translation_mm"] + 0.2
@@ -79,17 +80,36 @@ def test_unknown_intrinsics_recover_focal_length_and_distortion(rig, frames):
     assert 0 < res.sigma["fx_pct"] < 1
 
 
-def test_sift_offset_that_selfcal_removes_is_what_opencv_sift_adds():
-    """OpenCV's SIFT reports keypoints 0.25 px right of and below the feature (its doubled
-    first octave); the self-calibration subtracts exactly that (SIFT_OFFSET_PX)."""
-    from rigkit.calib.selfcal_points import SIFT_OFFSET_PX
+def test_the_three_uncertainty_estimators_agree_and_mean_what_they_say(rig, frames):
+    got = {
+        how: self_calibrate(frames, rig["realsense"], MONO, rig["mono"], conf={"uncertainty": how})
+        for how in ("jackknife", "sandwich", "bootstrap")
+    }
+    # the same fit: only the standard deviations differ
+    poses = [r.rig.transform("mono", "realsense") for r in got.values()]
+    assert all(np.allclose(p, poses[0]) for p in poses)
+    jk = got["jackknife"].sigma
+    for how in ("sandwich", "bootstrap"):
+        for k in ("rotation_deg", "translation_mm", "px_at_1m", "depth_pct"):
+            assert 0.4 < got[how].sigma[k] / jk[k] < 2.5, (how, k)
+    # a vector's sigma is the RMS length of its error: the per-axis ones add up to it
+    assert np.isclose(np.linalg.norm(jk["translation_mm_xyz"]), jk["translation_mm"])
+    with pytest.raises(RigkitError, match="uncertainty must be"):
+        self_calibrate(frames, rig["realsense"], MONO, rig["mono"], conf={"uncertainty": "x"})
 
-    yy, xx = np.mgrid[0:160, 0:160].astype(np.float64)
-    for cx, cy in ((80.0, 64.0), (50.3, 97.7)):
-        img = np.uint8(128 + 100 * np.exp(-((xx - cx) ** 2 + (yy - cy) ** 2) / 18.0))
-        kps = cv2.SIFT_create().detect(img, None)
-        pt = np.array(min(kps, key=lambda k: np.hypot(k.pt[0] - cx, k.pt[1] - cy)).pt)
-        assert np.all(np.abs(pt - [cx, cy] - SIFT_OFFSET_PX) < 0.03)
+
+def test_a_rig_that_carries_depth_too_loosely_is_refused_and_auto_falls_back(rig, frames):
+    mono, color, depth = frames[0]
+    res = self_calibrate(frames[:1], rig["realsense"], MONO)
+    d = res.sigma["depth_pct"]
+    assert 0 < d < 1.0  # a well-textured frame: far inside auto's 2%
+    strict = {"max_fx_std": 0.10, "max_depth_std": d / 100 / 2}
+    with pytest.raises(SelfCalError, match="carry depth to within"):
+        self_calibrate(frames[:1], rig["realsense"], MONO, conf=strict)
+    only_rs = Rig({"realsense": rig["realsense"]})
+    out = FITTERS["auto"](fill=False, selfcal=strict).fit(mono, color, depth, only_rs)
+    src = out.info["rig_source"]
+    assert src["source"] == "feature robust (fallback)" and "carry depth" in src["reason"]
 
 
 def test_drift_is_reported_when_the_mount_moved_and_not_on_the_true_rig(rig, frames):
@@ -290,8 +310,40 @@ def test_cli_fit_auto_self_calibrates_then_reprojects_every_frame(rig, folders, 
     rec = yaml.safe_load((out / "rigkit-fit.conf.yaml").read_text())
     assert rec["method"] == "auto" and rec["rig_source"]["frames"] == 2
     assert rec["rig_source"]["sigma"]["rotation_deg"] > 0
+    assert rec["routes"] == {"selfcal": ["000", "001", "002"]}
     d = io.read_depth(out / "000.png")
     assert np.isfinite(d).mean() > 0.5
+
+
+def test_cli_fit_auto_falls_back_to_robust_per_frame_when_selfcal_is_refused(
+    folders, tmp_path, caplog
+):
+    out = tmp_path / "depth"
+    args = ["fit", "--method", "auto", "--image", str(folders / "mono"), "--color"]
+    args += [str(folders / "color"), "--depth", str(folders / "depth"), "--out", str(out)]
+    args += ["--intrinsics", f"realsense={folders / 'rs.yaml'}", "--set", "fill=false"]
+    args += ["--set", "selfcal={max_fx_std: 0.10, min_points: 1000000}"]  # always refused
+    with caplog.at_level("WARNING"):
+        assert main(args) == 0
+    # said once (the CLI logs warnings to stderr), not once per frame
+    said = [r.getMessage() for r in caplog.records if "falls back to feature" in r.getMessage()]
+    assert len(said) == 1 and "refused" in said[0] and "robust" in said[0]
+    import yaml
+
+    rec = yaml.safe_load((out / "rigkit-fit.conf.yaml").read_text())
+    assert rec["rig_source"]["source"] == "feature robust (fallback)"
+    assert "matched points" in rec["rig_source"]["reason"]
+    assert rec["routes"] == {"feature robust (fallback)": ["000", "001", "002"]}
+    mono, color = (
+        io.read_image(folders / "mono" / "001.png"),
+        io.read_image(folders / "color" / "001.png"),
+    )
+    depth = io.read_depth(folders / "depth" / "001.png")
+    robust = FITTERS["feature"](fill=False).fit(mono, color, depth).depth  # as auto's fill=false
+    got = io.read_depth(out / "001.png")
+    assert np.isfinite(got).mean() > 0.3
+    assert np.array_equal(np.isfinite(got), np.isfinite(robust))
+    assert np.nanmax(np.abs(got - robust)) < 0.001  # the file's millimetres
 
 
 def test_cli_fit_auto_without_realsense_intrinsics_is_refused(folders, tmp_path, capsys):
@@ -322,3 +374,26 @@ def test_cli_selfcal_on_the_real_recording_recovers_a_rescaled_view(data_root, t
     T = got.transform("mono", "realsense")
     assert angle_deg(T[:3, :3], np.eye(3)) < 0.1 and np.linalg.norm(T[:3, 3]) < 0.002
     assert got["realsense"] == rs_cam  # the factory intrinsics, as the recording holds them
+
+
+def test_cli_fit_auto_on_a_recording_falls_back_when_selfcal_is_refused(data_root, tmp_path):
+    """The --bag route of auto's fallback: refused self-calibration, every frame robust."""
+    import yaml
+
+    from rigkit.io.realsense import open_recording
+
+    bag = data_root / "realsense" / "single_depth_color_640x480.bag"
+    with open_recording(bag) as rec:
+        frame = next(rec.frames(align="auto"))
+    (tmp_path / "mono").mkdir()
+    big = cv2.resize(frame.color, (960, 720), interpolation=cv2.INTER_CUBIC)
+    io.write_image(tmp_path / "mono" / "view.png", big)
+    out = tmp_path / "depth.png"
+    args = ["fit", "--method", "auto", "--image", str(tmp_path / "mono" / "view.png")]
+    args += ["--bag", str(bag), "--out", str(out), "--set", "fill=false"]
+    args += ["--set", "selfcal={max_fx_std: 0.10, min_points: 1000000}"]  # always refused
+    assert main(args) == 0
+    rec = yaml.safe_load(out.with_suffix(".conf.yaml").read_text())
+    assert rec["rig_source"]["source"] == "feature robust (fallback)"
+    assert rec["routes"] == {"feature robust (fallback)": ["view"]}
+    assert np.isfinite(io.read_depth(out)).mean() > 0.1
