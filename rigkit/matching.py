@@ -55,6 +55,8 @@ def _detector(name: str, n_features: int):
         # precise upscaling: without it OpenCV's doubled first octave puts every keypoint
         # 0.25 px right of and below the feature (tests/test_matching.py; docs/facts.md)
         return cv2.SIFT_create(nfeatures=n_features, enable_precise_upscale=True), cv2.NORM_L2
+    if name == "sift_default":  # OpenCV's default, 0.25 px offset included: for comparison
+        return cv2.SIFT_create(nfeatures=n_features), cv2.NORM_L2
     if name == "orb":
         # FAST threshold 10 (OpenCV's 20 finds too few corners in soft, low-contrast images)
         return cv2.ORB_create(nfeatures=n_features, fastThreshold=10), cv2.NORM_HAMMING
@@ -62,7 +64,9 @@ def _detector(name: str, n_features: int):
         return cv2.ORB_create(nfeatures=n_features, fastThreshold=4), cv2.NORM_HAMMING
     if name == "akaze":
         return cv2.AKAZE_create(), cv2.NORM_HAMMING
-    raise ValueError(f"unknown detector {name!r}; choose sift, orb, orb_dense or akaze")
+    raise ValueError(
+        f"unknown detector {name!r}; choose sift, orb, orb_dense, akaze or sift_default"
+    )
 
 
 def match_features(

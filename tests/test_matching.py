@@ -18,7 +18,8 @@ def test_sift_keypoints_sit_on_the_feature_not_a_quarter_pixel_off():
         ours = _nearest(_detector("sift", 0)[0], img, cx, cy)
         assert np.all(np.abs(ours - [cx, cy]) < 0.03)
         # the offset the option removes is real: the default detector has it
-        assert np.all(np.abs(_nearest(cv2.SIFT_create(), img, cx, cy) - [cx, cy] - 0.25) < 0.03)
+        default = _nearest(_detector("sift_default", 0)[0], img, cx, cy)
+        assert np.all(np.abs(default - [cx, cy] - 0.25) < 0.03)
 
 
 def _nearest(det, img, cx, cy) -> np.ndarray:

@@ -9,7 +9,9 @@ from __future__ import annotations
 
 from ..options import Option, choice, defaults
 
-DETECTORS = ("sift", "orb", "orb_dense", "akaze")  # rigkit.matching._detector builds each
+# rigkit.matching._detector builds each; sift_default: OpenCV's SIFT without precise
+# upscaling (its keypoints 0.25 px off), kept to measure against (docs/selfcal.md)
+DETECTORS = ("sift", "orb", "orb_dense", "akaze", "sift_default")
 # = rigkit.matching.OUTLIER_TESTS, corroborated_depth's tests (this module is stdlib only;
 # tests/fit/test_rig_pair.py ties the two)
 OUTLIER_TESTS = ("neighbours", "drop", "median3", "median5", "none")
