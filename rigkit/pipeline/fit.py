@@ -9,7 +9,7 @@ RealSense recording; both share the per-frame writer here.
 from __future__ import annotations
 
 import logging
-from collections.abc import Callable
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -19,7 +19,9 @@ from ..errors import RigkitError
 from ..io.decode import DEFAULT_MAX_PIXELS
 from ..io.realsense_frames import MAX_DEPTH_M
 from ..rig import Rig
-from .outputs import DEPTH_EXTS, check_outputs, output_path
+from .batch import FrameJob, Outputs, manifest_path, run_batch
+from .fit_worker import fit_config, fit_outputs, make_fitter
+from .outputs import DEPTH_EXTS, check_outputs
 from .record import record_path, to_plain, write_record
 
 log = logging.getLogger("rigkit.fit")
@@ -31,30 +33,18 @@ def _no_bar(iterable, desc: str = "", total: int | None = None):
 
 @dataclass
 class FitRun:
-    """What a fit stage wrote: the depth maps (one per fitted frame), the record's path and
-    the record itself."""
+    """What a fit stage did: the depth maps of its frames, the record's path and the record,
+    the frames that failed (``on_error="skip"``) or were resumed, and the manifest."""
 
-    written: list[Path]
+    written: Sequence[Path]  # the depth maps of the frames that are done (batch.Outputs)
     record_path: Path
     record: dict = field(default_factory=dict)
     inputs: int = 0  # mono frames given (fit_recording: some may find no recorded frame)
     skipped: dict = field(default_factory=dict)  # role -> stems it lacked (skip_missing)
-
-
-def make_fitter(method, options: dict | None = None, max_depth: float | None = None):
-    """``method``: a registered name (built with ``options``) or a fitter already built. A
-    method with a ``max_depth`` option gets the stage's ``max_depth`` unless options set it
-    (its range test then knows the depth cut-off)."""
-    from ..fit import FITTERS
-
-    if not isinstance(method, str):
-        return method
-    if method not in FITTERS:
-        raise RigkitError(f"unknown method {method!r}; choose one of {', '.join(sorted(FITTERS))}")
-    options = dict(options or {})
-    if max_depth is not None and "max_depth" in FITTERS[method].default_conf:
-        options.setdefault("max_depth", max_depth)
-    return FITTERS[method](**options)
+    failed: list[str] = field(default_factory=list)  # stems of failed frames (on_error="skip")
+    resumed: int = 0  # frames a manifest showed complete (resume=True), not redone
+    manifest: Path | None = None  # manifest.jsonl (docs/formats.md)
+    reasons: dict = field(default_factory=dict)  # stem -> sentence, for the first failures
 
 
 def load_rig(rig, mono: str, realsense: str) -> tuple[Rig | None, Rig | None, str | None]:
@@ -77,87 +67,30 @@ def check_needs(fitter, rig, has_color: bool) -> None:
         raise RigkitError(f"method '{fitter.name}' needs --color, the RealSense colour image")
 
 
-def check_frame(mono, color, depth, rig, names) -> None:
-    """Refuse, in one sentence naming the file, a frame whose depth holds no valid pixel or
-    whose sizes disagree with each other or with the rig's two cameras (``rig.pair``), before
-    the fitter runs (its own checks name only the argument).
-
-    names: {"image" | "depth" | "color": path} the frame was read from, for the message."""
-    if not np.isfinite(depth).any():
-        raise RigkitError(
-            f"{names['depth'].name} holds no valid depth (every pixel is 0 or unknown); check "
-            "that it is the depth image, its --depth-scale, and that the RealSense emitter was on"
-        )
-    if color is not None and color.shape[:2] != depth.shape[:2]:
-        raise RigkitError(
-            f"{names['depth'].name} is {depth.shape[1]}x{depth.shape[0]} but the colour image "
-            f"{names['color'].name} is {color.shape[1]}x{color.shape[0]}; the depth must be "
-            "aligned to the RealSense colour image"
-        )
-    if rig is None:
-        return
-    for key, img, role in (("depth", depth, "realsense"), ("image", mono, "mono")):
-        w, h = rig[rig.role(role)].size
-        if img.shape[:2] != (h, w):
-            raise RigkitError(
-                f"{names[key].name} is {img.shape[1]}x{img.shape[0]} but the rig's {role} camera "
-                f"is {w}x{h}; give images at the calibrated resolution"
-            )
-
-
-@dataclass
-class FrameWriter:
-    """Fits one frame and writes its outputs: depth (``out``: a file or a folder), and when
-    given the support codes (8-bit PNG plus a coloured copy with its legend) and a preview.
-
-    out_depth_scale: metres per unit of 16-bit depth PNGs written (.npy is always metres).
-    mono_name: the mono camera's name, recorded in the rig file beside each depth map.
-    submit(fn, *args) runs each write (default: at once; ``fit_recording`` hands them to a
-    thread)."""
-
-    out: str | Path
-    many: bool
-    support: str | Path | None = None
-    preview: str | Path | None = None
-    out_depth_scale: float = 0.001
-    mono_name: str = "mono"
-    submit: Callable | None = None
-    # auto: {route (the result's info["rig_source"]["source"]): [output stems]}, for the record
-    routes: dict = field(default_factory=dict)
-
-    def __call__(self, fitter, rig, stem: str, mono, color, depth) -> Path:
-        from .. import io, viz
-
-        submit = self.submit or (lambda fn, *a: fn(*a))
-        result = fitter.fit(mono, color, depth, rig)
-        src = result.info.get("rig_source")
-        if isinstance(src, dict) and "source" in src:
-            self.routes.setdefault(src["source"], []).append(stem)
-        out = output_path(self.out, stem, self.many, ".png")
-        # the map lies on the mono camera's pixels: record that camera beside it for 'rigkit eval'
-        camera = None if rig is None else Rig({self.mono_name: rig[rig.role("mono")]})
-        submit(io.write_depth, out, result.depth, self.out_depth_scale, camera)
-        if self.support:
-            raw = output_path(self.support, stem, self.many, ".png")
-            submit(io.write_image, raw, result.support.astype(np.uint8))
-            # the raw codes (0-4) look black in a viewer: a coloured copy with its legend beside
-            pic = viz.support_picture(result.support)
-            submit(io.write_image, raw.with_suffix(".color.png"), pic)
-        if self.preview:
-            path = output_path(self.preview, stem, self.many, ".png")
-            submit(io.write_image, path, fitter.preview(result, mono, color, depth))
-        known = np.isfinite(result.depth)
-        log.debug("%s: %.1f%% of pixels have depth", stem, 100 * known.mean())
-        return out
-
-
 def rig_source(fitter, routes: dict | None = None) -> dict:
     """For the record of ``auto``: where its rig came from (a self-calibration's summary, or
     why it was refused) and ``routes``, which outputs took which route ({route: [stems]}:
-    "selfcal", "rig", or "feature robust (fallback)")."""
+    "selfcal", "rig", or "feature robust (fallback)"; :func:`manifest_routes`)."""
     if getattr(fitter, "name", "") != "auto":
         return {}
     return {**_rig_source(fitter), **({"routes": routes} if routes is not None else {})}
+
+
+def manifest_routes(manifest, stems) -> dict:
+    """{route: [stems]} from the manifest rows of the frames ``stems`` (each frame's last row
+    that names a route: ``auto``'s ``info["rig_source"]["source"]``, written by the worker)."""
+    from .batch import read_manifest
+
+    wanted, last = set(stems), {}
+    if Path(manifest).is_file():
+        for r in read_manifest(manifest):
+            if r.get("frame") in wanted and "route" in r:
+                last[r["frame"]] = r["route"]
+    routes: dict = {}
+    for stem in stems:
+        if stem in last:
+            routes.setdefault(last[stem], []).append(stem)
+    return routes
 
 
 def _rig_source(fitter) -> dict:
@@ -241,6 +174,9 @@ def fit_frames(
     preview=None,
     skip_missing: bool = False,
     max_pixels: int | None = DEFAULT_MAX_PIXELS,
+    on_error: str = "stop",
+    resume: bool = False,
+    executor=None,
     progress=_no_bar,
 ) -> FitRun:
     """Fit depth for the mono camera from image / depth files, one frame or folders of them.
@@ -256,10 +192,17 @@ def fit_frames(
     ``progress(iterable, desc=..., total=...)`` wraps each loop (a progress bar).
     skip_missing: leave out frames that one input lacks (``FitRun.skipped``) instead of
     refusing (``io.pair_frames``). max_pixels: the largest image read, checked from each file's
-    header before it is decoded (None: no limit).
+    header before it is decoded (None: no limit). on_error: "stop" (the first failed frame
+    raises its RigkitError) or "skip" (it is named in ``FitRun.failed`` and the manifest, and
+    the batch goes on). resume: skip the frames the manifest shows complete under the same
+    configuration (``rigkit.pipeline.batch``). executor: ``executor(config, jobs) -> rows``
+    runs the frames elsewhere (``batch.run_chunk`` on a cluster); None: here, in order.
 
-    Writes each frame's outputs atomically and the configuration record beside them; returns
-    a :class:`FitRun`. Bad input raises RigkitError in one sentence, before any output.
+    Writes each frame's outputs together, atomically, one manifest row per frame
+    (``manifest.jsonl``) and the configuration record beside them; returns a :class:`FitRun`.
+    Bad input raises RigkitError in one sentence, before any output. A frame that fails (a
+    corrupt file, no valid depth, wrong sizes, a blank pair) leaves its old outputs as they
+    were.
     """
     from .. import io
     from ..io.realsense_frames import limit_depth
@@ -288,6 +231,8 @@ def fit_frames(
             raise RigkitError("method 'auto' needs --color, the RealSense colour image")
         calib = [read(fr) for fr in progress(frames[:n], desc="read frames for selfcal")]
         rig = self_calibrate(fitter, calib, None, intrinsics)
+        if rig is None:  # refused: the fitter itself (which knows why) goes to the workers
+            method = fitter
     many = len(frames) > 1
     check_outputs(
         {"--out": (out, ".png", DEPTH_EXTS), "--out-support": (support, ".png", None),
@@ -296,12 +241,21 @@ def fit_frames(
         many,
         {f"--{k}": v for k, v in inputs.items()},
     )  # fmt: skip
-    write = FrameWriter(out, many, support, preview, out_depth_scale, mono)
-    written = []
-    for fr in progress(frames, desc=f"fit {fitter.name}"):
-        m, c, d = read(fr)
-        check_frame(m, c, d, rig, fr)
-        written.append(write(fitter, rig, fr["image"].stem, m, c, d))
+    jobs = [
+        FrameJob(
+            fr["image"].stem,
+            {role: str(path) for role, path in fr.items()},
+            fit_outputs(fr["image"].stem, out, many, support, preview, rig is not None),
+        )
+        for fr in frames
+    ]
+    config = fit_config(
+        fitter, method, options, rig, rig_name, jobs[0].outputs, mono_name=mono,
+        depth_scale=depth_scale, out_depth_scale=out_depth_scale, max_depth=max_depth,
+        max_pixels=max_pixels,
+    )  # fmt: skip
+    manifest = manifest_path(out, many)
+    summary = run_batch(config, jobs, manifest, on_error, resume, progress, executor, fitter=fitter)
     record = {
         "method": fitter.name,
         "conf": fitter.conf,
@@ -311,10 +265,13 @@ def fit_frames(
         "max_depth_m": max_depth,
         "frames": len(frames),
         "skipped": pairing.missing,
-        **rig_source(fitter, write.routes),
+        **rig_source(fitter, manifest_routes(summary.manifest, [j.stem for j in jobs])),
     }
-    path = write_record(record_path(written, many, "fit"), record)
-    return FitRun(written, path, to_plain(record), len(frames), pairing.missing)
+    path = write_record(record_path([Path(jobs[0].outputs["depth"])], many, "fit"), record)
+    return FitRun(
+        Outputs(jobs, ("depth",), summary.failed), path, to_plain(record), len(frames),
+        pairing.missing, summary.failed, summary.resumed, summary.manifest, summary.reasons,
+    )  # fmt: skip
 
 
 def read_frames(
