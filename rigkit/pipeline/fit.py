@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import RigkitError
+from ..errors import RigkitError, given_by
 from ..io.decode import DEFAULT_MAX_PIXELS
 from ..io.realsense_frames import MAX_DEPTH_M
 from ..rig import Rig
@@ -55,8 +55,10 @@ def load_rig(rig, mono: str, realsense: str) -> tuple[Rig | None, Rig | None, st
     name = None
     if not isinstance(rig, Rig):
         name = str(rig)
-        rig = Rig.load(rig)
-    return rig, rig.pair(mono, realsense), name
+        with given_by("--rig"):
+            rig = Rig.load(rig)
+    with given_by("--rig"):
+        return rig, rig.pair(mono, realsense), name
 
 
 def check_needs(fitter, rig, has_color: bool) -> None:
@@ -208,21 +210,25 @@ def fit_frames(
     from ..io.realsense_frames import limit_depth
 
     full_rig, rig, rig_name = load_rig(rig, mono, realsense)
-    inputs = {
-        "image": io.list_files(image, io.images.IMAGE_EXTS),
-        "depth": io.list_files(depth, io.depth.DEPTH_EXTS),
-    }
+    specs = {"image": (image, io.images.IMAGE_EXTS), "depth": (depth, io.depth.DEPTH_EXTS)}
     if color:
-        inputs["color"] = io.list_files(color, io.images.IMAGE_EXTS)
+        specs["color"] = (color, io.images.IMAGE_EXTS)
+    inputs = {}
+    for role, (spec, exts) in specs.items():
+        with given_by(f"--{role}"):
+            inputs[role] = io.list_files(spec, exts)
     fitter = make_fitter(method, options, max_depth)
     check_needs(fitter, rig, "color" in inputs)
     pairing = io.pair_frames(inputs, skip_missing=skip_missing)
     frames = pairing.frames
 
     def read(fr):
-        m = io.read_image(fr["image"], max_pixels=max_pixels)
-        raw = io.read_depth(fr["depth"], scale=depth_scale, max_pixels=max_pixels)
-        c = io.read_image(fr["color"], max_pixels=max_pixels) if "color" in fr else None
+        with given_by("--image"):
+            m = io.read_image(fr["image"], max_pixels=max_pixels)
+        with given_by("--depth"):
+            raw = io.read_depth(fr["depth"], scale=depth_scale, max_pixels=max_pixels)
+        with given_by("--color"):
+            c = io.read_image(fr["color"], max_pixels=max_pixels) if "color" in fr else None
         return m, c, limit_depth(raw, max_depth)
 
     if fitter.name == "auto" and rig is None:
@@ -289,35 +295,30 @@ def read_frames(
     from .. import io
     from ..io.realsense_frames import limit_depth
 
-    files = {
-        "image": io.list_files(image, io.images.IMAGE_EXTS),
-        "color": io.list_files(color, io.images.IMAGE_EXTS),
-        "depth": io.list_files(depth, io.depth.DEPTH_EXTS),
-    }
-    counts = {k: len(v) for k, v in files.items()}
-    if len(set(counts.values())) > 1:
-        raise RigkitError(
-            f"the frame counts differ ({counts['image']} mono images, {counts['color']} colour "
-            f"images, {counts['depth']} depth maps): selfcal needs one of each per frame"
-        )
-    pairs = io.pair_by_stem(files)
-    if len(pairs) < counts["image"]:
-        raise RigkitError(
-            f"only {len(pairs)} of {counts['image']} frames pair by file name between --image, "
-            "--color and --depth; give each frame's three files the same stem"
-        )
+    files = {}
+    for role, spec, exts in (
+        ("image", image, io.images.IMAGE_EXTS),
+        ("color", color, io.images.IMAGE_EXTS),
+        ("depth", depth, io.depth.DEPTH_EXTS),
+    ):
+        with given_by(f"--{role}"):
+            files[role] = io.list_files(spec, exts)
+    pairs = io.pair_frames(files).frames  # the pairing rules of every batch (io.pairing)
     frames = []
     for fr in progress(pairs[:max_frames], desc="read frames"):
-        mono = io.read_image(fr["image"])
-        rs_color = io.read_image(fr["color"])
-        rs_depth = limit_depth(io.read_depth(fr["depth"], scale=depth_scale), max_depth)
+        with given_by("--image"):
+            mono = io.read_image(fr["image"])
+        with given_by("--color"):
+            rs_color = io.read_image(fr["color"])
+        with given_by("--depth"):
+            rs_depth = limit_depth(io.read_depth(fr["depth"], scale=depth_scale), max_depth)
         if rs_color.shape[:2] != rs_depth.shape:
             raise RigkitError(
-                f"{fr['depth'].name} is {rs_depth.shape[1]}x{rs_depth.shape[0]} but "
-                f"{fr['color'].name} is {rs_color.shape[1]}x{rs_color.shape[0]}; the depth "
+                f"--depth {fr['depth']} is {rs_depth.shape[1]}x{rs_depth.shape[0]} but "
+                f"--color {fr['color']} is {rs_color.shape[1]}x{rs_color.shape[0]}; the depth "
                 "must be aligned to colour"
             )
         if frames and mono.shape != frames[0][0].shape:
-            raise RigkitError(f"{fr['image'].name} differs in size from the first mono image")
+            raise RigkitError(f"--image {fr['image']} differs in size from the first mono image")
         frames.append((mono, rs_color, rs_depth))
     return frames
