@@ -4,7 +4,7 @@ bad, one SIGKILL halfway, then ``--resume``; against a clean run of the same inp
 usage: nice -n 10 .venv/bin/python benchmarks/batch_faults.py [--frames 10000] [--work DIR]
 
 Method: ``reproject`` (a rig of a 160x120 mono camera and a 160x120 RealSense, depth 16-bit
-PNGs): about 10 ms a frame with its reads and writes, the fastest calibrated route at this size.
+PNGs): some 6-9 ms a frame with its reads and writes on the shared machine, the fastest route here.
 Every frame's depth differs (a per-frame offset), so a frame written under another's name would
 show. The bad frames, one in a hundred, cycle through a depth PNG cut to 300 bytes, a mono
 image that is text, and an all-zero depth.
