@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import RigkitError
+from ..errors import RigkitError, given_by
 from ..io.decode import DEFAULT_MAX_PIXELS
 from ..io.realsense_frames import MAX_DEPTH_M
 from ..rig import Rig
@@ -55,8 +55,10 @@ def load_rig(rig, mono: str, realsense: str) -> tuple[Rig | None, Rig | None, st
     name = None
     if not isinstance(rig, Rig):
         name = str(rig)
-        rig = Rig.load(rig)
-    return rig, rig.pair(mono, realsense), name
+        with given_by("--rig"):
+            rig = Rig.load(rig)
+    with given_by("--rig"):
+        return rig, rig.pair(mono, realsense), name
 
 
 def check_needs(fitter, rig, has_color: bool) -> None:
@@ -67,20 +69,49 @@ def check_needs(fitter, rig, has_color: bool) -> None:
         raise RigkitError(f"method '{fitter.name}' needs --color, the RealSense colour image")
 
 
-def rig_source(fitter) -> dict:
-    """For the record of ``auto``: where its rig came from (a self-calibration's summary)."""
+def rig_source(fitter, routes: dict | None = None) -> dict:
+    """For the record of ``auto``: where its rig came from (a self-calibration's summary, or
+    why it was refused) and ``routes``, which outputs took which route ({route: [stems]}:
+    "selfcal", "rig", or "feature robust (fallback)"; :func:`manifest_routes`)."""
     if getattr(fitter, "name", "") != "auto":
         return {}
+    return {**_rig_source(fitter), **({"routes": routes} if routes is not None else {})}
+
+
+def manifest_routes(manifest, stems) -> dict:
+    """{route: [stems]} from the manifest rows of the frames ``stems`` (each frame's last row
+    that names a route: ``auto``'s ``info["rig_source"]["source"]``, written by the worker)."""
+    from .batch import read_manifest
+
+    wanted, last = set(stems), {}
+    if Path(manifest).is_file():
+        for r in read_manifest(manifest):
+            if r.get("frame") in wanted and "route" in r:
+                last[r["frame"]] = r["route"]
+    routes: dict = {}
+    for stem in stems:
+        if stem in last:
+            routes.setdefault(last[stem], []).append(stem)
+    return routes
+
+
+def _rig_source(fitter) -> dict:
     cal = getattr(fitter, "calibration", None)
+    if cal is None and getattr(fitter, "refused", None) is not None:
+        from ..fit.auto import fallback_source
+
+        return {"rig_source": fallback_source(fitter.conf["fallback"], fitter.refused)}
     if cal is None:
         return {"rig_source": "rig file"}
     return {"rig_source": to_plain(cal.summary()), "selfcal_rig": cal.rig.to_dict()}
 
 
-def self_calibrate(fitter, frames, factory=None, intrinsics: dict | None = None) -> Rig:
+def self_calibrate(fitter, frames, factory=None, intrinsics: dict | None = None) -> Rig | None:
     """``auto`` without a rig: self-calibrate ``fitter`` from ``frames`` [(mono, colour,
     depth)] with the RealSense intrinsics (``intrinsics["realsense"]``, else ``factory``: a
-    recording's) and known mono ones if given. Returns the rig it found."""
+    recording's) and known mono ones if given. Returns the rig it found, or None when the
+    self-calibration is refused and every frame falls back to ``feature`` (auto's
+    ``fallback`` preset; said once on stderr, and in the record)."""
     known = intrinsics or {}
     rs_cam = known.get("realsense") or factory
     if rs_cam is None:
@@ -95,7 +126,16 @@ def self_calibrate(fitter, frames, factory=None, intrinsics: dict | None = None)
                 f"{color.shape[1]}x{color.shape[0]}) but the RealSense intrinsics are for "
                 f"{rs_cam.width}x{rs_cam.height}"
             )
-    cal = fitter.calibrate(frames, rs_cam, known.get("mono"))
+    cal = fitter.calibrate(frames, rs_cam, known.get("mono"), fall_back=True)
+    if cal is None:
+        log.warning(
+            "auto: the self-calibration from %d frame(s) was refused: %s; every frame falls back "
+            "to feature %s (the record's rig_source and routes say so)",
+            len(frames),
+            fitter.refused.rstrip("."),
+            fitter.conf["fallback"],
+        )
+        return None
     s = cal.sigma
     log.info(
         "auto: self-calibrated from %d frame(s): RMS %.2f px, 1-sigma rotation %.3f deg, "
@@ -170,21 +210,25 @@ def fit_frames(
     from ..io.realsense_frames import limit_depth
 
     full_rig, rig, rig_name = load_rig(rig, mono, realsense)
-    inputs = {
-        "image": io.list_files(image, io.images.IMAGE_EXTS),
-        "depth": io.list_files(depth, io.depth.DEPTH_EXTS),
-    }
+    specs = {"image": (image, io.images.IMAGE_EXTS), "depth": (depth, io.depth.DEPTH_EXTS)}
     if color:
-        inputs["color"] = io.list_files(color, io.images.IMAGE_EXTS)
+        specs["color"] = (color, io.images.IMAGE_EXTS)
+    inputs = {}
+    for role, (spec, exts) in specs.items():
+        with given_by(f"--{role}"):
+            inputs[role] = io.list_files(spec, exts)
     fitter = make_fitter(method, options, max_depth)
     check_needs(fitter, rig, "color" in inputs)
     pairing = io.pair_frames(inputs, skip_missing=skip_missing)
     frames = pairing.frames
 
     def read(fr):
-        m = io.read_image(fr["image"], max_pixels=max_pixels)
-        raw = io.read_depth(fr["depth"], scale=depth_scale, max_pixels=max_pixels)
-        c = io.read_image(fr["color"], max_pixels=max_pixels) if "color" in fr else None
+        with given_by("--image"):
+            m = io.read_image(fr["image"], max_pixels=max_pixels)
+        with given_by("--depth"):
+            raw = io.read_depth(fr["depth"], scale=depth_scale, max_pixels=max_pixels)
+        with given_by("--color"):
+            c = io.read_image(fr["color"], max_pixels=max_pixels) if "color" in fr else None
         return m, c, limit_depth(raw, max_depth)
 
     if fitter.name == "auto" and rig is None:
@@ -193,6 +237,8 @@ def fit_frames(
             raise RigkitError("method 'auto' needs --color, the RealSense colour image")
         calib = [read(fr) for fr in progress(frames[:n], desc="read frames for selfcal")]
         rig = self_calibrate(fitter, calib, None, intrinsics)
+        if rig is None:  # refused: the fitter itself (which knows why) goes to the workers
+            method = fitter
     many = len(frames) > 1
     check_outputs(
         {"--out": (out, ".png", DEPTH_EXTS), "--out-support": (support, ".png", None),
@@ -225,7 +271,7 @@ def fit_frames(
         "max_depth_m": max_depth,
         "frames": len(frames),
         "skipped": pairing.missing,
-        **rig_source(fitter),
+        **rig_source(fitter, manifest_routes(summary.manifest, [j.stem for j in jobs])),
     }
     path = write_record(record_path([Path(jobs[0].outputs["depth"])], many, "fit"), record)
     return FitRun(
@@ -249,35 +295,30 @@ def read_frames(
     from .. import io
     from ..io.realsense_frames import limit_depth
 
-    files = {
-        "image": io.list_files(image, io.images.IMAGE_EXTS),
-        "color": io.list_files(color, io.images.IMAGE_EXTS),
-        "depth": io.list_files(depth, io.depth.DEPTH_EXTS),
-    }
-    counts = {k: len(v) for k, v in files.items()}
-    if len(set(counts.values())) > 1:
-        raise RigkitError(
-            f"the frame counts differ ({counts['image']} mono images, {counts['color']} colour "
-            f"images, {counts['depth']} depth maps): selfcal needs one of each per frame"
-        )
-    pairs = io.pair_by_stem(files)
-    if len(pairs) < counts["image"]:
-        raise RigkitError(
-            f"only {len(pairs)} of {counts['image']} frames pair by file name between --image, "
-            "--color and --depth; give each frame's three files the same stem"
-        )
+    files = {}
+    for role, spec, exts in (
+        ("image", image, io.images.IMAGE_EXTS),
+        ("color", color, io.images.IMAGE_EXTS),
+        ("depth", depth, io.depth.DEPTH_EXTS),
+    ):
+        with given_by(f"--{role}"):
+            files[role] = io.list_files(spec, exts)
+    pairs = io.pair_frames(files).frames  # the pairing rules of every batch (io.pairing)
     frames = []
     for fr in progress(pairs[:max_frames], desc="read frames"):
-        mono = io.read_image(fr["image"])
-        rs_color = io.read_image(fr["color"])
-        rs_depth = limit_depth(io.read_depth(fr["depth"], scale=depth_scale), max_depth)
+        with given_by("--image"):
+            mono = io.read_image(fr["image"])
+        with given_by("--color"):
+            rs_color = io.read_image(fr["color"])
+        with given_by("--depth"):
+            rs_depth = limit_depth(io.read_depth(fr["depth"], scale=depth_scale), max_depth)
         if rs_color.shape[:2] != rs_depth.shape:
             raise RigkitError(
-                f"{fr['depth'].name} is {rs_depth.shape[1]}x{rs_depth.shape[0]} but "
-                f"{fr['color'].name} is {rs_color.shape[1]}x{rs_color.shape[0]}; the depth "
+                f"--depth {fr['depth']} is {rs_depth.shape[1]}x{rs_depth.shape[0]} but "
+                f"--color {fr['color']} is {rs_color.shape[1]}x{rs_color.shape[0]}; the depth "
                 "must be aligned to colour"
             )
         if frames and mono.shape != frames[0][0].shape:
-            raise RigkitError(f"{fr['image'].name} differs in size from the first mono image")
+            raise RigkitError(f"--image {fr['image']} differs in size from the first mono image")
         frames.append((mono, rs_color, rs_depth))
     return frames

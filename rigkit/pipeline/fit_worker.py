@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import RigkitError
+from ..errors import RigkitError, given_by
 from ..rig import Rig
 from .batch import BatchConfig, FrameJob, Prepared, commit, failed_row
 from .outputs import output_path
@@ -35,22 +35,25 @@ def make_fitter(method, options: dict | None = None, max_depth: float | None = N
     return FITTERS[method](**options)
 
 
-def check_frame(mono, color, depth, rig, names) -> None:
-    """Refuse, in one sentence naming the file, a frame whose depth holds no valid pixel or
-    whose sizes disagree with each other or with the rig's two cameras (``rig.pair``), before
-    the fitter runs (its own checks name only the argument).
+def check_frame(mono, color, depth, rig, names, flags=None) -> None:
+    """Refuse, in one sentence naming the flag and the file, a frame whose depth holds no
+    valid pixel or whose sizes disagree with each other or with the rig's two cameras
+    (``rig.pair``), before the fitter runs (its own checks name only the argument).
 
-    names: {"image" | "depth" | "color": path} the frame was read from, for the message."""
+    names: {"image" | "depth" | "color": path} the frame was read from, for the message;
+    flags: {role: flag} that gave each (default "--image", "--depth", "--color")."""
+    flag = {"image": "--image", "depth": "--depth", "color": "--color", **(flags or {})}
     if not np.isfinite(depth).any():
         raise RigkitError(
-            f"{names['depth'].name} holds no valid depth (every pixel is 0 or unknown); check "
-            "that it is the depth image, its --depth-scale, and that the RealSense emitter was on"
+            f"{flag['depth']} {names['depth']} holds no valid depth (every pixel is 0 or "
+            "unknown); check that it is the depth image, its --depth-scale, and that the "
+            "RealSense emitter was on"
         )
     if color is not None and color.shape[:2] != depth.shape[:2]:
         raise RigkitError(
-            f"{names['depth'].name} is {depth.shape[1]}x{depth.shape[0]} but the colour image "
-            f"{names['color'].name} is {color.shape[1]}x{color.shape[0]}; the depth must be "
-            "aligned to the RealSense colour image"
+            f"{flag['depth']} {names['depth']} is {depth.shape[1]}x{depth.shape[0]} but the "
+            f"colour image {names['color']} ({flag['color']}) is {color.shape[1]}x"
+            f"{color.shape[0]}; the depth must be aligned to the RealSense colour image"
         )
     if rig is None:
         return
@@ -58,8 +61,8 @@ def check_frame(mono, color, depth, rig, names) -> None:
         w, h = rig[rig.role(role)].size
         if img.shape[:2] != (h, w):
             raise RigkitError(
-                f"{names[key].name} is {img.shape[1]}x{img.shape[0]} but the rig's {role} camera "
-                f"is {w}x{h}; give images at the calibrated resolution"
+                f"{flag[key]} {names[key]} is {img.shape[1]}x{img.shape[0]} but the rig's "
+                f"{role} camera is {w}x{h}; give images at the calibrated resolution"
             )
 
 
@@ -134,9 +137,12 @@ class FitWorker:
         from ..io.realsense_frames import limit_depth
 
         p, f = self.config.params, job.inputs
-        m = io.read_image(f["image"], max_pixels=p["max_pixels"])
-        raw = io.read_depth(f["depth"], scale=p["depth_scale"], max_pixels=p["max_pixels"])
-        c = io.read_image(f["color"], max_pixels=p["max_pixels"]) if "color" in f else None
+        with given_by("--image"):
+            m = io.read_image(f["image"], max_pixels=p["max_pixels"])
+        with given_by("--depth"):
+            raw = io.read_depth(f["depth"], scale=p["depth_scale"], max_pixels=p["max_pixels"])
+        with given_by("--color"):
+            c = io.read_image(f["color"], max_pixels=p["max_pixels"]) if "color" in f else None
         return m, c, limit_depth(raw, p["max_depth"])
 
     def process(self, job: FrameJob, frame=None) -> dict:
@@ -163,7 +169,8 @@ class FitWorker:
         mono, color, depth = self.read(job) if frame is None else frame
         src = job.inputs.get("recording")
         names = {k: Path(job.inputs.get(k, src or "")) for k in ("image", "depth", "color")}
-        check_frame(mono, color, depth, self.rig, names)
+        bag = {"depth": "--bag", "color": "--bag"} if src else None
+        check_frame(mono, color, depth, self.rig, names, bag)
         result = self.fitter.fit(mono, color, depth, self.rig)
         known = np.isfinite(result.depth)
         if not known.any():
@@ -187,6 +194,9 @@ class FitWorker:
         stale = [] if "depth_camera" in outs else [_camera_file(outs["depth"])]
         log.debug("%s: %.1f%% of pixels have depth", job.stem, 100 * known.mean())
         metrics = {"coverage": round(float(known.mean()), 4)}
+        src = result.info.get("rig_source")
+        if isinstance(src, dict) and "source" in src:  # auto: which route this frame took
+            metrics["route"] = src["source"]
         return Prepared(job, [(outs[r], fn) for r, fn in writes], metrics, t0, stale)
 
 

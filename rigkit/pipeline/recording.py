@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import RigkitError
+from ..errors import RigkitError, given_by
 from ..io.realsense_frames import MAX_DEPTH_M
 from ..rig import Rig
 from .batch import Batch, FrameJob, Outputs, build_worker, commit, manifest_path
@@ -31,6 +31,7 @@ from .fit import (
     load_rig,
     log,
     make_fitter,
+    manifest_routes,
     rig_source,
     self_calibrate,
 )
@@ -44,8 +45,9 @@ def mono_times(image) -> tuple[list[Path], list[float] | None]:
     from .. import io
     from ..io.realsense_frames import read_timestamps
 
-    monos = io.list_files(image, io.images.IMAGE_EXTS)
-    times = read_timestamps(monos, image)
+    with given_by("--image"):
+        monos = io.list_files(image, io.images.IMAGE_EXTS)
+        times = read_timestamps(monos, image)
     if times is None and len(monos) > 1:
         raise RigkitError(
             f"the mono images in {image} carry no timestamps: add timestamps.csv "
@@ -66,7 +68,9 @@ def recording_frames(image, bag, max_frames: int, max_skew: float, max_depth=MAX
 
     monos, times = mono_times(image)
     frames = []
-    with open_recording(bag) as rec:
+    with given_by("--bag"):
+        opened = open_recording(bag)
+    with opened as rec:
         try:
             factory = rec.rig()["realsense"]
         except RigkitError:  # no colour stream, or its calibration is missing
@@ -85,7 +89,8 @@ def recording_frames(image, bag, max_frames: int, max_skew: float, max_depth=MAX
             for k, fr, _ in pairs:
                 if not np.isfinite(fr.depth).any():
                     continue  # a RealSense's first frames can be empty
-                frames.append((io.read_image(monos[order[k]]), fr.color, fr.depth))
+                with given_by("--image"):
+                    frames.append((io.read_image(monos[order[k]]), fr.color, fr.depth))
                 if len(frames) >= max_frames:
                     break
         finally:
@@ -146,6 +151,8 @@ def fit_recording(
         n = calibration_frames(fitter)
         calib, factory = recording_frames(image, bag, n, max_skew, max_depth)
         rig = full_rig = self_calibrate(fitter, calib, factory, intrinsics)
+        if rig is None:  # refused: the fitter itself (which knows why) does every frame
+            method = fitter
     monos, times = mono_times(image)
     order = sorted(range(len(monos)), key=lambda i: times[i]) if times else [0]
     many = len(monos) > 1
@@ -163,7 +170,9 @@ def fit_recording(
         if not nearest or abs(skew) < abs(nearest["skew"]):
             nearest.update(skew=skew, mono=monos[order[k]].name, frame=fr.frame_number)
 
-    with open_recording(bag, topics=topics) as rec:
+    with given_by("--bag"):
+        opened = open_recording(bag, topics=topics)
+    with opened as rec:
         mode, fit_rig = bag_route(fitter, rig, full_rig, rec, align, mono, realsense)
         direct = fit_rig is not rig  # depth camera straight into the mono camera
         depth_skew = depth_skew if depth_skew is not None else rec.frame_period_ms()
@@ -220,9 +229,7 @@ def fit_recording(
                     continue
                 color = None if direct else fr.color
                 # the mono read's error (a corrupt image) is the frame's, caught in prepare
-                prep = worker.prepare(
-                    job, lambda f=image_k, c=color, z=fr.depth: (f.result(), c, z)
-                )
+                prep = worker.prepare(job, lambda f=image_k, c=color, z=fr.depth: (_mono(f), c, z))
                 if isinstance(prep, dict):  # failed: its row after those queued before it
                     while pending:
                         yield pending.popleft().result()
@@ -235,6 +242,7 @@ def fit_recording(
                 yield pending.popleft().result()
 
         folders = {Path(p).parent for p in outs(monos[0].stem).values()}
+        made = [f for f in sorted(folders) if not f.exists()]  # by this run, if it writes none
         try:
             with Batch(config, manifest_path(out, many), on_error, resume, folders) as batch:
                 summary = batch.consume(rows())
@@ -243,10 +251,27 @@ def fit_recording(
             pool.shutdown(wait=True, cancel_futures=True)
         stats = dict(rec.stats)
         name = rec.path.name
+        needed = ("depth",) if direct else ("color", "depth")
+        played = rec.shortfall(needed)
     unpaired = _unpaired_colour(stats, name, direct)
     unmatched = _unmatched_mono(nearest, len(monos) - len(jobs), len(monos), mono_skew, direct)
+    if not jobs:  # nothing paired: leave no empty manifest or folder behind
+        _drop_empty(manifest_path(out, many), made)
+    if not jobs and played and any(stats.get(k, 0) == 0 for k in needed):
+        # the readers drop frames that do not decode: say so, not that the times differ
+        raise RigkitError(
+            f"--bag {bag} played {played}, so no mono frame could be paired: the recording "
+            "may be damaged (check it with 'rigkit realsense-info --bag')"
+        )
     if not jobs:
         raise RigkitError(unpaired if stats.get("pairs", 0) == 0 and unpaired else unmatched)
+    if played and stats.get("ended"):
+        log.warning(
+            "--bag %s played %s: the recording may be damaged, and mono frames paired with "
+            "the frames it lost are missing",
+            bag,
+            played,
+        )
     for msg in (unpaired, unmatched if len(jobs) < len(monos) else None):
         if msg:
             log.warning("%s", msg)
@@ -262,7 +287,7 @@ def fit_recording(
         "out_depth_scale": out_depth_scale,
         "max_depth_m": max_depth,
         "frames": len(jobs),
-        **rig_source(fitter),
+        **rig_source(fitter, manifest_routes(summary.manifest, [j.stem for j in jobs])),
         "pairing_skew_ms": {
             "median": float(np.median(abs_skew)) if abs_skew.size else None,
             "max": float(abs_skew.max()) if abs_skew.size else None,
@@ -277,6 +302,21 @@ def fit_recording(
         written, path, to_plain(record), len(monos), {}, summary.failed, summary.resumed,
         summary.manifest, summary.reasons,
     )  # fmt: skip
+
+
+def _mono(future):
+    """A mono image read ahead in a thread; its error names --image."""
+    with given_by("--image"):
+        return future.result()
+
+
+def _drop_empty(manifest: Path, made: list[Path]) -> None:
+    """Remove an empty manifest, and the folders this run made that stayed empty."""
+    if manifest.is_file() and manifest.stat().st_size == 0:
+        manifest.unlink()
+    for folder in reversed(made):
+        if folder.is_dir() and not any(folder.iterdir()):
+            folder.rmdir()
 
 
 def _bag_fields(rec, mode: str, direct: bool, windows: tuple) -> dict:
