@@ -23,9 +23,10 @@ print(json.dumps([rc, sorted(m for m in sys.modules if m in {heavy})]))
 @pytest.fixture(scope="module")
 def frame(tmp_path_factory):
     d = tmp_path_factory.mktemp("frame")
-    rig = example_rig(mono_size=(160, 120), rs_size=(80, 60))
+    rig = example_rig(mono_size=(160, 120), rs_size=(160, 120))
     rig.save(d / "rig.yaml")
-    # a scene the two cameras share: feature refuses a pair it cannot match (issue 14, case 6)
+    # a scene the two cameras share, the RealSense at 160x120 so feature finds its matches:
+    # it refuses a pair it cannot match (issue 14, case 6)
     scene = default_scene()
     io.write_image(d / "mono.png", render(scene, rig["mono"])[0])
     color, depth = render(scene, rig["realsense"], *rig.poses["realsense"])

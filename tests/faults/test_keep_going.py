@@ -51,7 +51,8 @@ def _temporaries(*folders: Path) -> list[Path]:
 
 def test_case6_a_blank_pair_fails_the_frame_and_leaves_the_old_output(tmp_path, capsys):
     """feature on a blank pair used to warn, overwrite the old depth with zeros and exit 0."""
-    rig, mono, color, depth = _scene()
+    # a RealSense of the mono camera's size: enough texture for feature's matches at 160x120
+    rig, mono, color, depth, _ = syn.example_frame((160, 120), (160, 120))
     write_image(tmp_path / "m.png", mono)
     write_image(tmp_path / "c.png", color)
     write_depth(tmp_path / "d.png", depth)
