@@ -97,7 +97,7 @@ ISSUE_CASES = [
     ("feature", "transfer=xyz", "one of none, projective"),
     ("feature", "hole_fill=zzz", "one of superpixel, nearest, background"),
     ("feature", "superpixels=-5", "an integer >= 1"),
-    ("feature", "detector=banana", "one of sift, orb, orb_dense, akaze"),
+    ("feature", "detector=banana", "one of sift, orb, orb_dense, akaze, sift_default"),
     ("feature", "n_features=abc", "an integer >= 0"),
     ("reproject", "fill_sigma=0", "a number > 0"),
     ("reproject", "fill_reach=-3", "an integer >= 1"),
