@@ -169,10 +169,16 @@ def run(args) -> int:
     from ..calib.pipeline import calibrate_sources, intrinsic_sources
     from ..calib.report import report_dict, summary_text, write_report
     from ..errors import given_by
+    from ..pipeline.outputs import check_single_outputs
     from ._common import progress
 
     with given_by("--board"):
         board = load_board(args.board)
+    # found now, not after the calibration
+    check_single_outputs(
+        {"--out": args.out, "--report": args.report, "--caliscope-out": args.caliscope_out},
+        {"--board": [args.board], "--timestamps": [args.timestamps]},
+    )
     sources = _pairs(args.camera, "--camera")
     fixed = _fixed_cameras(args.fix_intrinsics, list(sources))
     intrinsics_from = _pairs([i for i in args.intrinsics_from if "=" in i], "--intrinsics-from")

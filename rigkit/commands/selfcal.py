@@ -81,10 +81,16 @@ def run(args) -> int:
     from ..calib.selfcal import self_calibrate
     from ..errors import RigkitError
     from ..pipeline import read_frames, recording_frames
+    from ..pipeline.outputs import check_single_outputs
     from ._common import parse_sets, progress
 
     if args.max_frames < 1:
         raise RigkitError("--max-frames must be at least 1")
+    # found now, not after the self-calibration
+    check_single_outputs(
+        {"--out": args.out, "--report": args.report},
+        {"--rig": [args.rig], "--intrinsics": [i.partition("=")[2] for i in args.intrinsics or []]},
+    )
     known = load_intrinsics(args.intrinsics)
     start = load_start(args.rig)
     if args.bag:

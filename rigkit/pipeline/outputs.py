@@ -71,6 +71,34 @@ def check_outputs(
                 seen[key] = flag
 
 
+def check_single_outputs(flags: dict, inputs: dict[str, list]) -> None:
+    """The one-file outputs of a command that is not a batch (``rigkit calibrate``, ``rigkit
+    selfcal``: --out, --report, ...), checked before the work as ``check_outputs`` checks a
+    batch's: flags {flag: path or None}; inputs {flag: [paths]}. Each output must differ from
+    the others and from every input, must not be a folder, and its folder must be writable.
+    Raises RigkitError naming the flag and the path."""
+    given = {str(Path(p).resolve()): flag for flag, files in inputs.items() for p in files if p}
+    seen: dict[str, str] = {}
+    for flag, spec in flags.items():
+        if spec is None:
+            continue
+        p = Path(spec)
+        key = str(p.resolve())
+        if p.is_dir():
+            raise RigkitError(f"{flag} {p} is a folder; give the file to write")
+        if key in given:
+            raise RigkitError(
+                f"{flag} would write {p}, which is the input given by {given[key]}; rigkit "
+                "never overwrites its input, so choose another output"
+            )
+        if key in seen:
+            raise RigkitError(
+                f"{seen[key]} and {flag} would both write {p}; give each its own file"
+            )
+        seen[key] = flag
+        _check_writable(flag, p.parent)
+
+
 def _check_writable(flag: str, folder: Path) -> None:
     """The folder, or the nearest folder above it that exists, must be writable."""
     d = folder if str(folder) else Path(".")

@@ -163,3 +163,30 @@ def test_case9_when_the_second_output_fails_the_first_keeps_its_old_file(
     r = rigkit(*f.fit(out=out, preview=preview))
     assert r.rc == 2 and "the disk is full" in r.sentence() and str(preview) in r.sentence()
     unchanged_but_manifest(f.root, before)
+
+
+def test_calibrate_and_selfcal_outputs_are_checked_before_the_work(
+    frames, rigkit, snapshot, monkeypatch
+):
+    """Their --out / --report were found unwritable only after the calibration had run."""
+
+    def boom(*_a, **_k):
+        raise AssertionError("the calibration ran although its output was refused")
+
+    monkeypatch.setattr("rigkit.calib.pipeline.calibrate_sources", boom)
+    monkeypatch.setattr("rigkit.calib.selfcal.self_calibrate", boom)
+    f = frames(1)
+    (f.root / "afile").write_text("x")
+    before = snapshot(f.root)
+    board = pathlib.Path(__file__).resolve().parents[2] / "calib" / "boards" / "charuco_a4.yaml"
+    r = rigkit("calibrate", "--board", board, "--camera", f"mono={f.mono}",
+               "--out", f.root / "afile" / "rig.yaml")  # fmt: skip
+    assert r.rc == 2 and f"--out: {f.root / 'afile'} is a file, so the folder" in r.sentence()
+    r = rigkit("calibrate", "--board", board, "--camera", f"mono={f.mono}",
+               "--out", f.root / "r.yaml", "--report", f.root / "r.yaml")  # fmt: skip
+    assert r.rc == 2 and "--out and --report would both write" in r.sentence()
+    r = rigkit("selfcal", "--image", f.mono, "--color", f.color, "--depth", f.depth,
+               "--rig", f.rig, "--out", f.rig)  # fmt: skip
+    assert r.rc == 2
+    assert f"--out would write {f.rig}, which is the input given by --rig" in r.sentence()
+    assert snapshot(f.root) == before
