@@ -11,6 +11,7 @@ a depth frame directly, within the sum of the two: the same budget as through a 
 
 from __future__ import annotations
 
+import time
 from collections import deque
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
@@ -20,7 +21,15 @@ import numpy as np
 from ..errors import RigkitError, given_by
 from ..io.realsense_frames import MAX_DEPTH_M
 from ..rig import Rig
-from .batch import Batch, FrameJob, Outputs, build_worker, commit, manifest_path
+from .batch import (
+    Batch,
+    FrameJob,
+    Outputs,
+    build_worker,
+    commit,
+    failed_row,
+    manifest_path,
+)
 from .fit import (
     FitRun,
     _no_bar,
@@ -243,6 +252,7 @@ def fit_recording(
         try:
             with Batch(config, manifest_path(out, many), on_error, resume, folders) as batch:
                 summary = batch.consume(rows())
+                _fail_lost(batch, rec, bag, monos, order, jobs, outs, config.digest, direct)
         finally:
             frames.close()  # stop the playback now if the mono frames ran out first
             pool.shutdown(wait=True, cancel_futures=True)
@@ -262,13 +272,8 @@ def fit_recording(
         )
     if not jobs:
         raise RigkitError(unpaired if stats.get("pairs", 0) == 0 and unpaired else unmatched)
-    if played and stats.get("ended"):
-        log.warning(
-            "--bag %s played %s: the recording may be damaged, and mono frames paired with "
-            "the frames it lost are missing",
-            bag,
-            played,
-        )
+    if played and stats.get("ended") and len(jobs) == len(monos):
+        log.warning("--bag %s played %s: the recording may be damaged", bag, played)
     for msg in (unpaired, unmatched if len(jobs) < len(monos) else None):
         if msg:
             log.warning("%s", msg)
@@ -299,6 +304,26 @@ def fit_recording(
         written, path, to_plain(record), len(monos), {}, summary.failed, summary.resumed,
         summary.manifest, summary.reasons,
     )  # fmt: skip
+
+
+def _fail_lost(batch, rec, bag, monos, order, jobs, outs, digest, direct) -> None:
+    """A recording that played to its end but fewer frames than it holds lost the frames that
+    did not decode: each mono frame left without a recorded frame is then a failed frame
+    (named in the manifest and the summary, exit 3 under --on-error skip), not a silent skip
+    with exit 0."""
+    played = rec.shortfall(("depth",) if direct else ("color", "depth"))
+    if not jobs or not rec.stats.get("ended") or not played:
+        return  # (nothing paired at all: fit_recording's own sentence says why)
+    got = {j.stem for j in jobs}
+    reason = RigkitError(
+        f"--bag {bag} played {played}: the recording may be damaged, and no decoded frame "
+        "was left to pair with this mono frame"
+    )
+    for i in order:
+        m = monos[i]
+        if m.stem not in got:
+            job = FrameJob(m.stem, {"image": str(m), "recording": rec.path.name}, outs(m.stem))
+            batch.add(failed_row(job, digest, reason, time.perf_counter()))
 
 
 def _mono(future):

@@ -48,16 +48,18 @@ def recording(tmp_path_factory, tmp_path):
     return bag, src.parent / "rig.yaml", src.parent / "m"
 
 
-def _damage_colour_frames(bag):
-    """Flip bytes inside every colour frame's data, leaving SQLite's structure whole: what
-    most of 200 random flipped bytes do to a recording of real size."""
+def _damage_colour_frames(bag, which=range(10)):
+    """Flip bytes inside the data of colour frames ``which`` (0-9), leaving SQLite's structure
+    whole: what most of 200 random flipped bytes do to a recording of real size."""
     con = sqlite3.connect(bag)
     rows = con.execute(
         "SELECT m.id, m.data FROM messages m JOIN topics t ON t.id = m.topic_id "
         "WHERE t.name LIKE '%Color_0/image/data%'"
     ).fetchall()
     assert len(rows) == 10
-    for mid, data in rows:
+    for k, (mid, data) in enumerate(sorted(rows)):
+        if k not in which:
+            continue
         b = bytearray(data)
         for off in range(len(b) // 3, len(b) // 3 + 64):
             b[off] ^= 0xFF
@@ -169,3 +171,24 @@ def test_a_cut_mono_image_fails_its_frame_under_on_error_skip(recording, rigkit)
     assert [row["frame"] for row in failed] == [bad.stem]
     assert failed[0]["reason"].startswith(f"--image: image {bad} is cut short")
     assert len(list(out.glob("*.png"))) == 9 and not (out / f"{bad.stem}.png").exists()
+
+
+def test_case11_frames_lost_to_damage_fail_their_mono_frames(recording, rigkit):
+    """Colour frame 5 does not decompress, and librealsense stops the playback there: frames
+    0-4 are fitted, and the five mono frames left without a recorded frame are failures
+    (exit 3 with --on-error skip, exit 2 by default), never a quiet exit 0."""
+    bag, rig, mono = recording
+    _damage_colour_frames(bag, which=(5,))
+    out = bag.parent / "o"
+    r = rigkit(*_fit_bag(rig, mono, bag, out), "--on-error", "skip")
+    assert r.rc == 3, r.err
+    stems = [f"{1000 + 100 * i + 3}" for i in range(10)]
+    assert f"5 frame(s) failed and were skipped: {', '.join(stems[5:])}" in r.err
+    assert sorted(p.stem for p in out.glob("*.png")) == stems[:5]
+    rows = [json.loads(line) for line in (out / "manifest.jsonl").read_text().splitlines()]
+    failed = [row for row in rows if row["status"] == "failed"]
+    assert [row["frame"] for row in failed] == stems[5:]
+    assert f"--bag {bag} played 5 of its 10 colour frames" in failed[0]["reason"]
+    assert "the recording may be damaged" in failed[0]["reason"]
+    r = rigkit(*_fit_bag(rig, mono, bag, bag.parent / "o2"))
+    assert r.rc == 2 and f"--bag {bag} played 5 of its 10 colour frames" in r.sentence()
