@@ -12,18 +12,20 @@
 - ``memory``: the client's peak RSS for ``--tiny`` counts of tiny frames (8x6 reproject)
   through ``--scheduler tcp://`` (a scheduler and 2 workers as their own processes, so the
   client's RSS is the client's alone).
-- ``recording``: a recording's frames to the workers, by time range (each task opens the
-  recording and seeks) against chunks written on the client (``--rec-frames`` frames).
+- ``recording``: what decides between splitting a recording by time range (each task opens
+  it and seeks) and chunks written on the client: the playback, seek and chunk costs
+  measured here (``--rec-frames``), and the two totals they give for 2 to 64 workers.
 
 Every figure is printed with the load average; run it on a quiet machine for docs/scale.md.
 
-usage: nice -n 10 .venv/bin/python benchmarks/scale.py [--frames 1000] [--tiny 1000,100000]
-       [--parts overhead,scaling,memory,recording] [--work DIR]
+usage: nice -n 10 .venv/bin/python -u benchmarks/scale.py [--frames 1000] [--tiny 1000,100000]
+       [--small 2000] [--rec-frames 120] [--parts overhead,scaling,memory,recording] [--work DIR]
 """
 
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import shutil
 import statistics
@@ -47,15 +49,21 @@ def load() -> str:
 
 # --- part 1: the cost of a task ---------------------------------------------------------------
 
-_SMALL: dict = {}
-
 
 def _noop(config, jobs):
     return [None] * len(jobs)
 
 
 def _small_frame():
-    """A 160x120 mono / 80x60 RealSense reproject frame and its fitter, built once a process."""
+    """A 160x120 mono / 80x60 RealSense reproject frame and its fitter, built once a worker.
+    (Kept on the Dask worker: this module travels by value, so its globals are fresh in every
+    task and a module-level cache would be rebuilt each time.)"""
+    from distributed import get_worker
+
+    worker = get_worker()
+    if not hasattr(worker, "_rigkit_small"):
+        worker._rigkit_small = {}
+    _SMALL = worker._rigkit_small
     if not _SMALL:
         from rigkit.pipeline.fit import make_fitter
 
@@ -66,7 +74,7 @@ def _small_frame():
         color, depth = syn.render(scene, rig["realsense"], R, t)
         _SMALL.update(fitter=make_fitter("reproject"), rig=rig.pair("mono", "realsense"))
         _SMALL.update(frame=(mono, color, depth))
-        _fit_small(None, [0])  # numba compiled before the clock runs
+        _SMALL["fitter"].fit(mono, color, depth, _SMALL["rig"])  # numba compiled before the clock
     return _SMALL
 
 
@@ -95,13 +103,14 @@ def overhead(args) -> None:
     cloudpickle.register_pickle_by_value(sys.modules[__name__])  # workers cannot import this
     print(f"\n## Per-task overhead (local:2, {load()})\n")
     with cluster.connect("local:2", say=lambda s: None) as client:
-        client.run(lambda: len(_small_frame()))  # every worker warm (its fitter stays there)
+        for w in cluster.workers(client):  # every worker warm (its fitter stays there)
+            client.submit(_fit_small, None, [0], workers=[w], pure=False).result()
         rt = []
         for _ in range(60):
             t0 = time.perf_counter()
             client.submit(_noop, None, [0], pure=False).result()
             rt.append(time.perf_counter() - t0)
-        n = 1000
+        n = args.small // 2
         t0 = time.perf_counter()
         list(cluster.DaskExecutor(client, chunk=1).map(_noop, None, range(n)))
         per_task = (time.perf_counter() - t0) / n
@@ -116,7 +125,7 @@ def overhead(args) -> None:
               f"could reach {ideal:.0f} frames/s\n")  # fmt: skip
         print("| frames per task | frames/s | of 2 x inline | overhead per task (ms) |")
         print("| ---: | ---: | ---: | ---: |")
-        frames = 2000
+        frames = args.small
         for size in (1, 2, 4, 8, 16, 32, 64):
             t0 = time.perf_counter()
             list(cluster.DaskExecutor(client, chunk=size).map(_fit_small, None, range(frames)))
@@ -125,9 +134,10 @@ def overhead(args) -> None:
             o = max(0.0, 2 * size / fps - size * t_f)
             print(f"| {size} | {fps:.0f} | {fps / ideal:.2f} | {1e3 * o:.2f} |")
     o_ms = 1e3 * per_task * 2  # a task's cost in worker-seconds, two workers sharing the wall
+    need = max(1, math.ceil(o_ms / (0.05 * 1e3 * t_f)))
     print(f"\nbreak-even (task overhead under 5 % of its work): chunk >= overhead / (0.05 x "
           f"frame time); at {o_ms:.1f} ms per task that is {o_ms / 50:.2f} s of work per task, "
-          f"{max(1, round(o_ms / (50 * 1e3 * t_f)))} frames of {1e3 * t_f:.1f} ms")  # fmt: skip
+          f"{need} frames of {1e3 * t_f:.1f} ms")  # fmt: skip
 
 
 # --- part 2: throughput on real-size frames ---------------------------------------------------
@@ -243,7 +253,7 @@ def memory(args, work: Path) -> None:
             argv += ["--out", str(d / "out"), "--scheduler", address]
             t0 = time.perf_counter()
             r = subprocess.run([sys.executable, "-c", CLIENT, *argv], capture_output=True,
-                               text=True)  # fmt: skip
+                               text=True, timeout=3600)  # fmt: skip
             if r.returncode != 0:
                 raise SystemExit(f"tiny run of {n} frames failed:\n{r.stderr[-2000:]}")
             rss = int(r.stderr.rsplit("MAXRSS", 1)[1].split()[0]) / 1024
@@ -256,10 +266,74 @@ def memory(args, work: Path) -> None:
             p.wait()
 
 
+# --- part 4: a recording's frames to the workers ----------------------------------------------
+
+
+def recording(args, work: Path) -> None:
+    """The costs that decide between splitting a recording by time range (each task opens
+    it and seeks) and chunks written on the client, measured on one core, and both totals
+    from them for 2 and 16 workers fitting feature frames of ``c`` seconds."""
+    from rigkit.io.realsense import Recording
+    from rigkit.io.realsense_record import write_bag
+
+    n = args.rec_frames
+    cam = syn.example_rig(mono_size=(640, 480), rs_size=(640, 480))["realsense"]
+    rng = np.random.default_rng(0)
+    path = work / "rec.db3"
+    frames = (
+        {"color": rng.integers(0, 255, (480, 640, 3), dtype=np.uint8),
+         "depth": np.full((480, 640), 1.0 + 0.001 * i, np.float32)}
+        for i in range(n)
+    )  # fmt: skip
+    write_bag(path, frames, cam, depth_units=0.001, pace_s=0.03)  # paced: the recorder drops
+    t0 = time.perf_counter()
+    with Recording(path) as rec:
+        got = [(f.color, f.depth) for f in rec.frames()]
+    d = (time.perf_counter() - t0) / len(got)
+    seeks = []
+    for k in range(5):
+        t0 = time.perf_counter()
+        with Recording(path) as rec:
+            it = rec.frames(start_ms=200.0 * (k + 1))
+            next(it)
+            it.close()
+        seeks.append(time.perf_counter() - t0)
+    s = statistics.median(seeks)
+    chunk = work / "chunk.npz"
+    t0 = time.perf_counter()
+    for c, dep in got[:30]:
+        np.savez(chunk, color=c, depth=dep)
+    w = (time.perf_counter() - t0) / 30
+    t0 = time.perf_counter()
+    for _ in range(30):
+        with np.load(chunk) as z:
+            z["color"], z["depth"]
+    r = (time.perf_counter() - t0) / 30
+    size = chunk.stat().st_size
+    print(f"\n## Recordings: {len(got)} of {n} frames of 640x480 colour + depth ({load()})\n")
+    print(
+        f"- sequential playback on one core: {1e3 * d:.1f} ms a frame (the client's pass, "
+        f"or a task's frames after its seek)"
+    )
+    print(f"- a task's open + seek + first frame: median {1e3 * s:.0f} ms")
+    print(f"- a chunk on the client: write {1e3 * w:.1f} ms, read on a worker {1e3 * r:.1f} ms "
+          f"a frame ({size / 1e6:.2f} MB a frame, uncompressed .npz)\n")  # fmt: skip
+    c, frames_n = 0.3, 100_000
+    print(f"Model for {frames_n} frames of c = {c} s of fitting (feature at 1920x1080):\n")
+    print("| workers | frames a task | by time range (s) | chunks from the client (s) |")
+    print("| ---: | ---: | ---: | ---: |")
+    for workers in (2, 16, 64):
+        for per_task in (4, 32):
+            by_time = frames_n * (c + d) / workers + (frames_n / per_task) * s / workers
+            client = max(frames_n * (d + w), frames_n * (c + r) / workers)
+            print(f"| {workers} | {per_task} | {by_time:.0f} | {client:.0f} |")
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--frames", type=int, default=1000, help="frames of the scaling part")
     ap.add_argument("--tiny", default="1000,100000", help="frame counts of the memory part")
+    ap.add_argument("--small", type=int, default=2000, help="frames per chunk size (overhead)")
     ap.add_argument("--rec-frames", type=int, default=120, help="frames of the recording part")
     ap.add_argument("--parts", default="overhead,scaling,memory,recording")
     ap.add_argument("--work", type=Path, help="scratch folder (default: a temporary one)")
@@ -276,7 +350,7 @@ def main() -> int:
         if "memory" in parts:
             memory(args, work)
         if "recording" in parts:
-            from rigkit_bench_recording import recording  # noqa: F401  (placeholder)
+            recording(args, work)
     return 0
 
 

@@ -158,6 +158,7 @@ class Recording(RecordingBase):
         color: bool = True,
         max_depth: float | None = MAX_DEPTH_M,
         aligner=None,
+        start_ms: float = 0.0,
     ) -> Iterator[RealSenseFrame]:
         """Play the recording once, as fast as it decodes, yielding colour + paired depth.
 
@@ -173,10 +174,13 @@ class Recording(RecordingBase):
         time and number, depth in the depth camera's grid. max_depth: metres beyond which
         depth is unknown (65535 always is). Counts land in ``self.stats``; ``stats["nearest_
         unpaired"]`` holds the smallest skew of a dropped colour frame and the two frames.
+        start_ms: seek this many ms past the recording's start before playing (a part of a
+        recording: the frames from about there on, a frame or so earlier).
         """
         if align not in ALIGN_MODES:
             raise RigkitError(f"align must be one of {', '.join(ALIGN_MODES)}, got {align!r}")
         self._max_depth = max_depth
+        self._start_ms = float(start_ms)
         if not color:
             yield from self._depth_only()
             return
@@ -295,7 +299,7 @@ class Recording(RecordingBase):
         # all listen, and drop what came before. (Pausing before the first start has no effect,
         # and resume() holds the GIL while it waits for a callback, hence no cap until then.)
         playback.pause()
-        playback.seek(datetime.timedelta(0))
+        playback.seek(datetime.timedelta(milliseconds=getattr(self, "_start_ms", 0.0)))
         with cond:
             buf.clear()
         playback.resume()

@@ -27,6 +27,7 @@ every worker host removes the dead processes' ones in the output folders (:func:
 from __future__ import annotations
 
 import contextlib
+import logging
 import math
 import os
 import re
@@ -37,6 +38,7 @@ from pathlib import Path
 
 from ..errors import RigkitError
 
+log = logging.getLogger("rigkit.cluster")
 INSTALL = "pip install 'rigkit[cluster]'"
 _LOCAL_RE = re.compile(r"^local(?::(\d+))?$")
 _ADDR_RE = re.compile(r"^(tcp|tls)://([^\s:/]+|\[[0-9a-fA-F:]+\]):(\d{1,5})$")
@@ -94,8 +96,6 @@ def connect(spec: str | Scheduler, say: Callable[[str], None] = print, timeout: 
     sched = spec if isinstance(spec, Scheduler) else parse_scheduler(spec)
     with contextlib.ExitStack() as stack:
         if sched.address is None:
-            import logging
-
             cluster = stack.enter_context(
                 dd.LocalCluster(
                     n_workers=sched.workers,
@@ -279,7 +279,11 @@ class DaskExecutor:
         finally:
             rows.close()  # the driver stopped (--on-error stop): cancel the chunks in flight
             folders = {os.path.dirname(os.path.abspath(p)) for p in jobs[0].outputs.values()}
-            sweep(self.client, folders)
+            try:
+                sweep(self.client, folders)
+            except Exception as exc:  # best effort: must not hide why the run ended
+                log.warning("could not sweep temporary files on the workers (%s); the next "
+                            "run into %s removes them", exc, ", ".join(sorted(folders)))  # fmt: skip
 
     def map(self, fn: Callable, config, jobs: Sequence, prepare: Callable | None = None):
         """``fn(config, chunk)`` over chunks of ``jobs``; yields their rows as chunks

@@ -183,6 +183,20 @@ def test_a_playback_stopped_early_releases_the_file_and_plays_again(offset_bag):
     assert depth_only[2].timestamp == pytest.approx(5000.0 + 2 * 33.4, abs=1e-3)
 
 
+def test_start_ms_seeks_into_the_recording_and_plays_the_rest_as_recorded(tmp_path):
+    """A part of a recording (a cluster task's time range, docs/scale.md): the frames from
+    the seek on are the recorded ones, in order, and none of the first ones."""
+    frames = _random_frames(30, COLOR, COLOR)
+    path = write_bag(tmp_path / "long.db3", frames, COLOR, depth_units=0.001, pace_s=0.02)
+    with Recording(path) as rec:
+        every = [(f.frame_number, f.color) for f in rec.frames(align="none")]
+        rest = [(f.frame_number, f.color) for f in rec.frames(align="none", start_ms=300.0)]
+    assert len(every) == 30
+    first = rest[0][0]
+    assert 2 < first < 30 and [n for n, _ in rest] == list(range(first, 31))
+    assert all(np.array_equal(c, every[n - 1][1]) for n, c in rest)
+
+
 def test_realsense_info_writes_the_recorded_intrinsics(offset_bag, tmp_path):
     path, _ = offset_bag
     out = tmp_path / "rs.yaml"
