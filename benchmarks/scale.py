@@ -217,10 +217,12 @@ def scaling(args, work: Path) -> None:
 
 # --- part 3: the client's memory --------------------------------------------------------------
 
+# VmHWM, the peak RSS of this process image: getrusage's ru_maxrss would carry the parent's
+# peak across fork + exec on Linux
 CLIENT = (
-    "import resource, sys; from rigkit import cli; rc = cli.main(sys.argv[1:]); "
-    "print('MAXRSS', resource.getrusage(resource.RUSAGE_SELF).ru_maxrss, file=sys.stderr); "
-    "sys.exit(rc)"
+    "import sys; from rigkit import cli; rc = cli.main(sys.argv[1:]); "
+    "hwm = [ln for ln in open('/proc/self/status') if ln.startswith('VmHWM')][0]; "
+    "print('MAXRSS', hwm.split()[1], file=sys.stderr); sys.exit(rc)"
 )
 
 
@@ -246,19 +248,22 @@ def memory(args, work: Path) -> None:
                 stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))  # fmt: skip
         print(f"\n## Client memory, tiny frames (8x6 reproject), tcp scheduler + 2 workers "
               f"({load()})\n")  # fmt: skip
-        print("| frames | seconds | client peak RSS (MiB) |")
-        print("| ---: | ---: | ---: |")
+        print("| frames | plain run: s | plain: peak RSS (MiB) | --scheduler: s | "
+              "--scheduler: client peak RSS (MiB) |")  # fmt: skip
+        print("| ---: | ---: | ---: | ---: | ---: |")
         for n in args.tiny:
             argv = frame_files(d, n, (8, 6), (8, 6), "reproject")
-            argv += ["--out", str(d / "out"), "--scheduler", address]
-            t0 = time.perf_counter()
-            r = subprocess.run([sys.executable, "-c", CLIENT, *argv], capture_output=True,
-                               text=True, timeout=3600)  # fmt: skip
-            if r.returncode != 0:
-                raise SystemExit(f"tiny run of {n} frames failed:\n{r.stderr[-2000:]}")
-            rss = int(r.stderr.rsplit("MAXRSS", 1)[1].split()[0]) / 1024
-            print(f"| {n} | {time.perf_counter() - t0:.1f} | {rss:.0f} |")
-            shutil.rmtree(d / "out", ignore_errors=True)
+            cells = []
+            for extra in ([], ["--scheduler", address]):
+                t0 = time.perf_counter()
+                cmd = [sys.executable, "-c", CLIENT, *argv, "--out", str(d / "out"), *extra]
+                r = subprocess.run(cmd, capture_output=True, text=True, timeout=3600)
+                if r.returncode != 0:
+                    raise SystemExit(f"tiny run of {n} frames failed:\n{r.stderr[-2000:]}")
+                rss = int(r.stderr.rsplit("MAXRSS", 1)[1].split()[0]) / 1024
+                cells += [f"{time.perf_counter() - t0:.1f}", f"{rss:.0f}"]
+                shutil.rmtree(d / "out", ignore_errors=True)
+            print(f"| {n} | {' | '.join(cells)} |")
             shutil.rmtree(d / f"n{n}", ignore_errors=True)
     finally:
         for p in reversed(procs):
