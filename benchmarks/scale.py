@@ -144,8 +144,9 @@ def overhead(args) -> None:
 
 
 def frame_files(d: Path, n: int, mono_size, rs_size, method: str) -> list[str]:
-    """``n`` frames as hard links of one rendered frame (m/, c/, d/ and a rig): the same bytes
-    each time, so the figures measure the pipeline, not a disk full of copies."""
+    """``n`` frames as hard links (copies when tiny) of one rendered frame (m/, c/, d/ and a
+    rig): the same bytes each time, so the figures measure the pipeline, not a disk full of
+    copies."""
     one = d / "one"
     if not one.is_dir():
         one.mkdir(parents=True)
@@ -162,8 +163,11 @@ def frame_files(d: Path, n: int, mono_size, rs_size, method: str) -> list[str]:
     if not frames.is_dir():
         for k in "mcd":
             (frames / k).mkdir(parents=True)
+            src = one / f"{k}.png"
+            # tiny files are copied: ext4 allows 65,000 links to one file
+            put = shutil.copyfile if src.stat().st_size < 65536 else os.link
             for i in range(n):
-                os.link(one / f"{k}.png", frames / k / f"{i:06d}.png")
+                put(src, frames / k / f"{i:06d}.png")
     argv = ["fit", "--method", method, "--image", str(frames / "m"), "--depth", str(frames / "d")]
     if method == "feature":
         return argv + ["--color", str(frames / "c")]

@@ -31,7 +31,9 @@ import logging
 import math
 import os
 import re
+import statistics
 import time
+from collections import deque
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -215,11 +217,11 @@ class DaskExecutor:
     """Runs ``fn(config, chunk) -> rows`` over chunks of ``jobs`` on a Dask client and yields
     the rows as chunks complete (completion order, not job order).
 
-    chunk: frames per task, or None to size them from the first chunks so a task lasts about
-    ``target_s`` seconds (starting at ``first`` frames, never more than a worker's fair share:
-    at least ``spread`` chunks per worker). in_flight: chunks submitted per worker at a time,
-    which bounds the client's memory. ``stats`` after the run: chunks, their sizes and
-    seconds."""
+    chunk: frames per task, or None to size them so a task lasts about ``target_s`` seconds,
+    from the median time per frame of the last chunks (starting at ``first`` frames, never
+    more than a worker's fair share: at least ``spread`` chunks per worker). in_flight: chunks
+    submitted per worker at a time, which bounds the client's memory. ``stats`` after the
+    run: chunks, their sizes and seconds."""
 
     def __init__(
         self,
@@ -282,8 +284,9 @@ class DaskExecutor:
             try:
                 sweep(self.client, folders)
             except Exception as exc:  # best effort: must not hide why the run ended
-                log.warning("could not sweep temporary files on the workers (%s); the next "
-                            "run into %s removes them", exc, ", ".join(sorted(folders)))  # fmt: skip
+                where = ", ".join(sorted(folders))
+                log.warning("could not sweep the workers' temporary files (%s); a later run "
+                            "into %s removes them", exc, where)  # fmt: skip
 
     def map(self, fn: Callable, config, jobs: Sequence, prepare: Callable | None = None):
         """``fn(config, chunk)`` over chunks of ``jobs``; yields their rows as chunks
@@ -294,12 +297,14 @@ class DaskExecutor:
         futures = dd.as_completed()
         pending: set = set()
         spans: dict = {}  # key -> (start, stop) of jobs, for the message of a lost chunk
-        frames_s = [0, 0.0]  # frames and seconds of the chunks done: the per-frame estimate
+        # seconds a frame of the last chunks: their median, so a worker's first chunk (numba's
+        # load, the fitter's build: seconds) does not hold the chunks small for long
+        recent: deque = deque(maxlen=8)
         start = 0
 
         def submit():
             nonlocal start
-            est = frames_s[1] / frames_s[0] if frames_s[0] else None
+            est = statistics.median(recent) if recent else None
             size = self.chunk_size(len(jobs) - start, n_workers, est)
             part = list(jobs[start : start + size])
             part = prepare(part) if prepare else part
@@ -317,8 +322,7 @@ class DaskExecutor:
                 span = spans.pop(fut.key)
                 rows, seconds = _result(dd, fut, span, jobs)
                 fut.release()
-                frames_s[0] += span[1] - span[0]
-                frames_s[1] += seconds
+                recent.append(seconds / max(1, span[1] - span[0]))
                 self.stats["chunks"] += 1
                 self.stats["sizes"].append(span[1] - span[0])
                 self.stats["seconds"].append(seconds)
