@@ -69,20 +69,49 @@ def check_needs(fitter, rig, has_color: bool) -> None:
         raise RigkitError(f"method '{fitter.name}' needs --color, the RealSense colour image")
 
 
-def rig_source(fitter) -> dict:
-    """For the record of ``auto``: where its rig came from (a self-calibration's summary)."""
+def rig_source(fitter, routes: dict | None = None) -> dict:
+    """For the record of ``auto``: where its rig came from (a self-calibration's summary, or
+    why it was refused) and ``routes``, which outputs took which route ({route: [stems]}:
+    "selfcal", "rig", or "feature robust (fallback)"; :func:`manifest_routes`)."""
     if getattr(fitter, "name", "") != "auto":
         return {}
+    return {**_rig_source(fitter), **({"routes": routes} if routes is not None else {})}
+
+
+def manifest_routes(manifest, stems) -> dict:
+    """{route: [stems]} from the manifest rows of the frames ``stems`` (each frame's last row
+    that names a route: ``auto``'s ``info["rig_source"]["source"]``, written by the worker)."""
+    from .batch import read_manifest
+
+    wanted, last = set(stems), {}
+    if Path(manifest).is_file():
+        for r in read_manifest(manifest):
+            if r.get("frame") in wanted and "route" in r:
+                last[r["frame"]] = r["route"]
+    routes: dict = {}
+    for stem in stems:
+        if stem in last:
+            routes.setdefault(last[stem], []).append(stem)
+    return routes
+
+
+def _rig_source(fitter) -> dict:
     cal = getattr(fitter, "calibration", None)
+    if cal is None and getattr(fitter, "refused", None) is not None:
+        from ..fit.auto import fallback_source
+
+        return {"rig_source": fallback_source(fitter.conf["fallback"], fitter.refused)}
     if cal is None:
         return {"rig_source": "rig file"}
     return {"rig_source": to_plain(cal.summary()), "selfcal_rig": cal.rig.to_dict()}
 
 
-def self_calibrate(fitter, frames, factory=None, intrinsics: dict | None = None) -> Rig:
+def self_calibrate(fitter, frames, factory=None, intrinsics: dict | None = None) -> Rig | None:
     """``auto`` without a rig: self-calibrate ``fitter`` from ``frames`` [(mono, colour,
     depth)] with the RealSense intrinsics (``intrinsics["realsense"]``, else ``factory``: a
-    recording's) and known mono ones if given. Returns the rig it found."""
+    recording's) and known mono ones if given. Returns the rig it found, or None when the
+    self-calibration is refused and every frame falls back to ``feature`` (auto's
+    ``fallback`` preset; said once on stderr, and in the record)."""
     known = intrinsics or {}
     rs_cam = known.get("realsense") or factory
     if rs_cam is None:
@@ -97,7 +126,16 @@ def self_calibrate(fitter, frames, factory=None, intrinsics: dict | None = None)
                 f"{color.shape[1]}x{color.shape[0]}) but the RealSense intrinsics are for "
                 f"{rs_cam.width}x{rs_cam.height}"
             )
-    cal = fitter.calibrate(frames, rs_cam, known.get("mono"))
+    cal = fitter.calibrate(frames, rs_cam, known.get("mono"), fall_back=True)
+    if cal is None:
+        log.warning(
+            "auto: the self-calibration from %d frame(s) was refused: %s; every frame falls back "
+            "to feature %s (the record's rig_source and routes say so)",
+            len(frames),
+            fitter.refused.rstrip("."),
+            fitter.conf["fallback"],
+        )
+        return None
     s = cal.sigma
     log.info(
         "auto: self-calibrated from %d frame(s): RMS %.2f px, 1-sigma rotation %.3f deg, "
@@ -199,6 +237,8 @@ def fit_frames(
             raise RigkitError("method 'auto' needs --color, the RealSense colour image")
         calib = [read(fr) for fr in progress(frames[:n], desc="read frames for selfcal")]
         rig = self_calibrate(fitter, calib, None, intrinsics)
+        if rig is None:  # refused: the fitter itself (which knows why) goes to the workers
+            method = fitter
     many = len(frames) > 1
     check_outputs(
         {"--out": (out, ".png", DEPTH_EXTS), "--out-support": (support, ".png", None),
@@ -231,7 +271,7 @@ def fit_frames(
         "max_depth_m": max_depth,
         "frames": len(frames),
         "skipped": pairing.missing,
-        **rig_source(fitter),
+        **rig_source(fitter, manifest_routes(summary.manifest, [j.stem for j in jobs])),
     }
     path = write_record(record_path([Path(jobs[0].outputs["depth"])], many, "fit"), record)
     return FitRun(

@@ -194,6 +194,9 @@ class FitWorker:
         stale = [] if "depth_camera" in outs else [_camera_file(outs["depth"])]
         log.debug("%s: %.1f%% of pixels have depth", job.stem, 100 * known.mean())
         metrics = {"coverage": round(float(known.mean()), 4)}
+        src = result.info.get("rig_source")
+        if isinstance(src, dict) and "source" in src:  # auto: which route this frame took
+            metrics["route"] = src["source"]
         return Prepared(job, [(outs[r], fn) for r, fn in writes], metrics, t0, stale)
 
 

@@ -40,6 +40,7 @@ from .fit import (
     load_rig,
     log,
     make_fitter,
+    manifest_routes,
     rig_source,
     self_calibrate,
 )
@@ -159,6 +160,8 @@ def fit_recording(
         n = calibration_frames(fitter)
         calib, factory = recording_frames(image, bag, n, max_skew, max_depth)
         rig = full_rig = self_calibrate(fitter, calib, factory, intrinsics)
+        if rig is None:  # refused: the fitter itself (which knows why) does every frame
+            method = fitter
     monos, times = mono_times(image)
     order = sorted(range(len(monos)), key=lambda i: times[i]) if times else [0]
     many = len(monos) > 1
@@ -289,7 +292,7 @@ def fit_recording(
         "out_depth_scale": out_depth_scale,
         "max_depth_m": max_depth,
         "frames": len(jobs),
-        **rig_source(fitter),
+        **rig_source(fitter, manifest_routes(summary.manifest, [j.stem for j in jobs])),
         "pairing_skew_ms": {
             "median": float(np.median(abs_skew)) if abs_skew.size else None,
             "max": float(abs_skew.max()) if abs_skew.size else None,
