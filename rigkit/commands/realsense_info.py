@@ -40,6 +40,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     add_topic_argument(p)
     p.add_argument("--out", required=True, metavar="RIG.yaml", help="rig file to write")
     p.add_argument(
+        "--no-verify",
+        action="store_true",
+        help="recording: skip playing every frame to check that the file is whole (by default "
+        "a damaged recording is refused; the check reads the whole file, minutes for hours)",
+    )
+    p.add_argument(
         "--size",
         metavar="WxH",
         help="live device: the stream resolution to describe (default: each stream's default)",
@@ -61,7 +67,7 @@ def run(args) -> int:
             rig = rec.rig()
             lacks = list(rec.lacks)
             # a file whose frames do not decode may hold a damaged calibration too
-            played = rec.verify()
+            played = None if args.no_verify else rec.verify()
         if played:
             raise RigkitError(
                 f"--bag {args.bag} played {played}: the recording is damaged, so its "

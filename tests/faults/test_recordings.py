@@ -103,6 +103,10 @@ def test_case11_realsense_info_refuses_a_damaged_recording(recording, rigkit, sn
         r.sentence()
     )
     assert snapshot(bag.parent) == before
+    # --no-verify skips the playback (for long recordings): the headers alone give the rig
+    r = rigkit("realsense-info", "--bag", bag, "--out", out, "--no-verify")
+    assert r.rc == 0, r.err
+    assert out.exists()
 
 
 def test_case11_the_clean_recording_still_fits_and_describes(recording, rigkit):
