@@ -198,19 +198,29 @@ def row(job: FrameJob, digest: str, status: str, reason=None, sizes=None, metric
     }
 
 
-def commit(prep: Prepared, digest: str) -> dict:
+def commit(prep: Prepared, digest: str, flags: dict[str, str] | None = None) -> dict:
     """Write every output of a prepared frame together (``atomic_paths``): its ok row, or a
     failed row when a write fails (the old files are then left as they were). A full disk
-    raises (DiskFullError): no later frame could be written, so the batch stops."""
+    raises (DiskFullError): no later frame could be written, so the batch stops.
+
+    flags: {output role: the flag that named it} (``--out``, ``--preview``, ...): a failed
+    write's sentence starts with it, as every input's does (``given_by``)."""
     paths = [p for p, _ in prep.writes]
+    flag_of = {p: (flags or {}).get(r) for r, p in prep.job.outputs.items()}
+    writing = None  # the output being written, for the flag (atomic_paths names its path)
     try:
         with atomic_paths(paths) as tmps:
             for (path, fn), tmp in zip(prep.writes, tmps, strict=True):
+                writing = path
                 if fn(tmp) is False:
                     raise RigkitError(f"could not write {path}")
-    except DiskFullError:
-        raise
+            writing = None
     except RigkitError as exc:
+        flag, msg = flag_of.get(writing), str(exc)
+        if flag and not msg.startswith("--"):
+            exc = type(exc)(f"{flag}: {msg}")
+        if isinstance(exc, DiskFullError):
+            raise exc from None
         return failed_row(prep.job, digest, exc, prep.t0)
     for p in prep.stale:
         if os.path.isfile(p):

@@ -18,6 +18,10 @@ from .outputs import output_path
 
 log = logging.getLogger("rigkit.fit")
 
+# the flag that names each output, for a failed write's sentence (batch.commit)
+OUTPUT_FLAGS = {"depth": "--out", "depth_camera": "--out", "support": "--out-support",
+                "support_color": "--out-support", "preview": "--preview"}  # fmt: skip
+
 
 def make_fitter(method, options: dict | None = None, max_depth: float | None = None):
     """``method``: a registered name (built with ``options``) or a fitter already built. A
@@ -149,7 +153,7 @@ class FitWorker:
         """Fit and write one frame (``frame``: its arrays (mono, colour or None, depth), or a
         callable giving them, else read from ``job.inputs``); its manifest row."""
         prep = self.prepare(job, frame)
-        return prep if isinstance(prep, dict) else commit(prep, self.config.digest)
+        return prep if isinstance(prep, dict) else commit(prep, self.config.digest, OUTPUT_FLAGS)
 
     def prepare(self, job: FrameJob, frame=None) -> Prepared | dict:
         """Read, check and fit one frame: what ``batch.commit`` writes, or its failed row."""

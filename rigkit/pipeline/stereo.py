@@ -37,6 +37,10 @@ from .record import record_path, to_plain, write_record
 
 log = logging.getLogger("rigkit.stereo")
 
+# the flag that names each output, for a failed write's sentence (batch.commit)
+OUTPUT_FLAGS = {"disparity": "--out-disparity", "depth": "--out-depth", "cloud": "--out-cloud",
+                "preview": "--preview"}  # fmt: skip
+
 
 @dataclass
 class StereoRun:
@@ -279,7 +283,7 @@ class StereoWorker:
             prep = self._prepare(job, frame, t0)
         except RigkitError as exc:
             return failed_row(job, self.config.digest, exc, t0)
-        return commit(prep, self.config.digest)
+        return commit(prep, self.config.digest, OUTPUT_FLAGS)
 
     def _prepare(self, job: FrameJob, frame, t0: float) -> Prepared:
         from .. import io

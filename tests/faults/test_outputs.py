@@ -146,7 +146,7 @@ def test_case9_a_full_disk_is_reported_as_such_and_the_old_output_kept(
     _fail_writes(monkeypatch, ".o")
     r = rigkit(*f.fit(out=out))
     assert r.rc == 2 and "unsupported extension" not in r.err
-    assert r.sentence() == f"rigkit fit: error: cannot write {out}: the disk is full"
+    assert r.sentence() == f"rigkit fit: error: --out: cannot write {out}: the disk is full"
     assert TEMP_MARK not in r.err
     unchanged_but_manifest(f.root, before)
 
@@ -161,7 +161,9 @@ def test_case9_when_the_second_output_fails_the_first_keeps_its_old_file(
     before = snapshot(f.root)
     _fail_writes(monkeypatch, ".p")
     r = rigkit(*f.fit(out=out, preview=preview))
-    assert r.rc == 2 and "the disk is full" in r.sentence() and str(preview) in r.sentence()
+    assert r.rc == 2 and r.sentence().endswith(
+        f"--preview: cannot write {preview}: the disk is full"
+    )
     unchanged_but_manifest(f.root, before)
 
 
