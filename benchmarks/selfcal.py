@@ -253,7 +253,10 @@ def middlebury(
     the seeds of the degraded depth (0 is the dev figure, others are unseen variants). auto is
     calibrated once per frame and then fits with each of its fills (a frame that does not
     self-calibrate falls back to feature robust, as auto's fit does); ``auto-fill-view`` fills
-    only inside the RealSense's view, as reproject-fill does (``fill_outside=false``)."""
+    only inside the RealSense's view, as reproject-fill does (``fill_outside=false``);
+    ``auto-fill-reach`` fills as far as ``fill_reach`` only (``fill_all=false``); ``auto-fill``
+    is auto's default (then the nearest depth for what is left); ``reach+robust`` gives what
+    auto-fill-reach leaves robust's depth instead (robust's transfer as the alternative)."""
     from transfer_middlebury import low_texture
 
     from rigkit.compare import realsense_view
@@ -265,7 +268,8 @@ def middlebury(
     sc = {**FITTERS["auto"].default_conf["selfcal"], **(selfcal_conf or {})}
     autos = {
         "auto": {"fill": False, "selfcal": sc},
-        "auto-fill-view": {"fill_outside": False, "selfcal": sc},
+        "auto-fill-view": {"fill_outside": False, "fill_all": False, "selfcal": sc},
+        "auto-fill-reach": {"fill_all": False, "selfcal": sc},
         "auto-fill": {"selfcal": sc},
     }
     others = {
@@ -274,7 +278,7 @@ def middlebury(
         "robust": ("feature", {}),
         "paper": ("feature", {"preset": "paper"}),
     }
-    labels = [*autos, *others]
+    labels = [*autos, *others, "reach+robust"]
     rows = []
     print(
         "\n| scene | texture | depth | seed | " + " | ".join(labels) + " | auto ÷ reproject | "
@@ -300,10 +304,11 @@ def middlebury(
                         print(f"# {name} {texture} {cond} {seed} auto's selfcal: {exc}")
                         cal = None
                     only_rs = Rig({"realsense": f.rig["realsense"]})
+                    got = {}
                     for label, opts in autos.items():
                         fitter = FITTERS["auto"](**opts)
                         fitter.calibration = cal  # None: auto falls back to feature robust
-                        res = fitter.fit(mono, color, f.rs_depth, only_rs)
+                        res = got[label] = fitter.fit(mono, color, f.rs_depth, only_rs)
                         g[label] = depth_metrics(res.depth, f.gt, f.mask)["good_rate"]
                     g["auto_source"] = res.info["rig_source"]["source"]
                     auto_fill = res  # the last of autos
@@ -313,9 +318,14 @@ def middlebury(
                             g[label] = depth_metrics(res.depth, f.gt, f.mask)["good_rate"]
                             if label == "robust":
                                 g["pixels"] = breakdown(auto_fill, res.depth, f.gt, f.mask)
+                                rest = got["auto-fill-reach"].depth.copy()
+                                hole = ~np.isfinite(rest)
+                                rest[hole] = res.depth[hole]
+                                g["reach+robust"] = depth_metrics(rest, f.gt, f.mask)["good_rate"]
                         except RigkitError as exc:
                             print(f"# {name} {texture} {cond} {seed} {label}: {exc}")
                             g[label] = 0.0
+                            g.setdefault("reach+robust", g["auto-fill-reach"])
                     row = {"scene": name, "texture": texture, "condition": cond, "seed": seed}
                     rows.append({**row, **g})
                     print(
@@ -335,6 +345,7 @@ def middlebury(
             above = sum(r["auto-fill"] > r["robust"] for r in rs)
             as_good = sum(r["auto-fill"] >= r["robust"] - 0.0005 for r in rs)
             fell = sum(r["auto_source"] != "selfcal" for r in rs)
+            margin = min(r["auto-fill"] - r["robust"] for r in rs)
             with_px = [r["pixels"] for r in rs if "pixels" in r]
             if with_px:
                 mean_px = {
@@ -346,7 +357,8 @@ def middlebury(
                 f"mean ({texture}, {cond}, {len(rs)} frames): "
                 + ", ".join(f"{k} {v:.3f}" for k, v in m.items())
                 + f"; worst auto / reproject {worst:.3f}; auto-fill above robust on {above} "
-                f"and at least as good on {as_good} of {len(rs)}; fell back to robust on {fell}"
+                f"and at least as good on {as_good} of {len(rs)} (smallest margin {margin:+.3f}); "
+                f"fell back to robust on {fell}"
             )
     return rows
 

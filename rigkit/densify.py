@@ -181,6 +181,33 @@ def _combine(depth, support, unknown, lut, dist, reach, den, num, filled):
     return out, codes, rest[:n].copy()
 
 
+def fill_nearest(
+    depth: np.ndarray, support: np.ndarray, fill_codes=DEFAULT_FILL_CODES
+) -> tuple[np.ndarray, np.ndarray]:
+    """Give every unknown pixel whose support code is in ``fill_codes`` the depth of the nearest
+    known pixel (found on the half-size grid, as ``fill_holes`` does beyond its levels), marked
+    FILLED: what ``fill_holes`` leaves beyond its ``reach``, for a complete map.
+
+    depth: H x W float32 metres, NaN unknown. support: H x W uint8 ``Support`` codes.
+    Returns (depth, support): new arrays (the inputs unchanged when nothing is known or wanted).
+    """
+    depth = _check.depth(depth, "depth")
+    support = np.asarray(support)
+    if support.shape != depth.shape:
+        raise InputError(f"support has shape {support.shape} but depth has shape {depth.shape}")
+    known = depth > 0  # False for NaN
+    lut = np.zeros(256, bool)
+    lut[[int(c) for c in fill_codes]] = True
+    want = ~known & lut[support.astype(np.uint8)]
+    out_d, out_s = depth.copy(), support.astype(np.uint8, copy=True)
+    if not want.any() or not known.any():
+        return out_d, out_s
+    idx = np.flatnonzero(want)
+    out_d.ravel()[idx] = _nearest_known(np.where(known, depth, 0).astype(np.float32), known, idx)
+    out_s.ravel()[idx] = Support.FILLED
+    return out_d, out_s
+
+
 def _nearest_known(z, known, idx) -> np.ndarray:
     """The depth of the nearest known pixel for each flat index, found on the half-size grid
     (each cell the mean of its known pixels): float32 metres per index."""

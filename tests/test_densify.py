@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from rigkit import synthetic as syn
-from rigkit.densify import fill_holes
+from rigkit.densify import fill_holes, fill_nearest
 from rigkit.errors import InputError
 from rigkit.fit import FITTERS
 from rigkit.fit.base import Support
@@ -140,6 +140,29 @@ def test_only_the_asked_support_codes_are_filled():
     out, sup = fill_holes(depth, np.full((40, 40, 3), 90, np.uint8), support, reach=10)
     assert np.all(sup[:, 30:35] == Support.FILLED)
     assert np.all(np.isnan(out[:, 35:])) and np.all(sup[:, 35:] == Support.OUTSIDE)
+
+
+def test_fill_nearest_completes_what_the_reach_left_with_the_nearest_depth():
+    # two walls, 1.5 m left and 3 m right, and a wide gap between them beyond the reach
+    depth = np.full((40, 120), np.nan, np.float32)
+    depth[:, :30], depth[:, 90:] = 1.5, 3.0
+    support = np.where(np.isfinite(depth), Support.OBSERVED, Support.UNKNOWN).astype(np.uint8)
+    support[:5] = np.where(np.isfinite(depth[:5]), Support.OBSERVED, Support.OUTSIDE)
+    part, psup = fill_holes(depth, np.full((40, 120, 3), 90, np.uint8), support, reach=6)
+    assert np.isnan(part[20, 45:75]).all()  # beyond the reach
+    out, sup = fill_nearest(part, psup)
+    assert np.array_equal(out[np.isfinite(part)], part[np.isfinite(part)])  # kept as they are
+    gap = np.isnan(part) & (psup == Support.UNKNOWN)
+    assert np.all(sup[gap] == Support.FILLED) and np.all(np.isfinite(out[gap]))
+    np.testing.assert_allclose(out[20, 40:58], 1.5, rtol=1e-6)  # the nearer wall of each side
+    np.testing.assert_allclose(out[20, 63:80], 3.0, rtol=1e-6)
+    # only the codes asked for: OUTSIDE is not among the defaults, and the inputs stay as they were
+    assert np.isnan(out[:5, 45:75]).all() and np.all(sup[:5, 45:75] == Support.OUTSIDE)
+    assert np.isnan(part[20, 45:75]).all() and psup[20, 60] == Support.UNKNOWN
+    every = fill_nearest(part, psup, (Support.UNKNOWN, Support.OUTSIDE))[0]
+    assert np.isfinite(every).all()
+    with pytest.raises(InputError, match="support"):
+        fill_nearest(part, psup[:10])
 
 
 def test_a_grey_guide_gives_the_same_result_as_its_bgr_copy():

@@ -28,7 +28,10 @@ frame. Methods:
              superpixels with the matched depths (the paper's method; --preset paper|robust).
   auto       reproject with --rig; without one, self-calibrate the rig from the first frames
              given (--set frames=N, default 10; see 'rigkit selfcal') and reproject every frame.
-             Needs the RealSense intrinsics: --intrinsics realsense=FILE, or --bag.
+             Needs the RealSense intrinsics: --intrinsics realsense=FILE, or --bag. Fills by
+             default: reproject's fill, also beyond the RealSense's view (fill_outside), then
+             the nearest depth for every pixel still empty (fill_all); filled pixels are 2 in
+             --out-support (--set fill=false: the bare reprojection).
 
 --image, --color, --depth and --out may each name a folder; frames pair by file-name stem.
 Depth PNGs read are 16-bit in units of --depth-scale metres (RealSense: 0.001), those written
@@ -137,8 +140,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         action="store_true",
         default=None,
         help="reproject: fill holes guided by the mono image, marked filled in support "
-        "(default: off). feature ignores it: it always fills (--set fill=false keeps only "
-        "the matched pixels)",
+        "(default: off). feature and auto fill by default (--set fill=false keeps only "
+        "the matched or reprojected pixels)",
     )
     p.add_argument(
         "--set",

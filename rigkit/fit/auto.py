@@ -42,8 +42,10 @@ class AutoFitter(FitterBase):
 
     Options: those of ``reproject`` (``fill`` on by default: a complete depth map);
     ``fill_outside`` (the fill also reaches the mono pixels outside the RealSense's view, as far
-    as ``fill_reach``); ``fallback`` (the ``feature`` preset for a single frame that does not
-    self-calibrate, or None to raise the refusal instead); ``frames`` (how many frames the CLI
+    as ``fill_reach``); ``fill_all`` (then every pixel still unknown, of the codes filled, takes
+    the nearest depth: a complete map, its filled pixels FILLED in ``support``); ``fallback``
+    (the ``feature`` preset for a single frame that does not self-calibrate, or None to raise
+    the refusal instead); ``frames`` (how many frames the CLI
     self-calibrates from, at most); ``selfcal`` (a dict of options over
     ``rigkit.calib.selfcal.DEFAULTS``; by default fx may be known to 10% instead of 2%).
     """
@@ -55,6 +57,15 @@ class AutoFitter(FitterBase):
         # blind side) is most of what reproject's fill leaves unknown: docs/selfcal.md
         "fill_outside": Option(
             True, "the fill also reaches mono pixels outside the RealSense's view", bool
+        ),
+        # what the fill leaves (farther than fill_reach from depth: mostly the strip beyond
+        # the RealSense's view) takes the nearest depth, as robust fills every superpixel: on
+        # the degraded dev scenes +0.007 of good rate, more than robust's own depth there
+        # (docs/selfcal.md)
+        "fill_all": Option(
+            True,
+            "after the fill, every pixel still without depth takes the nearest one (FILLED)",
+            bool,
         ),
         "fallback": choice(
             "robust",
@@ -177,8 +188,9 @@ class AutoFitter(FitterBase):
 
     def _fill(self, res: DepthResult, mono) -> DepthResult:
         """reproject's hole fill (``rigkit.densify.fill_holes``), with OUTSIDE pixels too when
-        ``fill_outside``."""
-        from ..densify import DEFAULT_FILL_CODES, fill_holes
+        ``fill_outside``; then, with ``fill_all``, the nearest depth for every pixel of those
+        codes that is still unknown (``rigkit.densify.fill_nearest``)."""
+        from ..densify import DEFAULT_FILL_CODES, fill_holes, fill_nearest
 
         t1 = time.perf_counter()
         codes = DEFAULT_FILL_CODES + ((Support.OUTSIDE,) if self.conf["fill_outside"] else ())
@@ -190,6 +202,8 @@ class AutoFitter(FitterBase):
             sigma_color=float(self.conf["fill_sigma"]),
             fill_codes=codes,
         )
+        if self.conf["fill_all"]:
+            depth, support = fill_nearest(depth, support, codes)
         info = dict(res.info)
         fill_s = time.perf_counter() - t1
         t = dict(info["timings"])

@@ -145,10 +145,10 @@ def test_auto_fill_reaches_outside_the_realsense_view_and_is_right_there(rig, fr
     R, t = ss.world_poses(3, seed=3)[0]
     gt = sy.render(ss.room(3, boxes=3), mono_rays, R, t)[1]  # the mono camera's true depth
     bare = FITTERS["reproject"]().fit(mono, color, depth, rig)
-    inside = FITTERS["auto"](fill_outside=False).fit(mono, color, depth, rig)
+    inside = FITTERS["auto"](fill_outside=False, fill_all=False).fit(mono, color, depth, rig)
     ref = FITTERS["reproject"](fill=True).fit(mono, color, depth, rig)
     assert np.array_equal(inside.depth, ref.depth, equal_nan=True)  # = reproject's own fill
-    res = FITTERS["auto"]().fit(mono, color, depth, rig)
+    res = FITTERS["auto"](fill_all=False).fit(mono, color, depth, rig)
     out = bare.support == Support.OUTSIDE
     assert out.sum() > 500  # the rig's blind strip is there to be filled
     got = out & (res.support == Support.FILLED)
@@ -160,6 +160,20 @@ def test_auto_fill_reaches_outside_the_realsense_view_and_is_right_there(rig, fr
     rel = np.abs(res.depth[got] / gt[got] - 1)
     assert np.median(rel) < 0.06 and np.mean(rel < 0.05) > 0.4 and np.mean(rel < 0.2) > 0.9
     assert res.info["counts"]["outside"] == int(np.sum(res.support == Support.OUTSIDE))
+    # the default (fill_all) completes the map: what the reach left takes the nearest depth,
+    # marked FILLED, and every pixel the reach filled stays as it was
+    full = FITTERS["auto"]().fit(mono, color, depth, rig)
+    left = ~np.isfinite(res.depth)
+    assert left.sum() > 500 and np.isfinite(full.depth).all()
+    assert np.all(full.support[left] == Support.FILLED)
+    assert np.array_equal(full.depth[~left], res.depth[~left])
+    assert np.array_equal(full.support[~left], res.support[~left])
+    assert full.info["counts"]["unknown"] == full.info["counts"]["outside"] == 0
+    # most of them see no surface at all (above the room's walls: depth there is made up,
+    # and marked so); those on the walls and floor lie within 20 % (measured: median 7 %)
+    ev = left & np.isfinite(gt)
+    rel = np.abs(full.depth[ev] / gt[ev] - 1)
+    assert ev.sum() >= 30 and np.median(rel) < 0.12 and np.mean(rel < 0.2) > 0.9
 
 
 def test_too_few_inliers_after_the_fit_are_refused(rig, frames):
