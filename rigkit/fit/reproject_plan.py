@@ -211,24 +211,30 @@ def _run(depth: np.ndarray, plan: ReprojectPlan, scratch: _Scratch):
 
     _each(pool, lambda a, b: _raster_project.place_rows(g, rays, P, fallback, a, b), rows)
     _each(pool, lambda a, b: _raster.full_cells(g, lim.ratio, a, b), rows)
+
+    def field_of_view():
+        # what the RealSense frame covers is HOLE unless depth or OCCLUDED lands on it: one
+        # fillPoly over the whole image (each call costs about its polygon's 4,000 edges, so
+        # one call per band cost 1.3 ms of CPU at 1080p with 8 bands instead of 0.2 ms, and
+        # left two boundary pixels out at 4K)
+        reason[:] = 0
+        poly = _raster.fov_polygon(g.U, g.V)
+        if len(poly) >= 3:
+            pts = np.round(poly * 16).astype(np.int32)  # 4 fraction bits
+            cv2.fillPoly(reason, [pts], int(_raster.REASON_HOLE), cv2.LINE_8, 4)
+
+    # in this thread while the pool places the footprint boxes (OpenCV releases the GIL)
     _each(
         pool,
         lambda a, b: _raster.border_footprints(g, rays.corners, P, (H, W), lim.ratio, fp, a, b),
         rows,
+        meanwhile=field_of_view,
     )
-    # what the RealSense frame covers is HOLE unless depth or OCCLUDED lands on it
-    poly = _raster.fov_polygon(g.U, g.V)
-    pts = np.round(poly * 16).astype(np.int32) if len(poly) >= 3 else None  # 4 fraction bits
 
     def band(a, b):
-        # One task per band of target rows, from zeroing to the support codes, so the band's
-        # rows stay in this core's cache; the polygon is moved by whole pixels (exact in fixed
-        # point), which fills the band's rows as it fills the full image.
+        # One task per band of target rows, from zeroing the depth to the support codes, so
+        # the band's rows stay in this core's cache.
         buf[a:b] = 0
-        reason[a:b] = 0
-        if pts is not None:
-            shifted = pts - np.array([0, a * 16], np.int32)
-            cv2.fillPoly(reason[a:b], [shifted], int(_raster.REASON_HOLE), cv2.LINE_8, 4)
         rows_ab = Band(buf, reason, a, b - 1)
         _raster.rasterise(g, fp, lim, plan.K, rows_ab)
         return _raster.finish(rows_ab, _CODES, lim.ratio)
@@ -261,11 +267,18 @@ def _splits(n: int, parts: int) -> list[tuple[int, int]]:
     return [(a, b) for a, b in zip(edges[:-1], edges[1:], strict=True) if b > a]
 
 
-def _each(pool: ThreadPoolExecutor | None, fn, ranges):
-    """Run ``fn(start, stop)`` for every range (in the pool when there are several)."""
+def _each(pool: ThreadPoolExecutor | None, fn, ranges, meanwhile=None):
+    """Run ``fn(start, stop)`` for every range (in the pool when there are several), and
+    ``meanwhile()`` (if given) in this thread while the pool works."""
     if len(ranges) == 1 or pool is None:
-        return [fn(*r) for r in ranges]
-    return list(pool.map(lambda r: fn(*r), ranges))
+        out = [fn(*r) for r in ranges]
+        if meanwhile is not None:
+            meanwhile()
+        return out
+    futures = [pool.submit(fn, *r) for r in ranges]
+    if meanwhile is not None:
+        meanwhile()
+    return [f.result() for f in futures]
 
 
 def default_threads() -> int:
