@@ -125,13 +125,20 @@ def match_features(
 
 
 def sample_depth(
-    rs_depth: np.ndarray, pts: np.ndarray, edge_jump: float | None = None, radius: int = 2
+    rs_depth: np.ndarray,
+    pts: np.ndarray,
+    edge_jump: float | None = None,
+    radius: int = 2,
+    hole_is_edge: bool = False,
 ) -> np.ndarray:
     """RealSense depth (float32 metres, NaN unknown) at N x 2 pixel points, nearest pixel.
 
     With ``edge_jump`` set, a point whose (2 radius + 1)^2 neighbourhood spans a relative depth
-    range above it, or holds a hole, gets NaN: a corner on an object's outline often reads the
-    depth of the surface behind it, so its depth is not to be trusted.
+    range above it gets NaN: a corner on an object's outline often reads the depth of the
+    surface behind it, so its depth is not to be trusted. The unknown pixels of the
+    neighbourhood are left out of that range; with ``hole_is_edge`` a neighbourhood that holds
+    one gets NaN too (a RealSense leaves a band of unknown depth on the far side of an edge,
+    which hides the jump from the range test: ``rigkit.calib.selfcal``).
     """
     h, w = rs_depth.shape
     xi = np.clip(np.round(pts[:, 0]).astype(np.int64), 0, w - 1)
@@ -143,6 +150,8 @@ def sample_depth(
         hi = cv2.dilate(np.where(known, rs_depth, 0).astype(np.float32), k)
         lo = cv2.erode(np.where(known, rs_depth, np.inf).astype(np.float32), k)
         bad = ~(hi[yi, xi] <= lo[yi, xi] * (1 + edge_jump))
+        if hole_is_edge:
+            bad |= cv2.erode(known.view(np.uint8), k)[yi, xi] == 0
         z[bad] = np.nan
     return z
 

@@ -38,6 +38,9 @@ DEFAULTS = {
     "ratio": 0.8,
     "work_scale": 1.0,  # mono matched at the RealSense pixel count times this, squared
     "edge_jump": 0.03,  # drop matches whose depth neighbourhood spans a 3% jump (an outline)
+    # ... or holds unknown depth: the RealSense's band of holes on the far side of an edge
+    # hides the jump (docs/selfcal.md, method step 1)
+    "edge_holes": True,
     "frame_px": 4.0,  # per-frame RANSAC threshold, full-size mono pixels (known intrinsics)
     "frame_share": 0.01,  # ... and as a share of the mono width without them (lens distortion)
     "cells": (16, 10),  # thinning grid over the mono image
@@ -100,6 +103,8 @@ class SelfCal:
 
 
 def _round(v):
+    if isinstance(v, dict):  # the jackknife's degrees of freedom per quantity
+        return {k: _round(a) for k, a in v.items()}
     return [round(float(a), 6) for a in v] if isinstance(v, list) else round(float(v), 6)
 
 

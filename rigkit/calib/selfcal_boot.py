@@ -92,10 +92,17 @@ def depth_sigma_pct(x, free, cov, X) -> float:
     return float(100 * np.sqrt(np.mean(np.clip(var, 0, None))))
 
 
-def sigmas_from_cov(x, free, cov, X=None) -> dict:
-    """The reported standard deviations from the covariance (k x k) of the free parameters:
-    a vector's sigma is the RMS length of its error (sqrt of its covariance's trace); with
-    the points X (N x 3) also ``depth_pct`` (:func:`depth_sigma_pct`)."""
+# the reported quantities' slices of quantities(): rotation, translation, fx, the 3 positions
+_SLICES = {
+    "rotation_deg": slice(0, 3),
+    "translation_mm": slice(3, 6),
+    "fx_pct": slice(6, 7),
+    **{f"px_at_{d:g}m": slice(7 + 2 * j, 9 + 2 * j) for j, d in enumerate(DEPTHS)},
+}
+
+
+def _quantity_jacobian(x, free) -> np.ndarray:
+    """Jacobian (13 x k) of :func:`quantities` over the free parameters (central differences)."""
     idx = np.flatnonzero(free)
     R0 = rig_pose(x)[0]
     J = np.zeros((13, len(idx)))
@@ -105,19 +112,49 @@ def sigmas_from_cov(x, free, cov, X=None) -> dict:
         xp[i] += h
         xm[i] -= h
         J[:, k] = (quantities(xp, R0) - quantities(xm, R0)) / (2 * h)
+    return J
+
+
+def sigmas_from_cov(x, free, cov, X=None, dof=None) -> dict:
+    """The reported standard deviations from the covariance (k x k) of the free parameters:
+    a vector's sigma is the RMS length of its error (sqrt of its covariance's trace); with
+    the points X (N x 3) also ``depth_pct`` (:func:`depth_sigma_pct`). dof: effective degrees
+    of freedom per key (:func:`_effective_dof`): each sigma then becomes the half-width with a
+    standard deviation's coverage, sigma * t_dof(0.8413) (``translation_mm_xyz`` and
+    ``depth_pct`` with the translation's)."""
+    J = _quantity_jacobian(x, free)
     Q = J @ cov @ J.T
     var = np.clip(np.diag(Q), 0, None)
-    out = {
-        "rotation_deg": float(np.sqrt(var[0:3].sum())),
-        "translation_mm": float(np.sqrt(var[3:6].sum())),
-        "fx_pct": float(np.sqrt(var[6]) / x[6] * 100),
-    }
-    for j, d in enumerate(DEPTHS):
-        out[f"px_at_{d:g}m"] = float(np.sqrt(var[7 + 2 * j : 9 + 2 * j].sum()))
-    out["translation_mm_xyz"] = [float(v) for v in np.sqrt(var[3:6])]
+    k = {key: _t_factor(dof[key]) if dof else 1.0 for key in _SLICES}
+    out = {key: float(np.sqrt(var[sl].sum()) * k[key]) for key, sl in _SLICES.items()}
+    out["fx_pct"] = out["fx_pct"] / x[6] * 100
+    out["translation_mm_xyz"] = [float(v) * k["translation_mm"] for v in np.sqrt(var[3:6])]
     if X is not None:
-        out["depth_pct"] = depth_sigma_pct(x, free, cov, X)
+        out["depth_pct"] = depth_sigma_pct(x, free, cov, X) * k["translation_mm"]
     return out
+
+
+def _effective_dof(J, d) -> dict:
+    """Welch-Satterthwaite degrees of freedom of each reported variance from the jackknife's
+    deviations d (G x k): a variance that is a sum of G terms a_g counts as
+    (sum a_g)^2 / sum a_g^2 degrees of freedom (G when the blocks weigh alike, about 1 when
+    one block carries it all)."""
+    dq = d @ J.T  # G x 13, each refit's deviation in the reported quantities
+    out = {}
+    for key, sl in _SLICES.items():
+        a = (dq[:, sl] ** 2).sum(axis=1)
+        s2 = float((a**2).sum())
+        out[key] = float(a.sum() ** 2 / s2) if s2 > 0 else float(len(a))
+    return out
+
+
+def _t_factor(dof: float) -> float:
+    """t_dof(0.8413) / 1: how much wider than an exactly known standard deviation an interval
+    with the same coverage (68.3%) must be when the variance is estimated with ``dof``
+    degrees of freedom (the GUM's coverage factor for one standard uncertainty)."""
+    from scipy.stats import t
+
+    return float(t.ppf(0.841345, max(dof, 1.0)))
 
 
 def sandwich(x, free, pts, sig, c, size, f_scale: float = 2.0) -> dict:
@@ -156,8 +193,13 @@ def jackknife(x, free, pts, sig, c, size) -> dict:
     keep = [inv != k for k in range(G)]
     th = np.array([so.refit(x, free, pts.X[m], pts.uv[m], sig[m])[free] for m in keep])
     d = th - th.mean(axis=0)
-    out = sigmas_from_cov(x, free, (G - 1) / G * d.T @ d, pts.X)
+    # a few blocks carry most of each variance (the near box pins fx, the corners the
+    # rotation): its estimate has fewer degrees of freedom than blocks, so each sigma is
+    # widened by its t factor (docs/selfcal.md, method step 7)
+    dof = _effective_dof(_quantity_jacobian(x, free), d)
+    out = sigmas_from_cov(x, free, (G - 1) / G * d.T @ d, pts.X, dof)
     out["blocks"] = G
+    out["dof"] = {key: round(v, 1) for key, v in dof.items()}
     return out
 
 

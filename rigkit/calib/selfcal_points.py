@@ -54,7 +54,7 @@ def frame_points(mono, rs_color, rs_depth, rs_cam: Camera, conf: dict):
         m = match_features(g1, g2, det, n or (2000 if det == "orb" else 0), conf["ratio"])
         # the shared matcher's SIFT upscales precisely: its keypoints carry no offset (without
         # that, a 0.25 px one turned the synthetic rigs by about 0.003 degrees)
-        z = sample_depth(rs_depth, m.rs, conf["edge_jump"])
+        z = sample_depth(rs_depth, m.rs, conf["edge_jump"], hole_is_edge=conf["edge_holes"])
         ok = np.isfinite(z) & (z > 0)
         mono_pts.append(m.mono[ok])
         rs_pts.append(np.column_stack([m.rs[ok], z[ok]]))
