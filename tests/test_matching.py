@@ -36,3 +36,20 @@ def test_matches_of_a_shifted_image_are_shifted_by_exactly_that():
     assert len(m) > 50
     d = m.rs - m.mono
     assert np.all(np.abs(np.median(d, axis=0) - [3.5, -2.25]) < 0.05)
+
+
+def test_a_hole_beside_a_point_hides_the_edge_unless_holes_count_as_edges():
+    from rigkit.matching import sample_depth
+
+    # a near box (1 m) before a wall (3 m), with the RealSense's band of holes between them on
+    # the wall's side: the 5 x 5 range test sees only wall and hole around a point on the wall
+    d = np.full((40, 40), 3.0, np.float32)
+    d[:, :20] = 1.0
+    d[:, 20:23] = np.nan
+    pts = np.array([[24.0, 20.0], [35.0, 20.0], [10.0, 20.0]])
+    plain = sample_depth(d, pts, 0.03)
+    assert plain[0] == 3.0 and plain[1] == 3.0 and plain[2] == 1.0
+    strict = sample_depth(d, pts, 0.03, hole_is_edge=True)
+    assert np.isnan(strict[0]) and strict[1] == 3.0 and strict[2] == 1.0
+    # at the image border the outside never counts as a hole
+    assert sample_depth(d, np.array([[0.0, 0.0], [39.0, 39.0]]), 0.03, hole_is_edge=True)[1] == 3.0

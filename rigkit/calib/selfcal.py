@@ -38,8 +38,8 @@ DEFAULTS = {
     "ratio": 0.8,
     "work_scale": 1.0,  # mono matched at the RealSense pixel count times this, squared
     "edge_jump": 0.03,  # drop matches whose depth neighbourhood spans a 3% jump (an outline)
-    # ... or holds unknown depth: the RealSense's band of holes on the far side of an edge
-    # hides the jump (docs/selfcal.md, method step 1)
+    # ... or holds unknown depth, in a frame that keeps retry_below matches without those: the
+    # RealSense's band of holes beside an edge hides the jump (docs/selfcal.md, method step 1)
     "edge_holes": True,
     "frame_px": 4.0,  # per-frame RANSAC threshold, full-size mono pixels (known intrinsics)
     "frame_share": 0.01,  # ... and as a share of the mono width without them (lens distortion)

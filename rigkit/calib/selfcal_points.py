@@ -48,22 +48,30 @@ def frame_points(mono, rs_color, rs_depth, rs_cam: Camera, conf: dict):
     small = resize_to(mono, (ww, wh), fast=True)
     g1 = cv2.cvtColor(small, cv2.COLOR_BGR2GRAY)
     g2 = cv2.cvtColor(rs_color, cv2.COLOR_BGR2GRAY)
-    mono_pts, rs_pts = [], []
+    mono_pts, rs_pts, beside = [], [], []
     for det in (conf["detector"], conf["retry"]):
         n = conf["n_features"] if det == conf["detector"] else 0
         m = match_features(g1, g2, det, n or (2000 if det == "orb" else 0), conf["ratio"])
         # the shared matcher's SIFT upscales precisely: its keypoints carry no offset (without
         # that, a 0.25 px one turned the synthetic rigs by about 0.003 degrees)
-        z = sample_depth(rs_depth, m.rs, conf["edge_jump"], hole_is_edge=conf["edge_holes"])
+        z = sample_depth(rs_depth, m.rs, conf["edge_jump"])
         ok = np.isfinite(z) & (z > 0)
         mono_pts.append(m.mono[ok])
         rs_pts.append(np.column_stack([m.rs[ok], z[ok]]))
+        beside.append(np.isnan(sample_depth(rs_depth, m.rs[ok], conf["edge_jump"], 2, True)))
         if det is None or ok.sum() >= conf["retry_below"] or conf["retry"] is None:
             break
-    mp, rz = np.concatenate(mono_pts), np.concatenate(rs_pts)
+    mp, rz, near_hole = np.concatenate(mono_pts), np.concatenate(rs_pts), np.concatenate(beside)
     key = np.round(np.column_stack([mp, rz[:, :2]])).astype(np.int32)
     first = np.sort(np.unique(key, axis=0, return_index=True)[1])
-    mp, rz = mp[first], rz[first]  # a match both detectors found counts once
+    mp, rz, near_hole = mp[first], rz[first], near_hole[first]  # found by both: counts once
+    if conf["edge_holes"] and np.sum(~near_hole) >= conf["retry_below"]:
+        # a match beside unknown depth may sit next to an edge that the RealSense's band of
+        # holes hides from the range test: its keypoint mixes both surfaces, which shifts it
+        # along the baseline by the parallax (a bias every frame shares, which no resampling
+        # of blocks sees: docs/selfcal.md). A frame with few matches keeps them: its sigma
+        # is far larger than that bias, and without them it may not calibrate at all
+        mp, rz = mp[~near_hole], rz[~near_hole]
     # working pixel centres onto full-size ones: (u + 0.5) * W / ww - 0.5
     uv = (mp.astype(np.float64) + 0.5) * [W / ww, H / wh] - 0.5
     X = rs_cam.backproject(rz[:, :2].astype(np.float64), rz[:, 2])
