@@ -152,9 +152,9 @@ def _t_factor(dof: float) -> float:
     """t_dof(0.8413) / 1: how much wider than an exactly known standard deviation an interval
     with the same coverage (68.3%) must be when the variance is estimated with ``dof``
     degrees of freedom (the GUM's coverage factor for one standard uncertainty)."""
-    from scipy.stats import t
+    from scipy.special import stdtrit  # the t quantile, without importing scipy.stats (slow)
 
-    return float(t.ppf(0.841345, max(dof, 1.0)))
+    return float(stdtrit(max(dof, 1.0), 0.841345))
 
 
 def sandwich(x, free, pts, sig, c, size, f_scale: float = 2.0) -> dict:
