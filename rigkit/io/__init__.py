@@ -17,7 +17,7 @@ from .depth import (
     write_pfm,
 )
 from .images import read_image, write_image
-from .pairing import Pairing, list_files, pair_by_stem, pair_frames
+from .pairing import Pairing, list_files, pair_by_stem, pair_frames, pair_listings, scan_files
 
 __all__ = [
     "atomic_path",
@@ -27,6 +27,7 @@ __all__ = [
     "list_files",
     "pair_by_stem",
     "pair_frames",
+    "pair_listings",
     "Pairing",
     "read_depth",
     "read_depth_camera",
@@ -34,6 +35,7 @@ __all__ = [
     "read_image",
     "read_opencv_camera",
     "read_pfm",
+    "scan_files",
     "write_depth",
     "write_disparity",
     "write_image",

@@ -7,45 +7,216 @@ The rules (docs/reliability.md, "Pairing"):
   a command names as shared (``rigkit eval --mask``: one region for every frame);
 - a stem missing from one side is an error that lists the missing stems, unless the caller asks
   to skip them (``skip_missing``); then each skip is returned, so it can be counted and named.
+
+The batch stages pair hundreds of thousands of frames, so the pairing is held compactly
+(issue 16, docs/scale.md "The client's memory"): a :class:`Listing` keeps a role's stems as one
+numpy byte-string array with a small folder and extension index (a few bytes a file, not a
+``Path`` of a few hundred), and :class:`Frames` gives each frame's ``{role: Path}`` only when
+asked. ``list_files`` / ``pair_frames`` return the same lists as always, built from them.
 """
 
 from __future__ import annotations
 
 import glob
+import os
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
+from functools import reduce
 from pathlib import Path
 
+import numpy as np
+
 from ..errors import RigkitError
+
+_BATCH = 4096  # directory entries turned into arrays at a time while a folder is read
 
 
 class FileList(list):
     """A list of paths that remembers whether its spec named one file (``named_file``)."""
 
     named_file: bool = False
+    listing: Listing | None = None
+
+
+class Listing:
+    """The files of one role, compact, in path order: ``folders`` (distinct parents), and per
+    file its folder's index, its stem (``os.fsencode``d, a numpy ``S`` array) and its
+    extension's index into ``exts``. ``links``: {resolved path: path} of the entries that are
+    symbolic links (an output check must follow them). ``named_file``: the spec named one."""
+
+    def __init__(self, folders, folder_idx, stems, exts, ext_idx, named_file=False, links=None):
+        self.folders, self.exts = list(folders), list(exts)
+        self.folder_idx, self.stems, self.ext_idx = folder_idx, stems, ext_idx
+        self.named_file = named_file
+        self.links: dict[str, Path] = dict(links or {})
+        self._by_stem = self._sorted = None
+
+    @classmethod
+    def of_paths(cls, paths: Iterable, named_file: bool | None = None) -> Listing:
+        """A listing of ``paths`` (kept in their order)."""
+        folders: dict[str, int] = {}
+        exts: dict[str, int] = {}
+        fi, st, ei = [], [], []
+        for p in paths:
+            p = Path(p)
+            fi.append(folders.setdefault(str(p.parent), len(folders)))
+            st.append(os.fsencode(p.stem))
+            ei.append(exts.setdefault(p.suffix, len(exts)))
+        named = len(st) == 1 if named_file is None else named_file
+        return cls(folders, np.array(fi, np.int32), np.array(st, "S"), exts,
+                   np.array(ei, np.int32), named)  # fmt: skip
+
+    def __len__(self) -> int:
+        return len(self.stems)
+
+    def stem(self, i: int) -> str:
+        return os.fsdecode(self.stems[i])
+
+    def path(self, i: int) -> Path:
+        name = os.fsdecode(self.stems[i]) + self.exts[self.ext_idx[i]]
+        return Path(self.folders[self.folder_idx[i]]) / name
+
+    def __iter__(self):
+        return (self.path(i) for i in range(len(self)))
+
+    def by_stem(self) -> np.ndarray:
+        """The files' indices in stem order (stable: path order within one stem)."""
+        if self._by_stem is None:
+            self._by_stem = np.argsort(self.stems, kind="stable")
+            self._sorted = self.stems[self._by_stem]
+        return self._by_stem
+
+    def forget_order(self) -> None:
+        """Drop the stem order (rebuilt when next asked), to keep only what a batch needs."""
+        self._by_stem = self._sorted = None
+
+    def find(self, stem: str, ext: str, folder: int) -> bool:
+        """Whether folder ``folder`` holds this role's file ``stem + ext``."""
+        key = os.fsencode(stem)
+        order = self.by_stem()
+        lo = int(np.searchsorted(self._sorted, key))
+        while lo < len(order) and self._sorted[lo] == key:
+            i = order[lo]
+            if self.folder_idx[i] == folder and self.exts[self.ext_idx[i]] == ext:
+                return True
+            lo += 1
+        return False
+
+
+def scan_files(spec, exts: tuple[str, ...]) -> Listing:
+    """The files named by ``spec`` (a file, a folder: its files with one of ``exts``, or a
+    glob), as a compact :class:`Listing` in path order; the rules of :func:`list_files`."""
+    s = str(spec)
+    p = Path(s)
+    if p.is_dir():
+        listing = _scan_folder(p, exts)
+        if not len(listing):
+            raise RigkitError(f"folder {p} holds no files of type {', '.join(exts)}")
+        return listing
+    if any(ch in s for ch in "*?["):
+        files = sorted(Path(f) for f in glob.glob(s) if Path(f).is_file())
+        if not files:
+            raise RigkitError(f"no file matches {s}")
+        listing = Listing.of_paths(files, named_file=False)
+        listing.links = {str(f.resolve()): f for f in files if f.is_symlink()}
+        return listing
+    if not p.exists():
+        raise RigkitError(f"{p} does not exist")
+    listing = Listing.of_paths([p], named_file=True)
+    if p.is_symlink():
+        listing.links = {str(p.resolve()): p}
+    return listing
+
+
+def _scan_folder(p: Path, exts: tuple[str, ...]) -> Listing:
+    """A folder's files with one of ``exts`` (any case), read in batches of entries so that
+    no per-file Python object outlives its batch."""
+    names, stems, ext_idx, links = [], [], [], {}
+    found: dict[str, int] = {}
+    b_names, b_stems, b_ext = [], [], []
+
+    def flush():
+        if b_names:
+            names.append(np.array(b_names, "S"))
+            stems.append(np.array(b_stems, "S"))
+            ext_idx.append(np.array(b_ext, np.int32))
+            b_names.clear(), b_stems.clear(), b_ext.clear()
+
+    with os.scandir(p) as it:
+        for e in it:
+            stem, ext = os.path.splitext(e.name)
+            if ext.lower() not in exts or not e.is_file():
+                continue
+            b_names.append(os.fsencode(e.name))
+            b_stems.append(os.fsencode(stem))
+            b_ext.append(found.setdefault(ext, len(found)))
+            if e.is_symlink():
+                links[str(Path(e.path).resolve())] = p / e.name
+            if len(b_names) >= _BATCH:
+                flush()
+    flush()
+    if not names:
+        return Listing([str(p)], np.zeros(0, np.int32), np.zeros(0, "S1"), [], np.zeros(0))
+    order = np.argsort(np.concatenate(names), kind="stable")  # path order: by name
+    st, ei = np.concatenate(stems)[order], np.concatenate(ext_idx)[order]
+    return Listing([str(p)], np.zeros(len(st), np.int8), st, found, ei, links=links)
 
 
 def list_files(spec, exts: tuple[str, ...]) -> FileList:
     """Files named by ``spec``: a file, a folder (its files with one of ``exts``) or a glob.
 
     Returns a ``FileList``; its ``named_file`` is True when ``spec`` is a single file."""
-    s = str(spec)
-    p = Path(s)
-    out = FileList()
-    if p.is_dir():
-        out.extend(sorted(f for f in p.iterdir() if f.is_file() and f.suffix.lower() in exts))
-        if not out:
-            raise RigkitError(f"folder {p} holds no files of type {', '.join(exts)}")
-        return out
-    if any(ch in s for ch in "*?["):
-        out.extend(sorted(Path(f) for f in glob.glob(s) if Path(f).is_file()))
-        if not out:
-            raise RigkitError(f"no file matches {s}")
-        return out
-    if not p.exists():
-        raise RigkitError(f"{p} does not exist")
-    out.append(p)
-    out.named_file = True
+    listing = scan_files(spec, exts)
+    out = FileList(listing)
+    out.named_file, out.listing = listing.named_file, listing
     return out
+
+
+class Stems(Sequence):
+    """The stems of paired frames, sorted: a sequence of str with a fast ``in``."""
+
+    def __init__(self, arr: np.ndarray):
+        self.arr = arr
+
+    def __len__(self) -> int:
+        return len(self.arr)
+
+    def __getitem__(self, i):
+        if isinstance(i, slice):
+            return [os.fsdecode(s) for s in self.arr[i]]
+        return os.fsdecode(self.arr[i])
+
+    def __iter__(self):
+        return (os.fsdecode(s) for s in self.arr)
+
+    def __contains__(self, stem) -> bool:
+        key = os.fsencode(stem)
+        i = np.searchsorted(self.arr, key)
+        return bool(i < len(self.arr) and self.arr[i] == key)
+
+
+class Frames(Sequence):
+    """Paired frames, each ``{role: Path}`` built when asked (sorted by stem); ``stems``."""
+
+    def __init__(self, roles: dict[str, tuple[Listing, np.ndarray | None]], common: dict,
+                 stems: Stems):  # fmt: skip
+        self.roles, self.common, self.stems = roles, common, stems
+
+    def __len__(self) -> int:
+        return len(self.stems)
+
+    def __getitem__(self, i):
+        if isinstance(i, slice):
+            return [self[k] for k in range(*i.indices(len(self)))]
+        if i < 0:
+            i += len(self)
+        if not 0 <= i < len(self):
+            raise IndexError(i)
+        per = {k: ls.path(0 if idx is None else idx[i]) for k, (ls, idx) in self.roles.items()}
+        return {**self.common, **per}
+
+    def __iter__(self):
+        return (self[i] for i in range(len(self)))
 
 
 @dataclass
@@ -53,13 +224,87 @@ class Pairing:
     """Frames paired by stem: ``frames`` (role -> path, sorted by stem) and, per role, the
     stems that role lacks while another role has them (``missing``; empty when all pair)."""
 
-    frames: list[dict[str, Path]]
+    frames: Sequence[dict[str, Path]]
     missing: dict[str, list[str]] = field(default_factory=dict)
 
     @property
     def skipped(self) -> list[str]:
         """Every stem left out, sorted."""
         return sorted({s for stems in self.missing.values() for s in stems})
+
+
+def _listing(files) -> Listing:
+    listing = getattr(files, "listing", None)
+    if isinstance(files, Listing):
+        return files
+    if listing is not None and len(listing) == len(files):
+        return listing
+    return Listing.of_paths(files, getattr(files, "named_file", len(files) == 1))
+
+
+def pair_listings(
+    inputs: dict[str, Listing], skip_missing: bool = False, shared: tuple[str, ...] = ()
+) -> Pairing:
+    """:func:`pair_frames` on compact listings (``scan_files``): ``frames`` is a
+    :class:`Frames`, whose ``stems`` are the frames' stems."""
+    inputs = {k: _listing(v) for k, v in inputs.items()}
+    named = {k: v.named_file for k, v in inputs.items()}
+    common = {k: v.path(0) for k, v in inputs.items() if k in shared and named[k]}
+    per_frame = {k: v for k, v in inputs.items() if k not in common}
+    if all(named[k] for k in per_frame):
+        first = next(iter(per_frame.values()))
+        stems = Stems(first.stems[:1])
+        return Pairing(Frames({k: (v, None) for k, v in per_frame.items()}, common, stems))
+    singles = [k for k in per_frame if named[k]]
+    if singles:
+        folders = [k for k in per_frame if not named[k]]
+        raise RigkitError(
+            f"--{singles[0]} is one file but --{folders[0]} holds several frames; per-frame "
+            "inputs pair by file name, so give a folder (or glob) for each, or one file each"
+        )
+    sorted_stems = {}
+    for k, ls in per_frame.items():
+        ls.by_stem()
+        st = ls._sorted
+        if len(st) > 1 and (st[1:] == st[:-1]).any():
+            _refuse_duplicate(k, ls)
+        sorted_stems[k] = st
+    every = reduce(np.union1d, sorted_stems.values())
+    missing = {}
+    for k, st in sorted_stems.items():
+        lack = np.setdiff1d(every, st, assume_unique=True)
+        if len(lack):
+            missing[k] = [os.fsdecode(s) for s in lack]
+    stems = reduce(lambda a, b: np.intersect1d(a, b, assume_unique=True), sorted_stems.values())
+    if not len(stems):
+        names = " and ".join(f"--{k}" for k in per_frame)
+        raise RigkitError(f"no file names match between {names}; frames are paired by file stem")
+    if missing and not skip_missing:
+        k, lack = next(iter(missing.items()))
+        shown = ", ".join(lack[:5]) + (f" and {len(lack) - 5} more" if len(lack) > 5 else "")
+        raise RigkitError(
+            f"--{k} has no file for {len(lack)} frame(s) that the other inputs have ({shown}); "
+            "add them, or pass --skip-missing to leave those frames out"
+        )
+    roles = {}
+    for k, ls in per_frame.items():
+        pos = np.searchsorted(sorted_stems[k], stems)
+        roles[k] = (ls, ls.by_stem()[pos].astype(np.int32 if len(ls) < 2**31 else np.int64))
+        ls.forget_order()  # only the frames' indices are kept
+    del sorted_stems
+    return Pairing(Frames(roles, common, Stems(stems)), missing)
+
+
+def _refuse_duplicate(role: str, ls: Listing) -> None:
+    seen: dict[bytes, int] = {}
+    for i, s in enumerate(ls.stems):
+        if s in seen:
+            raise RigkitError(
+                f"--{role} holds two files for the frame {os.fsdecode(s)!r} "
+                f"({ls.path(seen[s]).name} and {ls.path(i).name}); frames pair by file stem, "
+                "so each must be unique"
+            )
+        seen[s] = i
 
 
 def pair_frames(
@@ -71,51 +316,15 @@ def pair_frames(
     stems that a role lacks (listed in ``Pairing.missing``) instead of raising. Raises
     RigkitError, naming the roles and stems, for a single file against a folder, for missing
     stems (unless skipped), for two files of one role with the same stem, and when nothing
-    pairs.
+    pairs. ``frames`` is a list; the batch stages use :func:`pair_listings`, which builds
+    each frame only when asked.
     """
-    named = {k: bool(getattr(v, "named_file", len(v) == 1)) for k, v in inputs.items()}
-    common = {k: v[0] for k, v in inputs.items() if k in shared and named[k]}
-    per_frame = {k: v for k, v in inputs.items() if k not in common}
-    if all(named[k] for k in per_frame):
-        return Pairing([{**common, **{k: v[0] for k, v in per_frame.items()}}])
-    singles = [k for k in per_frame if named[k]]
-    if singles:
-        folders = [k for k in per_frame if not named[k]]
-        raise RigkitError(
-            f"--{singles[0]} is one file but --{folders[0]} holds several frames; per-frame "
-            "inputs pair by file name, so give a folder (or glob) for each, or one file each"
-        )
-    by_stem = {}
-    for k, files in per_frame.items():
-        d: dict[str, Path] = {}
-        for f in files:
-            if f.stem in d:
-                raise RigkitError(
-                    f"--{k} holds two files for the frame {f.stem!r} ({d[f.stem].name} and "
-                    f"{f.name}); frames pair by file stem, so each must be unique"
-                )
-            d[f.stem] = f
-        by_stem[k] = d
-    every = set().union(*(set(d) for d in by_stem.values()))
-    missing = {k: sorted(every - set(d)) for k, d in by_stem.items()}
-    missing = {k: v for k, v in missing.items() if v}
-    stems = set.intersection(*(set(d) for d in by_stem.values()))
-    if not stems:
-        names = " and ".join(f"--{k}" for k in by_stem)
-        raise RigkitError(f"no file names match between {names}; frames are paired by file stem")
-    if missing and not skip_missing:
-        k, lack = next(iter(missing.items()))
-        shown = ", ".join(lack[:5]) + (f" and {len(lack) - 5} more" if len(lack) > 5 else "")
-        raise RigkitError(
-            f"--{k} has no file for {len(lack)} frame(s) that the other inputs have ({shown}); "
-            "add them, or pass --skip-missing to leave those frames out"
-        )
-    frames = [{**common, **{k: d[s] for k, d in by_stem.items()}} for s in sorted(stems)]
-    return Pairing(frames, missing)
+    pairing = pair_listings(inputs, skip_missing, shared)
+    return Pairing(list(pairing.frames), pairing.missing)
 
 
 def pair_by_stem(
     inputs: dict[str, list[Path]], skip_missing: bool = False, shared: tuple[str, ...] = ()
 ) -> list[dict[str, Path]]:
-    """``pair_frames(...).frames``: one dict (role -> path) per frame, sorted by stem."""
+    """``pair_frames(...).frames``: one dict (role -> path, sorted by stem) per frame."""
     return pair_frames(inputs, skip_missing, shared).frames

@@ -79,6 +79,43 @@ class FrameJob:
     outputs: dict[str, str]
 
 
+class JobList(Sequence):
+    """``n`` frame jobs, each built by ``make(i)`` when asked: a batch of 100,000 frames holds
+    its pairing (``io.pairing.Frames``, a few bytes a frame), never 100,000 FrameJobs."""
+
+    def __init__(self, n: int, make: Callable[[int], FrameJob]):
+        self._n, self._make = n, make
+
+    def __len__(self) -> int:
+        return self._n
+
+    def __getitem__(self, i):
+        if isinstance(i, slice):
+            return [self._make(k) for k in range(*i.indices(self._n))]
+        if i < 0:
+            i += self._n
+        if not 0 <= i < self._n:
+            raise IndexError(i)
+        return self._make(i)
+
+    def __iter__(self):
+        return (self._make(i) for i in range(self._n))
+
+
+class Pending:
+    """The jobs of a batch that ``--resume`` did not find complete: iterable (lazily, again
+    each time) with a known length, for the executor and the progress bar."""
+
+    def __init__(self, jobs: Iterable[FrameJob], done, n: int):
+        self._jobs, self._done, self._n = jobs, done, n
+
+    def __len__(self) -> int:
+        return self._n
+
+    def __iter__(self):
+        return (j for j in self._jobs if j.stem not in self._done)
+
+
 @dataclass(frozen=True)
 class BatchConfig:
     """What a worker is built from: ``stage`` ("fit" | "stereo"), ``params`` (picklable: see
@@ -275,7 +312,7 @@ class Batch:
         self.resume = resume
         self.folders = sorted({Path(f) for f in folders} | {Path(manifest).parent}, key=str)
         self.summary = BatchSummary(Path(manifest))
-        self._done: set[str] = set()
+        self._done: DoneFrames = DoneFrames(())
         self._file = None
 
     def __enter__(self) -> Batch:
@@ -307,9 +344,14 @@ class Batch:
             return True
         return False
 
-    def todo(self, jobs: Iterable[FrameJob]) -> list[FrameJob]:
-        """The jobs not already complete."""
-        return [j for j in jobs if not self.is_done(j)]
+    def todo(self, jobs: Sequence[FrameJob]):
+        """The jobs not already complete: ``jobs`` itself when nothing is, else a lazy
+        :class:`Pending` view (counted once here, for the summary and the progress bar)."""
+        if not len(self._done):
+            return jobs
+        n_done = sum(1 for j in jobs if j.stem in self._done)
+        self.summary.resumed += n_done
+        return Pending(jobs, self._done, len(jobs) - n_done)
 
     def add(self, r: dict) -> None:
         """Write one row to the manifest (flushed), count it, apply ``on_error``."""
@@ -345,7 +387,7 @@ def run_batch(config: BatchConfig, jobs: Sequence[FrameJob], manifest, on_error=
     executor: ``executor(config, jobs) -> iterable of rows`` (any order), e.g. chunks of
     :func:`run_chunk` on a cluster; None runs them here, in order (:func:`local_rows`), with a
     worker given ``prebuilt`` (the stage's fitter or stereo pipeline, already built)."""
-    folders = {Path(p).parent for j in jobs[:1] for p in j.outputs.values()}
+    folders = {Path(p).parent for j in list(jobs[:1]) for p in j.outputs.values()}
     with Batch(config, manifest, on_error, resume, folders) as batch:
         todo = batch.todo(jobs)
         what = config.params.get("method") or config.params.get("preset") or ""
@@ -372,12 +414,43 @@ def read_manifest(path) -> Iterator[dict]:
                 ) from None
 
 
-def complete_frames(path: Path, digest: str) -> set[str]:
+class DoneFrames:
+    """The stems a manifest shows complete, compact: a sorted numpy array of their 64-bit
+    hashes (8 bytes a frame, not a row dict), with ``in`` and ``len``."""
+
+    def __init__(self, hashes: Iterable[int]):
+        import numpy as np
+
+        self._h = np.unique(np.fromiter(hashes, np.int64))
+
+    def __len__(self) -> int:
+        return len(self._h)
+
+    def __contains__(self, stem) -> bool:
+        import numpy as np
+
+        h = _stem_hash(stem)
+        i = int(np.searchsorted(self._h, h))
+        return i < len(self._h) and int(self._h[i]) == h
+
+
+def _stem_hash(stem: str) -> int:
+    """A stem's 64-bit hash, the same in every process (never Python's salted ``hash``)."""
+    digest = hashlib.blake2b(stem.encode("utf-8", "surrogateescape"), digest_size=8).digest()
+    return int.from_bytes(digest, "little", signed=True)
+
+
+def complete_frames(path: Path, digest: str) -> DoneFrames:
     """The stems a manifest shows complete under ``digest``: the frame's last row is ok and
     every output it lists exists with its recorded size. A manifest of another configuration
-    is refused. A cut last line is removed from the file, so rows appended after it parse."""
+    is refused. A cut last line is removed from the file, so rows appended after it parse.
+    Read row by row: only each row's hash and verdict are kept (:class:`DoneFrames`)."""
+    from array import array
+
+    import numpy as np
+
     _drop_cut_line(path)
-    last: dict[str, dict] = {}
+    hashes, verdicts = array("q"), array("b")
     for r in read_manifest(path):
         if r.get("config") != digest:
             out = path.parent if path.name == MANIFEST else path
@@ -386,13 +459,13 @@ def complete_frames(path: Path, digest: str) -> set[str]:
                 f"or outputs differ), so --resume cannot reuse its frames; give another --out "
                 f"than {out}, or run without --resume to redo every frame"
             )
-        last[r["frame"]] = r
-    done = set()
-    for stem, r in last.items():
         outs = r.get("outputs") or {}
-        if r.get("status") == "ok" and all(_same_size(o) for o in outs.values()):
-            done.add(stem)
-    return done
+        hashes.append(_stem_hash(r["frame"]))
+        verdicts.append(r.get("status") == "ok" and all(_same_size(o) for o in outs.values()))
+    h = np.frombuffer(hashes, np.int64)[::-1]  # the last row of a frame decides
+    _, first = np.unique(h, return_index=True)
+    ok = np.frombuffer(verdicts, np.int8)[::-1][first].astype(bool)
+    return DoneFrames(h[first][ok])
 
 
 def _same_size(o: dict) -> bool:
@@ -403,10 +476,25 @@ def _same_size(o: dict) -> bool:
 
 
 def _drop_cut_line(path: Path) -> None:
+    """Truncate a last line without its newline (a kill mid-row), reading only the tail."""
     with open(path, "rb+") as f:
-        data = f.read()
-        if data and not data.endswith(b"\n"):
-            f.truncate(data.rfind(b"\n") + 1)
+        end = f.seek(0, os.SEEK_END)
+        if not end:
+            return
+        f.seek(end - 1)
+        if f.read(1) == b"\n":
+            return
+        pos = end
+        while pos > 0:
+            step = min(65536, pos)
+            f.seek(pos - step)
+            block = f.read(step)
+            nl = block.rfind(b"\n")
+            if nl >= 0:
+                f.truncate(pos - step + nl + 1)
+                return
+            pos -= step
+        f.truncate(0)
 
 
 class Outputs(Sequence):

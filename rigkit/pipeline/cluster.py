@@ -27,6 +27,7 @@ every worker host removes the dead processes' ones in the output folders (:func:
 from __future__ import annotations
 
 import contextlib
+import itertools
 import logging
 import math
 import os
@@ -257,8 +258,10 @@ class DaskExecutor:
         the client gave them, and the killed workers' temporaries are swept at the end."""
         from .batch import run_chunk
 
-        if not jobs:
+        first = next(iter(jobs), None)
+        if first is None:
             return
+        # one pass over the jobs for their folders (a set of a few), none kept
         check_paths(
             self.client,
             {os.path.dirname(os.path.abspath(p)) for j in jobs for p in j.inputs.values()},
@@ -280,7 +283,7 @@ class DaskExecutor:
                 yield row
         finally:
             rows.close()  # the driver stopped (--on-error stop): cancel the chunks in flight
-            folders = {os.path.dirname(os.path.abspath(p)) for p in jobs[0].outputs.values()}
+            folders = {os.path.dirname(os.path.abspath(p)) for p in first.outputs.values()}
             try:
                 sweep(self.client, folders)
             except Exception as exc:  # best effort: must not hide why the run ended
@@ -288,9 +291,10 @@ class DaskExecutor:
                 log.warning("could not sweep the workers' temporary files (%s); a later run "
                             "into %s removes them", exc, where)  # fmt: skip
 
-    def map(self, fn: Callable, config, jobs: Sequence, prepare: Callable | None = None):
-        """``fn(config, chunk)`` over chunks of ``jobs``; yields their rows as chunks
-        complete. prepare: ``prepare(chunk) -> chunk`` just before it is submitted."""
+    def map(self, fn: Callable, config, jobs, prepare: Callable | None = None):
+        """``fn(config, chunk)`` over chunks of ``jobs`` (any iterable with a length, read
+        once, in order: never held whole); yields their rows as chunks complete. prepare:
+        ``prepare(chunk) -> chunk`` just before it is submitted."""
         dd = distributed()
         n_workers = max(1, len(workers(self.client)))
         bound = n_workers * self.in_flight
@@ -300,13 +304,17 @@ class DaskExecutor:
         # seconds a frame of the last chunks: their median, so a worker's first chunk (numba's
         # load, the fitter's build: seconds) does not hold the chunks small for long
         recent: deque = deque(maxlen=8)
+        total, source = len(jobs), iter(jobs)
         start = 0
 
         def submit():
-            nonlocal start
+            nonlocal start, total
             est = statistics.median(recent) if recent else None
-            size = self.chunk_size(len(jobs) - start, n_workers, est)
-            part = list(jobs[start : start + size])
+            size = self.chunk_size(total - start, n_workers, est)
+            part = list(itertools.islice(source, size))
+            if not part:  # fewer jobs than their length said
+                total = start
+                return
             part = prepare(part) if prepare else part
             fut = self.client.submit(_timed, fn, config, part, pure=False, retries=0)
             spans[fut.key] = (start, start + len(part))
@@ -315,18 +323,18 @@ class DaskExecutor:
             futures.add(fut)
 
         try:
-            while start < len(jobs) and len(pending) < bound:
+            while start < total and len(pending) < bound:
                 submit()
             for fut in futures:
                 pending.discard(fut)
                 span = spans.pop(fut.key)
-                rows, seconds = _result(dd, fut, span, jobs)
+                rows, seconds = _result(dd, fut, span, total)
                 fut.release()
                 recent.append(seconds / max(1, span[1] - span[0]))
                 self.stats["chunks"] += 1
                 self.stats["sizes"].append(span[1] - span[0])
                 self.stats["seconds"].append(seconds)
-                while start < len(jobs) and len(pending) < bound:
+                while start < total and len(pending) < bound:
                     submit()
                 yield from rows
         finally:
@@ -334,12 +342,12 @@ class DaskExecutor:
                 fut.cancel()
 
 
-def _result(dd, fut, span, jobs):
+def _result(dd, fut, span, total: int):
     try:
         return fut.result()
     except dd.KilledWorker as exc:
         raise RigkitError(
-            f"the Dask workers running frames {span[0] + 1}-{span[1]} of {len(jobs)} died more "
+            f"the Dask workers running frames {span[0] + 1}-{span[1]} of {total} died more "
             f"than {_allowed()} times ({exc}); look at the workers' logs (out of memory?)"
         ) from None
 

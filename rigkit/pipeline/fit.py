@@ -19,7 +19,7 @@ from ..errors import RigkitError, given_by
 from ..io.decode import DEFAULT_MAX_PIXELS
 from ..io.realsense_frames import MAX_DEPTH_M
 from ..rig import Rig
-from .batch import FrameJob, Outputs, manifest_path, run_batch
+from .batch import FrameJob, JobList, Outputs, manifest_path, run_batch
 from .fit_worker import fit_config, fit_outputs, make_fitter
 from .outputs import DEPTH_EXTS, check_outputs
 from .record import record_path, to_plain, write_record
@@ -216,11 +216,11 @@ def fit_frames(
     inputs = {}
     for role, (spec, exts) in specs.items():
         with given_by(f"--{role}"):
-            inputs[role] = io.list_files(spec, exts)
+            inputs[role] = io.scan_files(spec, exts)  # compact: no Path per file
     fitter = make_fitter(method, options, max_depth)
     check_needs(fitter, rig, "color" in inputs)
-    pairing = io.pair_frames(inputs, skip_missing=skip_missing)
-    frames = pairing.frames
+    pairing = io.pair_listings(inputs, skip_missing=skip_missing)
+    frames = pairing.frames  # each frame's {role: Path} built when asked
 
     def read(fr):
         with given_by("--image"):
@@ -233,35 +233,41 @@ def fit_frames(
 
     if fitter.name == "auto" and rig is None:
         n = calibration_frames(fitter)
-        if not all("color" in fr for fr in frames):
+        if "color" not in inputs:  # every frame has every role
             raise RigkitError("method 'auto' needs --color, the RealSense colour image")
         calib = [read(fr) for fr in progress(frames[:n], desc="read frames for selfcal")]
         rig = self_calibrate(fitter, calib, None, intrinsics)
         if rig is None:  # refused: the fitter itself (which knows why) goes to the workers
             method = fitter
     many = len(frames) > 1
+    stems = frames.stems if many else [frames[0]["image"].stem]
     check_outputs(
         {"--out": (out, ".png", DEPTH_EXTS), "--out-support": (support, ".png", None),
          "--preview": (preview, ".png", None)},
-        [fr["image"].stem for fr in frames],
+        stems,
         many,
         {f"--{k}": v for k, v in inputs.items()},
     )  # fmt: skip
-    jobs = [
-        FrameJob(
-            fr["image"].stem,
-            {role: str(path) for role, path in fr.items()},
-            fit_outputs(fr["image"].stem, out, many, support, preview, rig is not None),
-        )
-        for fr in frames
-    ]
+    camera = rig is not None
+
+    def job(i: int) -> FrameJob:
+        fr = frames[i]
+        stem = fr["image"].stem
+        inputs = {role: str(path) for role, path in fr.items()}
+        return FrameJob(stem, inputs, fit_outputs(stem, out, many, support, preview, camera))
+
+    jobs = JobList(len(frames), job)  # built one at a time, as the batch runs them
+    first = jobs[0]
     config = fit_config(
-        fitter, method, options, rig, rig_name, jobs[0].outputs, mono_name=mono,
+        fitter, method, options, rig, rig_name, first.outputs, mono_name=mono,
         depth_scale=depth_scale, out_depth_scale=out_depth_scale, max_depth=max_depth,
         max_pixels=max_pixels,
     )  # fmt: skip
     manifest = manifest_path(out, many)
     summary = run_batch(config, jobs, manifest, on_error, resume, progress, executor, fitter=fitter)
+    routes = None
+    if fitter.name == "auto":  # which route each frame took, from the manifest
+        routes = manifest_routes(summary.manifest, [j.stem for j in jobs])
     record = {
         "method": fitter.name,
         "conf": fitter.conf,
@@ -271,9 +277,9 @@ def fit_frames(
         "max_depth_m": max_depth,
         "frames": len(frames),
         "skipped": pairing.missing,
-        **rig_source(fitter, manifest_routes(summary.manifest, [j.stem for j in jobs])),
+        **rig_source(fitter, routes),
     }
-    path = write_record(record_path([Path(jobs[0].outputs["depth"])], many, "fit"), record)
+    path = write_record(record_path([Path(first.outputs["depth"])], many, "fit"), record)
     return FitRun(
         Outputs(jobs, ("depth",), summary.failed), path, to_plain(record), len(frames),
         pairing.missing, summary.failed, summary.resumed, summary.manifest, summary.reasons,

@@ -21,6 +21,7 @@ from ..rig import Rig
 from .batch import (
     BatchConfig,
     FrameJob,
+    JobList,
     Outputs,
     Prepared,
     commit,
@@ -169,27 +170,27 @@ def stereo_frames(
     inputs = {}
     for role, spec in (("left", left), ("right", right)):
         with given_by(f"--{role}"):
-            inputs[role] = io.list_files(spec, io.images.IMAGE_EXTS)
-    pairing = io.pair_frames(inputs, skip_missing=skip_missing)
-    frames = pairing.frames
+            inputs[role] = io.scan_files(spec, io.images.IMAGE_EXTS)  # compact (io.pairing)
+    pairing = io.pair_listings(inputs, skip_missing=skip_missing)
+    frames = pairing.frames  # each pair's {role: Path} built when asked
     many = len(frames) > 1
     check_outputs(
         {"--out-disparity": (out_disparity, ".npy", (".npy", ".pfm")),
          "--out-depth": (out_depth, ".png", DEPTH_EXTS),
          "--out-cloud": (out_cloud, ".ply", CLOUD_EXTS),
          "--preview": (preview, ".png", None)},
-        [fr["left"].stem for fr in frames],
+        frames.stems if many else [frames[0]["left"].stem],
         many,
-        {"--left": [fr["left"] for fr in frames], "--right": [fr["right"] for fr in frames]},
+        {"--left": inputs["left"], "--right": inputs["right"]},
     )  # fmt: skip
-    jobs = [
-        FrameJob(
-            fr["left"].stem,
-            {"left": str(fr["left"]), "right": str(fr["right"])},
-            stereo_outputs(fr["left"].stem, many, out_disparity, out_depth, out_cloud, preview),
-        )
-        for fr in frames
-    ]
+
+    def job(i: int) -> FrameJob:
+        fr = frames[i]
+        stem = fr["left"].stem
+        outs = stereo_outputs(stem, many, out_disparity, out_depth, out_cloud, preview)
+        return FrameJob(stem, {"left": str(fr["left"]), "right": str(fr["right"])}, outs)
+
+    jobs = JobList(len(frames), job)
     params = dict(
         rig=rig, left_camera=left_cam, right_camera=right_cam, rectified=bool(rectified),
         preset=preset, options=dict(options or {}), rectified_grid=bool(rectified_grid),
@@ -231,7 +232,7 @@ def stereo_frames(
         },
         "out_depth_scale": out_depth_scale,
     }
-    first = next(p for r, p in jobs[0].outputs.items() if r != "depth_camera")
+    first = next(p for r, p in jobs[0].outputs.items() if r != "depth_camera")  # one job
     path = write_record(record_path([Path(first)], many, "stereo"), record)
     written = Outputs(jobs, ("disparity", "depth", "cloud", "preview"), summary.failed)
     return StereoRun(

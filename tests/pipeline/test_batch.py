@@ -226,3 +226,48 @@ def test_fit_recording_skips_a_bad_mono_frame_and_resumes_it(tmp_path):
     assert [r["frame"] for r in _rows(tmp_path / "o" / "manifest.jsonl")][4:] == ["1100"]
     for p in clean.written:
         assert (tmp_path / "o" / p.name).read_bytes() == p.read_bytes()
+
+
+def test_the_drivers_memory_does_not_grow_with_the_frame_count(tmp_path, monkeypatch):
+    """Issue 16: the client's memory stays flat from 1,000 to 100,000 frames. The batch holds
+    its pairing compactly and builds each job when it runs it, so 10x the frames may cost a
+    few bytes a frame (the pairing's arrays), never a FrameJob, a Path or a row a frame (about
+    1.8 kB a frame before). What is held is measured as the last row arrives (the job list
+    built up front and the rows kept were all alive then), in blocks under 256 kB: the one
+    big block that comes and goes is the interpreter's table of interned strings, which
+    pathlib's churn resizes at times, whatever the frame count. A stub worker (no reading,
+    no fitting, empty files) keeps it fast."""
+    import tracemalloc
+
+    from rigkit.pipeline import fit_worker
+
+    def stub(self, job, frame=None):
+        return batch.row(job, self.config.digest, "ok", None, {}, {"coverage": 1.0})
+
+    held = {}
+
+    def progress(rows, desc="", total=None):
+        for k, r in enumerate(rows, 1):
+            if k == total:
+                snap = tracemalloc.take_snapshot()
+                held[total] = sum(t.size for t in snap.traces if t.size < 256 * 1024)
+            yield r
+
+    monkeypatch.setattr(fit_worker.FitWorker, "process", stub)
+    syn.example_rig(mono_size=(8, 6), rs_size=(8, 6)).save(tmp_path / "rig.yaml")
+    for n in (1000, 10000):
+        d = tmp_path / f"n{n}"
+        for k in "md":
+            (d / k).mkdir(parents=True)
+            for i in range(n):
+                (d / k / f"{i:06d}.png").touch()
+        tracemalloc.start()
+        try:
+            run = fit_frames("reproject", d / "m", d / "d", d / "o", rig=tmp_path / "rig.yaml",
+                             progress=progress)  # fmt: skip
+        finally:
+            tracemalloc.stop()
+        assert len(run.written) == n and n in held
+        assert len((d / "o" / "manifest.jsonl").read_text().splitlines()) == n
+    per_frame = (held[10000] - held[1000]) / 9000
+    assert per_frame < 100, f"{per_frame:.0f} bytes a frame (held {held})"
