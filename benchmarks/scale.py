@@ -12,14 +12,15 @@
 - ``memory``: the client's peak RSS for ``--tiny`` counts of tiny frames (8x6 reproject)
   through ``--scheduler tcp://`` (a scheduler and 2 workers as their own processes, so the
   client's RSS is the client's alone).
-- ``recording``: what decides between splitting a recording by time range (each task opens
-  it and seeks) and chunks written on the client: the playback, seek and chunk costs
-  measured here (``--rec-frames``), and the two totals they give for 2 to 64 workers.
+- ``recording``: ``rigkit fit --bag`` on ``local:2`` end to end, the recording split by time
+  range (each task opens it and seeks: the real ``--scheduler``) against chunks written on
+  the client (a benchmark-only executor), interleaved, medians of ``--repeats``.
 
 Every figure is printed with the load average; run it on a quiet machine for docs/scale.md.
 
 usage: nice -n 10 .venv/bin/python -u benchmarks/scale.py [--frames 1000] [--tiny 1000,100000]
-       [--small 2000] [--rec-frames 120] [--parts overhead,scaling,memory,recording] [--work DIR]
+       [--small 2000] [--rec-frames 120] [--rec-chunk 10] [--repeats 3]
+       [--parts overhead,scaling,memory,recording] [--work DIR]
 """
 
 from __future__ import annotations
@@ -278,64 +279,130 @@ def memory(args, work: Path) -> None:
 # --- part 4: a recording's frames to the workers ----------------------------------------------
 
 
-def recording(args, work: Path) -> None:
-    """The costs that decide between splitting a recording by time range (each task opens
-    it and seeks) and chunks written on the client, measured on one core, and both totals
-    from them for 2 and 16 workers fitting feature frames of ``c`` seconds."""
-    from rigkit.io.realsense import Recording
-    from rigkit.io.realsense_record import write_bag
+def _fit_npz(config, jobs):
+    """A task of the client-side variant: the chunk's colour and depth from the .npz the
+    client wrote (``source["npz"]``), fitted and written by the worker's BagWorker."""
+    from types import SimpleNamespace
 
-    n = args.rec_frames
-    cam = syn.example_rig(mono_size=(640, 480), rs_size=(640, 480))["realsense"]
-    rng = np.random.default_rng(0)
+    from rigkit.pipeline.batch import worker_for
+
+    worker = worker_for(config)
+    direct = config.params["play"]["direct"]
+    with np.load(jobs[0].source["npz"]) as z:
+        arrays = {k: z[k] for k in z.files}
+    rows = []
+    for i, job in enumerate(jobs):
+        color = arrays.get(f"c{i}")
+        fr = SimpleNamespace(aligned=True, depth=arrays[f"d{i}"], color=color)
+        rows.append(worker._one(job, fr, direct))
+    return rows
+
+
+class ClientChunks:
+    """The other design, for the benchmark only: the client plays (and aligns) the whole
+    recording once and writes each chunk's colour and depth (.npz, uncompressed) to storage
+    the workers share; a task reads its chunk instead of seeking. The same seam as the real
+    executor: ``executor(config, jobs) -> rows`` (here ``DaskExecutor.map`` with its
+    ``prepare`` hook writing each chunk just before it is submitted)."""
+
+    def __init__(self, client, chunk: int, work: Path):
+        from rigkit.pipeline import cluster
+
+        self.ex, self.work = cluster.DaskExecutor(client, chunk=chunk), work
+        self.write_s = 0.0
+
+    def __call__(self, config, jobs):
+        from dataclasses import replace
+
+        from rigkit.fit.align import depth_aligner
+        from rigkit.io.realsense import open_recording
+
+        play = config.params["play"]
+        rec = open_recording(play["path"])
+        frames = rec.frames(align=play["align"], rig=play["rig"], color=not play["direct"],
+                            max_skew_ms=play["depth_skew"], max_depth=config.params["max_depth"],
+                            aligner=depth_aligner())  # fmt: skip
+        count = [0]
+        current = [None]
+
+        def prepare(part):
+            t0 = time.perf_counter()
+            arrays = {}
+            for i, job in enumerate(part):
+                want = (job.source["frame"], job.source["t"])
+                fr = current[0]
+                while fr is None or (fr.frame_number, fr.timestamp) != want:
+                    fr = current[0] = next(frames)
+                arrays[f"d{i}"] = fr.depth
+                if fr.color is not None:
+                    arrays[f"c{i}"] = fr.color
+            path = self.work / f"chunk{count[0]}.npz"
+            count[0] += 1
+            np.savez(path, **arrays)
+            self.write_s += time.perf_counter() - t0
+            return [replace(j, source={**j.source, "npz": str(path)}) for j in part]
+
+        try:
+            yield from self.ex.map(_fit_npz, config, list(jobs), prepare)
+        finally:
+            frames.close()
+
+
+def recording(args, work: Path) -> None:
+    """``rigkit fit --bag`` on ``local:2``, end to end, both designs on the same warm cluster
+    and recording: split by time range (each task seeks, the real ``--scheduler``) against
+    chunks written on the client (:class:`ClientChunks`), and the plain run for reference."""
+    import cloudpickle
+
+    from rigkit.io.realsense_record import write_bag
+    from rigkit.pipeline import cluster, fit_recording
+
+    cloudpickle.register_pickle_by_value(sys.modules[__name__])  # workers cannot import this
+    n, per_task = args.rec_frames, args.rec_chunk
+    rig = syn.example_rig(mono_size=(640, 480), rs_size=(640, 480))
+    scene = syn.default_scene()
+    mono, _ = syn.render(scene, rig["mono"])
+    R, t = rig.poses["realsense"]
+    color, depth = syn.render(scene, rig["realsense"], R, t)
     path = work / "rec.db3"
-    frames = (
-        {"color": rng.integers(0, 255, (480, 640, 3), dtype=np.uint8),
-         "depth": np.full((480, 640), 1.0 + 0.001 * i, np.float32)}
-        for i in range(n)
-    )  # fmt: skip
-    write_bag(path, frames, cam, depth_units=0.001, pace_s=0.03)  # paced: the recorder drops
-    t0 = time.perf_counter()
-    with Recording(path) as rec:
-        got = [(f.color, f.depth) for f in rec.frames()]
-    d = (time.perf_counter() - t0) / len(got)
-    seeks = []
-    for k in range(5):
-        t0 = time.perf_counter()
-        with Recording(path) as rec:
-            it = rec.frames(start_ms=200.0 * (k + 1))
-            next(it)
-            it.close()
-        seeks.append(time.perf_counter() - t0)
-    s = statistics.median(seeks)
-    chunk = work / "chunk.npz"
-    t0 = time.perf_counter()
-    for c, dep in got[:30]:
-        np.savez(chunk, color=c, depth=dep)
-    w = (time.perf_counter() - t0) / 30
-    t0 = time.perf_counter()
-    for _ in range(30):
-        with np.load(chunk) as z:
-            z["color"], z["depth"]
-    r = (time.perf_counter() - t0) / 30
-    size = chunk.stat().st_size
-    print(f"\n## Recordings: {len(got)} of {n} frames of 640x480 colour + depth ({load()})\n")
-    print(
-        f"- sequential playback on one core: {1e3 * d:.1f} ms a frame (the client's pass, "
-        f"or a task's frames after its seek)"
-    )
-    print(f"- a task's open + seek + first frame: median {1e3 * s:.0f} ms")
-    print(f"- a chunk on the client: write {1e3 * w:.1f} ms, read on a worker {1e3 * r:.1f} ms "
-          f"a frame ({size / 1e6:.2f} MB a frame, uncompressed .npz)\n")  # fmt: skip
-    c, frames_n = 0.3, 100_000
-    print(f"Model for {frames_n} frames of c = {c} s of fitting (feature at 1920x1080):\n")
-    print("| workers | frames a task | by time range (s) | chunks from the client (s) |")
-    print("| ---: | ---: | ---: | ---: |")
-    for workers in (2, 16, 64):
-        for per_task in (4, 32):
-            by_time = frames_n * (c + d) / workers + (frames_n / per_task) * s / workers
-            client = max(frames_n * (d + w), frames_n * (c + r) / workers)
-            print(f"| {workers} | {per_task} | {by_time:.0f} | {client:.0f} |")
+    frames = ({"color": color, "depth": depth * (1 + 0.001 * i)} for i in range(n))
+    write_bag(path, frames, rig["realsense"], rig["realsense"], pace_s=0.03)  # the recorder drops
+    monos = work / "rec_mono"
+    monos.mkdir()
+    for i in range(n):  # write_bag's default times: 1000 + i * 1000 / 30 ms
+        io.write_image(monos / f"{1000 + i * 1000 / 30 + 2:.3f}.png", mono)
+    rig.save(work / "rec_rig.yaml")
+    kw = {"rig": str(work / "rec_rig.yaml")}
+    print(f"\n## Recordings: {n} mono frames + a {n}-frame 640x480 colour + depth recording, "
+          f"reproject, local:2, {per_task} frames a task ({load()})\n")  # fmt: skip
+    print("| run | seconds | frames/s |")
+    print("| --- | ---: | ---: |")
+    times: dict = {}
+    with cluster.connect("local:2", say=lambda s: None) as client:
+        runs = {
+            "plain (one process)": lambda: None,
+            "split by time range (--scheduler)": lambda: cluster.DaskExecutor(client, per_task),
+            "chunks written on the client": lambda: ClientChunks(client, per_task, work),
+        }
+        for rep in range(args.repeats):
+            for name, make in runs.items():
+                out = work / "rec_out"
+                shutil.rmtree(out, ignore_errors=True)
+                ex = make()
+                t0 = time.perf_counter()
+                run = fit_recording("reproject", monos, path, out, executor=ex, **kw)
+                times.setdefault(name, []).append(time.perf_counter() - t0)
+                if rep == 0 and isinstance(ex, ClientChunks):
+                    client_write = ex.write_s
+                assert len(run.written) > 0.9 * n, len(run.written)
+    for name, ts in times.items():
+        sec = statistics.median(ts)
+        print(f"| {name} | {sec:.2f} | {n / sec:.1f} |")
+    a = statistics.median(times["split by time range (--scheduler)"])
+    b = statistics.median(times["chunks written on the client"])
+    print(f"\nsplit by time range / chunks from the client: {b / a:.2f}x the frames per second "
+          f"(medians of {args.repeats}); the client spent {client_write:.2f} s playing and "
+          f"writing chunks in the first client-side run; {load()} at the end")  # fmt: skip
 
 
 def main() -> int:
@@ -344,6 +411,8 @@ def main() -> int:
     ap.add_argument("--tiny", default="1000,100000", help="frame counts of the memory part")
     ap.add_argument("--small", type=int, default=2000, help="frames per chunk size (overhead)")
     ap.add_argument("--rec-frames", type=int, default=120, help="frames of the recording part")
+    ap.add_argument("--rec-chunk", type=int, default=10, help="frames a task (recording part)")
+    ap.add_argument("--repeats", type=int, default=3, help="runs of each (recording part)")
     ap.add_argument("--parts", default="overhead,scaling,memory,recording")
     ap.add_argument("--work", type=Path, help="scratch folder (default: a temporary one)")
     args = ap.parse_args()

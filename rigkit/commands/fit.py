@@ -203,25 +203,22 @@ def run(args) -> int:
     if args.bag:
         if args.depth or args.color:
             raise RigkitError("give either --bag or --depth/--color, not both")
-        if args.scheduler:
-            raise RigkitError(
-                "--scheduler does not take --bag yet: a recording is played on one machine "
-                "(docs/scale.md, 'Recordings'); run without --scheduler"
+        with executor(args) as ex:
+            run = fit_recording(
+                args.method,
+                args.image,
+                args.bag,
+                args.out,
+                **common,
+                intrinsics=known,
+                align=args.bag_align,
+                topics=parse_topics(args.topic),
+                max_skew=args.max_skew,
+                depth_skew=args.depth_skew,
+                time_offset=args.time_offset,
+                executor=ex,
+                **outputs,
             )
-        run = fit_recording(
-            args.method,
-            args.image,
-            args.bag,
-            args.out,
-            **common,
-            intrinsics=known,
-            align=args.bag_align,
-            topics=parse_topics(args.topic),
-            max_skew=args.max_skew,
-            depth_skew=args.depth_skew,
-            time_offset=args.time_offset,
-            **outputs,
-        )
         skew = run.record["pairing_skew_ms"]
         n = len(run.written)
         print(

@@ -172,6 +172,7 @@ class Recording(RecordingBase):
         max_depth: float | None = MAX_DEPTH_M,
         aligner=None,
         start_ms: float = 0.0,
+        decode: bool = True,
     ) -> Iterator[RealSenseFrame]:
         """Play the recording once, as fast as it decodes, yielding colour + paired depth.
 
@@ -188,12 +189,15 @@ class Recording(RecordingBase):
         depth is unknown (65535 always is). Counts land in ``self.stats``; ``stats["nearest_
         unpaired"]`` holds the smallest skew of a dropped colour frame and the two frames.
         start_ms: seek this many ms past the recording's start before playing (a part of a
-        recording: the frames from about there on, a frame or so earlier).
+        recording: the frames from about there on, a frame or so earlier). decode=False: the
+        frames' times and numbers only (``color`` and ``depth`` None, no alignment): the
+        pairing of a cluster's client, which leaves the pixels to its workers.
         """
         if align not in ALIGN_MODES:
             raise RigkitError(f"align must be one of {', '.join(ALIGN_MODES)}, got {align!r}")
         self._max_depth = max_depth
         self._start_ms = float(start_ms)
+        self._decode = bool(decode)
         if not color:
             yield from self._depth_only()
             return
@@ -208,7 +212,7 @@ class Recording(RecordingBase):
             align = "none" if registered else "rs"
         if max_skew_ms is None:
             max_skew_ms = self.frame_period_ms()
-        aligner = _make_aligner(align, self, rig, max_depth, aligner)
+        aligner = _make_aligner(align if decode else "none", self, rig, max_depth, aligner)
         self.stats = {"color": 0, "depth": 0, "pairs": 0, "align": align, "max_skew_ms": 0.0}
         self.stats["window_ms"] = float(max_skew_ms)
         for c, d, skew in pair_nearest(self._events(), max_skew_ms, self._note_drop):
@@ -341,7 +345,9 @@ class Recording(RecordingBase):
                 quiet_since = time.monotonic()
                 kind = enum_name(f.get_profile().stream_type())
                 self.stats[kind] += 1
-                if kind == "color":
+                if not getattr(self, "_decode", True):
+                    payload = (f, None)
+                elif kind == "color":
                     payload = (f, color_to_bgr(f))
                 else:
                     du = frame_depth_units(f, units)

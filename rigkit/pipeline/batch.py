@@ -1,7 +1,7 @@
 """The one batch core of ``fit_frames``, ``fit_recording`` and ``stereo_frames``.
 
-(Some 420 lines: the job, the worker seam, the driver and the manifest it reads back are one
-contract, read together; the stages' workers live beside their stages.)
+(Some 450 lines: the job, the worker seam and the driver are one contract, read together; the
+manifest's reader is ``manifest.py``, the stages' workers live beside their stages.)
 
 A batch is a list of frame jobs run by a per-frame worker, whose manifest rows a driver
 consumes (docs/reliability.md, "Keep-going, manifest, resume"; the manifest's format is in
@@ -60,10 +60,10 @@ from pathlib import Path
 
 from .._atomic import atomic_paths, remove_stray_temporaries
 from ..errors import DiskFullError, RigkitError
+from .manifest import MANIFEST, DoneFrames, complete_frames, read_manifest  # noqa: F401
 
 log = logging.getLogger("rigkit.batch")
 
-MANIFEST = "manifest.jsonl"
 ON_ERROR = ("stop", "skip")
 MAX_REASONS = 20  # failures whose sentence the summary keeps (the manifest has them all)
 EXIT_FAILED_FRAMES = 3  # the CLI's exit code when --on-error skip left frames failed
@@ -72,11 +72,22 @@ EXIT_FAILED_FRAMES = 3  # the CLI's exit code when --on-error skip left frames f
 @dataclass(frozen=True)
 class FrameJob:
     """One frame of a batch: ``stem``, ``inputs`` {role: path} and ``outputs`` {role: path},
-    all plain strings, so a job pickles small and reads the same on every machine."""
+    all plain strings, so a job pickles small and reads the same on every machine.
+
+    source: where a worker finds a frame that is not a file of its own, or None: a
+    recording's frame is ``{"recording": absolute path, "frame": its number, "t": its time
+    (ms), "seek_ms": where to seek}``, decided on the client (``inputs["recording"]`` then
+    names it, "NAME frame N", for the manifest and the messages)."""
 
     stem: str
     inputs: dict[str, str]
     outputs: dict[str, str]
+    source: dict | None = None
+
+    def files(self) -> list[str]:
+        """The files this job reads (a recording's frame: the recording)."""
+        paths = [p for role, p in self.inputs.items() if role != "recording"]
+        return paths + ([self.source["recording"]] if self.source else [])
 
 
 class JobList(Sequence):
@@ -169,6 +180,10 @@ def manifest_path(out, many: bool) -> Path:
 def build_worker(config: BatchConfig, **prebuilt):
     """The per-frame worker of ``config.stage``; ``prebuilt`` hands objects already built on
     this process to it (the fitter) instead of building them again."""
+    if config.stage == "fit" and config.params.get("play"):
+        from .bag_worker import BagWorker
+
+        return BagWorker(config, **prebuilt)
     if config.stage == "fit":
         from .fit_worker import FitWorker
 
@@ -195,8 +210,13 @@ def worker_for(config: BatchConfig):
 
 def run_chunk(config: BatchConfig, jobs: Sequence[FrameJob]) -> list[dict]:
     """Run ``jobs`` with this process's worker for ``config``; their manifest rows, in the
-    jobs' order. The task of a distributed executor: picklable in, small rows out."""
+    jobs' order. The task of a distributed executor: picklable in, small rows out. A worker
+    that reads its frames from one source for the whole chunk (a recording: one open and
+    seek a chunk) has its own ``run_chunk(jobs)``."""
     worker = worker_for(config)
+    chunk = getattr(worker, "run_chunk", None)
+    if chunk is not None:
+        return chunk(jobs)
     return [worker.process(job) for job in jobs]
 
 
@@ -396,105 +416,6 @@ def run_batch(config: BatchConfig, jobs: Sequence[FrameJob], manifest, on_error=
         else:
             rows = executor(config, todo)
         return batch.consume(rows, progress, f"{config.stage} {what}", len(todo))
-
-
-def read_manifest(path) -> Iterator[dict]:
-    """The rows of a manifest. A last line cut by a kill (no newline) is dropped; any other
-    line that does not parse is an error naming the file and the line."""
-    with open(path, encoding="utf-8") as f:
-        for n, line in enumerate(f, 1):
-            if not line.endswith("\n"):
-                return  # the row in flight when the run was killed
-            try:
-                yield json.loads(line)
-            except json.JSONDecodeError:
-                raise RigkitError(
-                    f"{path} line {n} is not a JSON row; it is not a manifest rigkit wrote, so "
-                    "move it away or run without --resume"
-                ) from None
-
-
-class DoneFrames:
-    """The stems a manifest shows complete, compact: a sorted numpy array of their 64-bit
-    hashes (8 bytes a frame, not a row dict), with ``in`` and ``len``."""
-
-    def __init__(self, hashes: Iterable[int]):
-        import numpy as np
-
-        self._h = np.unique(np.fromiter(hashes, np.int64))
-
-    def __len__(self) -> int:
-        return len(self._h)
-
-    def __contains__(self, stem) -> bool:
-        import numpy as np
-
-        h = _stem_hash(stem)
-        i = int(np.searchsorted(self._h, h))
-        return i < len(self._h) and int(self._h[i]) == h
-
-
-def _stem_hash(stem: str) -> int:
-    """A stem's 64-bit hash, the same in every process (never Python's salted ``hash``)."""
-    digest = hashlib.blake2b(stem.encode("utf-8", "surrogateescape"), digest_size=8).digest()
-    return int.from_bytes(digest, "little", signed=True)
-
-
-def complete_frames(path: Path, digest: str) -> DoneFrames:
-    """The stems a manifest shows complete under ``digest``: the frame's last row is ok and
-    every output it lists exists with its recorded size. A manifest of another configuration
-    is refused. A cut last line is removed from the file, so rows appended after it parse.
-    Read row by row: only each row's hash and verdict are kept (:class:`DoneFrames`)."""
-    from array import array
-
-    import numpy as np
-
-    _drop_cut_line(path)
-    hashes, verdicts = array("q"), array("b")
-    for r in read_manifest(path):
-        if r.get("config") != digest:
-            out = path.parent if path.name == MANIFEST else path
-            raise RigkitError(
-                f"{path} was written under another configuration (method, options, rig, scales "
-                f"or outputs differ), so --resume cannot reuse its frames; give another --out "
-                f"than {out}, or run without --resume to redo every frame"
-            )
-        outs = r.get("outputs") or {}
-        hashes.append(_stem_hash(r["frame"]))
-        verdicts.append(r.get("status") == "ok" and all(_same_size(o) for o in outs.values()))
-    h = np.frombuffer(hashes, np.int64)[::-1]  # the last row of a frame decides
-    _, first = np.unique(h, return_index=True)
-    ok = np.frombuffer(verdicts, np.int8)[::-1][first].astype(bool)
-    return DoneFrames(h[first][ok])
-
-
-def _same_size(o: dict) -> bool:
-    try:
-        return os.path.getsize(o["path"]) == o["bytes"]
-    except (OSError, KeyError, TypeError):
-        return False
-
-
-def _drop_cut_line(path: Path) -> None:
-    """Truncate a last line without its newline (a kill mid-row), reading only the tail."""
-    with open(path, "rb+") as f:
-        end = f.seek(0, os.SEEK_END)
-        if not end:
-            return
-        f.seek(end - 1)
-        if f.read(1) == b"\n":
-            return
-        pos = end
-        while pos > 0:
-            step = min(65536, pos)
-            f.seek(pos - step)
-            block = f.read(step)
-            nl = block.rfind(b"\n")
-            if nl >= 0:
-                f.truncate(pos - step + nl + 1)
-                return
-            pos -= step
-        f.truncate(0)
 
 
 class Outputs(Sequence):

@@ -198,11 +198,12 @@ def sweep(client, folders: Iterable) -> int:
 
 
 def _resolved(job):
-    """``job`` with absolute paths (FrameJob holds them as the user gave them)."""
+    """``job`` with absolute paths (FrameJob holds them as the user gave them; a recording's
+    frame is named, not a path, and stays as it is)."""
     from dataclasses import replace
 
     def absolute(paths: dict) -> dict:
-        return {role: os.path.abspath(p) for role, p in paths.items()}
+        return {r: p if r == "recording" else os.path.abspath(p) for r, p in paths.items()}
 
     return replace(job, inputs=absolute(job.inputs), outputs=absolute(job.outputs))
 
@@ -264,7 +265,7 @@ class DaskExecutor:
         # one pass over the jobs for their folders (a set of a few), none kept
         check_paths(
             self.client,
-            {os.path.dirname(os.path.abspath(p)) for j in jobs for p in j.inputs.values()},
+            {os.path.dirname(os.path.abspath(p)) for j in jobs for p in j.files()},
             {os.path.dirname(os.path.abspath(p)) for j in jobs for p in j.outputs.values()},
         )
         given: dict = {}  # stem -> the job as given, for the chunks in flight

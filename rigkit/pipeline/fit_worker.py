@@ -106,7 +106,9 @@ def fit_config(fitter, method, options, rig, rig_file, outputs: dict, **params) 
             "rig": rig_fields(rig),
             "rig_file": file_digest(rig_file),
             "outputs": {role: Path(p).suffix.lower() for role, p in outputs.items()},
-            **{k: v for k, v in params.items() if k != "max_pixels"},  # it only refuses
+            # max_pixels only refuses; play: how a worker replays a recording, whose file
+            # (name, size, time), route and windows are in params["bag"]
+            **{k: v for k, v in params.items() if k not in ("max_pixels", "play")},
         }
     )
     build = {"method": method, "options": dict(options or {})}

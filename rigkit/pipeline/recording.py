@@ -21,6 +21,7 @@ import numpy as np
 from ..errors import RigkitError, given_by
 from ..io.realsense_frames import MAX_DEPTH_M
 from ..rig import Rig
+from .bag_worker import check_seekable, on_cluster, play_params
 from .batch import (
     Batch,
     FrameJob,
@@ -134,6 +135,7 @@ def fit_recording(
     preview=None,
     on_error: str = "stop",
     resume: bool = False,
+    executor=None,
     progress=_no_bar,
 ) -> FitRun:
     """Fit depth for each mono image from the recorded frame nearest in time.
@@ -145,8 +147,10 @@ def fit_recording(
     reaches the mono camera (:func:`bag_route`). max_skew / depth_skew / time_offset: ms (see
     the module docstring). The other arguments are those of ``fit_frames``; ``auto`` without
     a rig self-calibrates from the first ``frames`` pairs; on_error and resume as there (one
-    manifest row per mono frame fitted). Returns a :class:`FitRun` whose record holds the
-    pairing's skews.
+    manifest row per mono frame fitted). executor: ``executor(config, jobs) -> rows`` (a Dask
+    cluster): the recording is played here once, unaligned, for the pairing, and each task
+    plays its own time range (``bag_worker``); the outputs are those of a plain run. Returns a
+    :class:`FitRun` whose record holds the pairing's skews.
     """
     from .. import io
     from ..fit.align import depth_aligner
@@ -186,27 +190,38 @@ def fit_recording(
         direct = fit_rig is not rig  # depth camera straight into the mono camera
         depth_skew = depth_skew if depth_skew is not None else rec.frame_period_ms()
         mono_skew = max_skew + depth_skew if direct else max_skew
-        # the straight route needs no colour: play the depth stream alone, paired by its time
+        if executor is not None:
+            check_seekable(rec)
+        # the straight route needs no colour: play the depth stream alone, paired by its time;
+        # on a cluster, only the frames' times are read here (for the pairing): the workers
+        # decode and align their own parts
         frames = rec.frames(
             align=mode,
             rig=full_rig,
             color=not direct,
             max_skew_ms=depth_skew,
             max_depth=max_depth,
-            aligner=depth_aligner(),
+            aligner=depth_aligner() if executor is None else None,
+            **({} if executor is None else {"decode": False}),
         )
+        first_t: list = []  # the first frame's time: the origin of the seek positions
         if times is None:  # one image without a time: it takes the first recorded frame
             first = next(frames, None)
             pairs = [] if first is None else [(0, first, 0.0)]
+            first_t += [] if first is None else [first.timestamp]
         else:
             sorted_t = [times[i] + time_offset for i in order]
-            pairs = assign_nearest(sorted_t, frames, lambda f: f.timestamp, mono_skew, on_skip)
+            noted = (first_t.append(f.timestamp) or f if not first_t else f for f in frames)
+            pairs = assign_nearest(sorted_t, noted, lambda f: f.timestamp, mono_skew, on_skip)
         outs = lambda stem: fit_outputs(stem, out, many, support, preview, fit_rig is not None)  # noqa: E731
+        play = None
+        if executor is not None:
+            play = play_params(bag, topics, mode, full_rig, direct, depth_skew)
         config = fit_config(
             fitter, method, options, fit_rig, rig_name, outs(monos[0].stem), mono_name=mono,
             depth_scale=None, out_depth_scale=out_depth_scale, max_depth=max_depth,
             max_pixels=None,
-            bag=_bag_fields(rec, mode, direct, (depth_skew, max_skew, time_offset)),
+            bag=_bag_fields(rec, mode, direct, (depth_skew, max_skew, time_offset)), play=play,
         )  # fmt: skip
         worker = build_worker(config, fitter=fitter)
         # Reading mono PNGs and writing outputs (cv2 releases the GIL) overlap with fitting.
@@ -254,7 +269,14 @@ def fit_recording(
         made = [f for f in sorted(folders) if not f.exists()]  # by this run, if it writes none
         try:
             with Batch(config, manifest_path(out, many), on_error, resume, folders) as batch:
-                summary = batch.consume(rows())
+                if executor is None:
+                    summary = batch.consume(rows())
+                else:
+                    planned = [
+                        (_bag_job(monos[order[k]], fr, rec, outs, play["path"], first_t, skew))
+                        for k, fr, skew in pairs
+                    ]
+                    summary = on_cluster(executor, batch, config, planned, jobs, skews, progress)
                 _fail_lost(batch, rec, bag, monos, order, jobs, outs, config.digest, direct)
         finally:
             frames.close()  # stop the playback now if the mono frames ran out first
@@ -307,6 +329,17 @@ def fit_recording(
         written, path, to_plain(record), len(monos), {}, summary.failed, summary.resumed,
         summary.manifest, summary.reasons,
     )  # fmt: skip
+
+
+def _bag_job(path: Path, fr, rec, outs, bag_path: str, first_t: list, skew: float):
+    """(the job of mono image ``path`` paired with recorded frame ``fr``, its skew), with
+    where a worker finds the frame again (``FrameJob.source``)."""
+    from .bag_worker import seek_ms
+
+    where = f"{rec.path.name} frame {fr.frame_number}"
+    src = {"recording": bag_path, "frame": fr.frame_number, "t": fr.timestamp,
+           "seek_ms": seek_ms(fr.timestamp, first_t[0], rec.frame_period_ms())}  # fmt: skip
+    return FrameJob(path.stem, {"image": str(path), "recording": where}, outs(path.stem), src), skew
 
 
 def _fail_lost(batch, rec, bag, monos, order, jobs, outs, digest, direct) -> None:

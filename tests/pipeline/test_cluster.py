@@ -386,15 +386,43 @@ def test_stereo_through_a_tcp_scheduler_writes_what_one_machine_writes(dask_clus
     assert _files(tmp_path / "dask_d") == _files(tmp_path / "ref_d")
 
 
+def _recording(d: Path, n: int):
+    """A recording of ``n`` frames at 10 fps whose depth differs from frame to frame, mono
+    images named by their time (3 ms off each recorded frame), and the fit arguments."""
+    from rigkit.io.realsense_record import write_bag
+
+    rig, mono, color, depth = _scene()
+    rig.save(d / "rig.yaml")
+    frames = [{"color": color, "depth": depth * (1 + 0.002 * i), "timestamp": 1000.0 + 100 * i}
+              for i in range(n)]  # fmt: skip
+    bag = write_bag(d / "r.db3", frames, rig["realsense"], rig["realsense"], fps=10, pace_s=0.01)
+    (d / "m").mkdir()
+    for i in range(n):
+        io.write_image(d / "m" / f"{1000 + 100 * i + 3}.png", mono)
+    return ["fit", "--method", "reproject", "--rig", str(d / "rig.yaml"), "--image", str(d / "m"),
+            "--bag", str(bag)]  # fmt: skip
+
+
+def test_a_recording_split_by_time_range_writes_what_one_machine_writes(dask_cluster, tmp_path):
+    """--bag on a cluster: the client pairs once, each task of 5 frames opens the recording
+    and seeks to its range; the outputs (the record with its pairing skews included) are a
+    plain run's, byte for byte, through a tcp scheduler and through local:2."""
+    argv = _recording(tmp_path, 40)
+    assert cli.main([*argv, "--out", str(tmp_path / "ref")]) == 0
+    ref = _outputs(tmp_path / "ref")
+    assert len([k for k in ref["files"] if k.endswith(".png")]) == 40
+    for name, sched in (("tcp", dask_cluster.address), ("local", "local:2")):
+        out = ["--out", str(tmp_path / name), "--scheduler", sched, "--chunk-frames", "5"]
+        assert cli.main([*argv, *out]) == 0
+        _same_as_reference(_outputs(tmp_path / name), ref, 40)
+
+
 def test_scheduler_flags_refuse_in_one_sentence(tmp_path, capsys, monkeypatch):
     argv = _frames(tmp_path, 2)
     assert cli.main([*argv, "--out", str(tmp_path / "o"), "--chunk-frames", "4"]) == 2
     assert "--chunk-frames needs --scheduler" in capsys.readouterr().err
     assert cli.main([*argv, "--out", str(tmp_path / "o"), "--scheduler", "tcp:/x"]) == 2
     assert "neither tcp://HOST:PORT" in capsys.readouterr().err
-    bag = ["fit", "--method", "reproject", "--image", str(tmp_path / "m"), "--bag", "x.db3"]
-    assert cli.main([*bag, "--out", str(tmp_path / "o"), "--scheduler", "local:1"]) == 2
-    assert "--scheduler does not take --bag yet" in capsys.readouterr().err
     monkeypatch.setitem(sys.modules, "distributed", None)
     assert cli.main([*argv, "--out", str(tmp_path / "o"), "--scheduler", "local:1"]) == 2
     err = capsys.readouterr().err
