@@ -12,6 +12,8 @@
 - ``memory``: the client's peak RSS for ``--tiny`` counts of tiny frames (8x6 reproject)
   through ``--scheduler tcp://`` (a scheduler and 2 workers as their own processes, so the
   client's RSS is the client's alone).
+- ``driver``: the batch driver's own memory (``fit_frames``, a stub worker, empty files) for
+  the ``--tiny`` counts: tracemalloc's peak, so what the client holds a frame shows alone.
 - ``recording``: ``rigkit fit --bag`` on ``local:2`` end to end, the recording split by time
   range (each task opens it and seeks: the real ``--scheduler``) against chunks written on
   the client (a benchmark-only executor), interleaved, medians of ``--repeats``.
@@ -20,7 +22,7 @@ Every figure is printed with the load average; run it on a quiet machine for doc
 
 usage: nice -n 10 .venv/bin/python -u benchmarks/scale.py [--frames 1000] [--tiny 1000,100000]
        [--small 2000] [--rec-frames 120] [--rec-chunk 10] [--repeats 3]
-       [--parts overhead,scaling,memory,recording] [--work DIR]
+       [--parts overhead,scaling,memory,driver,recording] [--work DIR]
 """
 
 from __future__ import annotations
@@ -175,49 +177,64 @@ def frame_files(d: Path, n: int, mono_size, rs_size, method: str) -> list[str]:
     return argv + ["--rig", str(one / "rig.yaml")]
 
 
-def timed(argv_list: list[list[str]]) -> float:
-    """Run the commands at once (one process each); wall seconds until the last ends."""
-    t0 = time.perf_counter()
+def timed(argv_list: list[list[str]], outs: list[Path]) -> tuple[float, float]:
+    """Run the commands at once (one process each, each paying its own start); (seconds from
+    their start to the last output written, seconds until the last process ended). The last
+    output is the newest file under ``outs`` (the record and the manifest are written after
+    every frame), so a cluster's shutdown and an interpreter's exit count in neither run."""
+    t0_wall, t0 = time.time(), time.perf_counter()
     procs = [subprocess.Popen(RIGKIT + a, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                               text=True) for a in argv_list]  # fmt: skip
     for p, a in zip(procs, argv_list, strict=True):
         out, err = p.communicate()
         if p.returncode != 0:
             raise SystemExit(f"rigkit {' '.join(a)} failed ({p.returncode}):\n{err[-2000:]}")
-    return time.perf_counter() - t0
+    ended = time.perf_counter() - t0
+    last = max(f.stat().st_mtime for o in outs for f in o.rglob("*") if f.is_file())
+    return last - t0_wall, ended
 
 
 def scaling(args, work: Path) -> None:
+    """The issue's two scaling targets, each run from the command's start to its last output
+    (so the plain run with 2 processes pays both processes' start, as the cluster pays its
+    own): local:2 / local:1 >= 1.7 and the cluster >= 0.95x the plain batch with as many
+    processes. Prints PASS / FAIL for each."""
     n = args.frames
     base = frame_files(work / "big", n, (1920, 1080), (640, 480), "feature")
     half = frame_files(work / "big", n // 2, (1920, 1080), (640, 480), "feature")
+    other = half if n % 2 == 0 else frame_files(work / "big", n - n // 2, (1920, 1080),
+                                                (640, 480), "feature")  # fmt: skip
     out = work / "big" / "out"
     runs = {
         "plain, 1 process": [base + ["--out", str(out / "p1")]],
         "plain, 2 processes (half each)": [
             half + ["--out", str(out / "p2a")],
-            half + ["--out", str(out / "p2b")],
+            other + ["--out", str(out / "p2b")],
         ],
         "--scheduler local:1": [base + ["--out", str(out / "c1"), "--scheduler", "local:1"]],
         "--scheduler local:2": [base + ["--out", str(out / "c2"), "--scheduler", "local:2"]],
     }
-    frames = {"plain, 2 processes (half each)": 2 * (n // 2)}
     print(f"\n## {n} frames, feature, 1920x1080 mono + 640x480 RealSense ({load()} at start)\n")
-    print("| run | seconds | frames/s |")
-    print("| --- | ---: | ---: |")
+    print("| run | seconds to the last output | frames/s | seconds to exit |")
+    print("| --- | ---: | ---: | ---: |")
     fps = {}
     for name, argv_list in runs.items():
-        seconds = timed(argv_list)
-        fps[name] = frames.get(name, n) / seconds
-        print(f"| {name} | {seconds:.1f} | {fps[name]:.2f} |")
+        outs = [Path(a[a.index("--out") + 1]) for a in argv_list]
+        seconds, ended = timed(argv_list, outs)
+        fps[name] = n / seconds
+        print(f"| {name} | {seconds:.1f} | {fps[name]:.2f} | {ended:.1f} |")
         shutil.rmtree(out, ignore_errors=True)
     r2 = fps["--scheduler local:2"] / fps["--scheduler local:1"]
     r_c1 = fps["--scheduler local:1"] / fps["plain, 1 process"]
     r_c2 = fps["--scheduler local:2"] / fps["plain, 2 processes (half each)"]
-    print(
-        f"\nlocal:2 / local:1 = {r2:.2f}x (target >= 1.7); cluster / plain: 1 process "
-        f"{r_c1:.2f}x, 2 processes {r_c2:.2f}x (target >= 0.95); {load()} at the end"
-    )
+
+    def verdict(r, target):
+        return f"{r:.2f}x (target >= {target}: {'PASS' if r >= target else 'FAIL'})"
+
+    print(f"\nlocal:2 / local:1 = {verdict(r2, 1.7)}")
+    print(f"cluster / plain, 1 process = {verdict(r_c1, 0.95)}")
+    print(f"cluster / plain, 2 processes = {verdict(r_c2, 0.95)}")
+    print(f"{load()} at the end")
 
 
 # --- part 3: the client's memory --------------------------------------------------------------
@@ -274,6 +291,44 @@ def memory(args, work: Path) -> None:
         for p in reversed(procs):
             p.kill()
             p.wait()
+
+
+def driver(args, work: Path) -> None:
+    """The batch driver's own memory (``fit_frames`` with a stub worker: no reading, no
+    fitting, empty files): tracemalloc's peak for each ``--tiny`` count, in this process."""
+    import tracemalloc
+
+    from rigkit.pipeline import batch, fit_frames, fit_worker
+
+    def stub(self, job, frame=None):
+        return batch.row(job, self.config.digest, "ok", None, {}, {"coverage": 1.0})
+
+    real, fit_worker.FitWorker.process = fit_worker.FitWorker.process, stub
+    syn.example_rig(mono_size=(8, 6), rs_size=(8, 6)).save(work / "stub_rig.yaml")
+    print(f"\n## The driver's memory, stub worker, tracemalloc peak ({load()})\n")
+    print("| frames | seconds | peak (MB) | bytes a frame over the first row |")
+    print("| ---: | ---: | ---: | ---: |")
+    first = None
+    try:
+        for n in args.tiny:
+            d = work / f"stub{n}"
+            for k in "md":
+                (d / k).mkdir(parents=True)
+                for i in range(n):
+                    (d / k / f"{i:06d}.png").touch()
+            tracemalloc.start()
+            base = tracemalloc.get_traced_memory()[0]
+            t0 = time.perf_counter()
+            fit_frames("reproject", d / "m", d / "d", d / "o", rig=work / "stub_rig.yaml")
+            seconds = time.perf_counter() - t0
+            peak = tracemalloc.get_traced_memory()[1] - base
+            tracemalloc.stop()
+            first = first or (n, peak)
+            per = (peak - first[1]) / (n - first[0]) if n != first[0] else 0.0
+            print(f"| {n} | {seconds:.1f} | {peak / 1e6:.2f} | {per:.0f} |")
+            shutil.rmtree(d)
+    finally:
+        fit_worker.FitWorker.process = real
 
 
 # --- part 4: a recording's frames to the workers ----------------------------------------------
@@ -427,6 +482,8 @@ def main() -> int:
             scaling(args, work)
         if "memory" in parts:
             memory(args, work)
+        if "driver" in parts:
+            driver(args, work)
         if "recording" in parts:
             recording(args, work)
     return 0

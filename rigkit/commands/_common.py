@@ -242,9 +242,12 @@ def add_scheduler_arguments(p) -> None:
 
 
 @contextlib.contextmanager
-def executor(args):
+def executor(args, preload: tuple[str, ...] = ()):
     """The stages' executor for ``--scheduler`` (a Dask cluster, connected for the block), or
-    None: the frames run in this process."""
+    None: the frames run in this process. The connection is made in a thread from here on
+    (``cluster.Connecting``), while the stage plans its frames; the stage waits for it
+    (``DaskExecutor.ready``) before its batch starts. preload: the stage's modules, which a
+    local cluster's workers import as they start."""
     if not getattr(args, "scheduler", None):
         if getattr(args, "chunk_frames", None) is not None:
             raise RigkitError("--chunk-frames needs --scheduler")
@@ -253,5 +256,11 @@ def executor(args):
     from ..pipeline import cluster
 
     sched = cluster.parse_scheduler(args.scheduler)  # a bad flag before any connection
-    with cluster.connect(sched, say=lambda s: print(s, file=sys.stderr)) as client:
-        yield cluster.DaskExecutor(client, chunk=args.chunk_frames)
+    ex = cluster.DaskExecutor(None, chunk=args.chunk_frames)  # --chunk-frames 0: refused now
+    cluster.available()  # "install rigkit[cluster]" before any work
+    pending = cluster.Connecting(sched, lambda s: print(s, file=sys.stderr), preload=preload)
+    ex._client = pending
+    try:
+        yield ex
+    finally:
+        pending.close()

@@ -181,10 +181,21 @@ def list_options(method: str | None) -> str:
     return "\n\n".join(tables)
 
 
+# what a local cluster's workers import as they start, while the client plans (docs/scale.md)
+PRELOAD = ("rigkit.pipeline.fit_worker", "rigkit.fit")
+
+
 def run(args) -> int:
+    from ._common import executor
+
+    with executor(args, PRELOAD) as ex:  # a --scheduler starts connecting now
+        return _run(args, ex)
+
+
+def _run(args, ex) -> int:
     from ..errors import RigkitError
     from ..pipeline import fit_frames, fit_recording
-    from ._common import executor, max_pixels, parse_sets, progress, report_batch, report_skipped
+    from ._common import max_pixels, parse_sets, progress, report_batch, report_skipped
     from .selfcal import load_intrinsics
 
     options = parse_sets(args.set)
@@ -206,22 +217,21 @@ def run(args) -> int:
     if args.bag:
         if args.depth or args.color:
             raise RigkitError("give either --bag or --depth/--color, not both")
-        with executor(args) as ex:
-            run = fit_recording(
-                args.method,
-                args.image,
-                args.bag,
-                args.out,
-                **common,
-                intrinsics=known,
-                align=args.bag_align,
-                topics=parse_topics(args.topic),
-                max_skew=args.max_skew,
-                depth_skew=args.depth_skew,
-                time_offset=args.time_offset,
-                executor=ex,
-                **outputs,
-            )
+        run = fit_recording(
+            args.method,
+            args.image,
+            args.bag,
+            args.out,
+            **common,
+            intrinsics=known,
+            align=args.bag_align,
+            topics=parse_topics(args.topic),
+            max_skew=args.max_skew,
+            depth_skew=args.depth_skew,
+            time_offset=args.time_offset,
+            executor=ex,
+            **outputs,
+        )
         skew = run.record["pairing_skew_ms"]
         n = len(run.written)
         print(
@@ -232,21 +242,20 @@ def run(args) -> int:
         return report_batch(run)
     if not args.depth:
         raise RigkitError("--depth is required (or give a RealSense recording with --bag)")
-    with executor(args) as ex:
-        run = fit_frames(
-            args.method,
-            args.image,
-            args.depth,
-            args.out,
-            color=args.color,
-            **common,
-            intrinsics=known,
-            depth_scale=args.depth_scale,
-            skip_missing=args.skip_missing,
-            max_pixels=max_pixels(args),
-            executor=ex,
-            **outputs,
-        )
+    run = fit_frames(
+        args.method,
+        args.image,
+        args.depth,
+        args.out,
+        color=args.color,
+        **common,
+        intrinsics=known,
+        depth_scale=args.depth_scale,
+        skip_missing=args.skip_missing,
+        max_pixels=max_pixels(args),
+        executor=ex,
+        **outputs,
+    )
     report_skipped(run.skipped)
     print(
         f"wrote {len(run.written)} depth map(s) ({_where(run)}); configuration in {run.record_path}"

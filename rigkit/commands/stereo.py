@@ -109,10 +109,21 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--depth-scale", type=float, default=None, help=argparse.SUPPRESS)
 
 
+# what a local cluster's workers import as they start, while the client plans (docs/scale.md)
+PRELOAD = ("rigkit.pipeline.stereo", "rigkit.stereo")
+
+
 def run(args) -> int:
+    from ._common import executor
+
+    with executor(args, PRELOAD) as ex:  # a --scheduler starts connecting now
+        return _run(args, ex)
+
+
+def _run(args, ex) -> int:
     from ..errors import RigkitError
     from ..pipeline import stereo_frames
-    from ._common import executor, max_pixels, parse_sets, progress, report_batch, report_skipped
+    from ._common import max_pixels, parse_sets, progress, report_batch, report_skipped
 
     if args.depth_scale is not None:
         raise RigkitError(
@@ -125,36 +136,34 @@ def run(args) -> int:
             options[key] = getattr(args, key)
     if args.left_grid and args.rectified_grid:
         raise RigkitError("--left-grid (the default) and --rectified-grid exclude each other")
-    with executor(args) as ex:
-        run = stereo_frames(
-            args.rig,
-            args.left,
-            args.right,
-            left_camera=args.left_camera,
-            right_camera=args.right_camera,
-            rectified=args.rectified,
-            rectified_grid=args.rectified_grid,
-            preset=args.preset,
-            options=options,
-            out_disparity=args.out_disparity,
-            out_depth=args.out_depth,
-            out_cloud=args.out_cloud,
-            preview=args.preview,
-            out_depth_scale=args.out_depth_scale,
-            skip_missing=args.skip_missing,
-            max_pixels=max_pixels(args),
-            on_error=args.on_error,
-            resume=args.resume,
-            progress=progress,
-            executor=ex,
-        )
+    run = stereo_frames(
+        args.rig,
+        args.left,
+        args.right,
+        left_camera=args.left_camera,
+        right_camera=args.right_camera,
+        rectified=args.rectified,
+        rectified_grid=args.rectified_grid,
+        preset=args.preset,
+        options=options,
+        out_disparity=args.out_disparity,
+        out_depth=args.out_depth,
+        out_cloud=args.out_cloud,
+        preview=args.preview,
+        out_depth_scale=args.out_depth_scale,
+        skip_missing=args.skip_missing,
+        max_pixels=max_pixels(args),
+        on_error=args.on_error,
+        resume=args.resume,
+        progress=progress,
+        executor=ex,
+    )
     report_skipped(run.skipped)
-    written = list(run.written)
-    where = run.record_path.parent if run.pairs > 1 else ", ".join(str(p) for p in written)
+    n = len(run.written)  # counted as it is read: no list of every output (issue 16)
+    where = run.record_path.parent if run.pairs > 1 else ", ".join(str(p) for p in run.written)
     done = run.pairs - len(run.failed)
     print(
-        f"wrote {len(written)} file(s) for {done} of {run.pairs} pair(s) ({where}); "
-        f"conf in {run.record_path}"
+        f"wrote {n} file(s) for {done} of {run.pairs} pair(s) ({where}); conf in {run.record_path}"
     )
     return report_batch(run, "pair")
 

@@ -400,6 +400,14 @@ class Batch:
         return self.summary
 
 
+def ready(executor) -> None:
+    """Let an executor finish connecting (``executor.ready()``, a cluster's client), and raise
+    why it cannot, before a batch opens its manifest."""
+    wait = getattr(executor, "ready", None)
+    if wait is not None:
+        wait()
+
+
 def run_batch(config: BatchConfig, jobs: Sequence[FrameJob], manifest, on_error="stop",
               resume=False, progress=None, executor=None, **prebuilt) -> BatchSummary:  # fmt: skip
     """Run ``jobs`` through a :class:`Batch` writing ``manifest``; its summary.
@@ -408,6 +416,7 @@ def run_batch(config: BatchConfig, jobs: Sequence[FrameJob], manifest, on_error=
     :func:`run_chunk` on a cluster; None runs them here, in order (:func:`local_rows`), with a
     worker given ``prebuilt`` (the stage's fitter or stereo pipeline, already built)."""
     folders = {Path(p).parent for j in list(jobs[:1]) for p in j.outputs.values()}
+    ready(executor)
     with Batch(config, manifest, on_error, resume, folders) as batch:
         todo = batch.todo(jobs)
         what = config.params.get("method") or config.params.get("preset") or ""

@@ -90,11 +90,24 @@ def parse_scheduler(spec: str) -> Scheduler:
     )
 
 
+def available() -> None:
+    """Raise :func:`distributed`'s sentence when Dask distributed is not installed, without
+    importing it (a second, in :class:`Connecting`'s thread)."""
+    import importlib.util
+    import sys
+
+    if sys.modules.get("distributed", False) is None or not importlib.util.find_spec("distributed"):
+        distributed()
+
+
 @contextlib.contextmanager
-def connect(spec: str | Scheduler, say: Callable[[str], None] = print, timeout: float = 30.0):
+def connect(spec: str | Scheduler, say: Callable[[str], None] = print, timeout: float = 30.0,
+            preload: Sequence[str] = ()):  # fmt: skip
     """A ``distributed.Client`` for ``spec`` (:func:`parse_scheduler`), closed (and a local
     cluster shut down) when the block ends. ``say`` gets the dashboard line. Refuses in one
-    sentence a scheduler it cannot reach or one with no worker after ``timeout`` seconds."""
+    sentence a scheduler it cannot reach or one with no worker after ``timeout`` seconds.
+    preload: modules a local cluster's workers import as they start (rigkit's stage and
+    OpenCV, numba, scipy with it), so the first task does not wait for them."""
     dd = distributed()
     sched = spec if isinstance(spec, Scheduler) else parse_scheduler(spec)
     with contextlib.ExitStack() as stack:
@@ -106,6 +119,7 @@ def connect(spec: str | Scheduler, say: Callable[[str], None] = print, timeout: 
                     processes=True,
                     dashboard_address=":0",  # a free port: several runs may share a machine
                     silence_logs=logging.ERROR,
+                    **({"preload": list(preload)} if preload else {}),
                 )
             )
             client = stack.enter_context(dd.Client(cluster))
@@ -126,6 +140,46 @@ def connect(spec: str | Scheduler, say: Callable[[str], None] = print, timeout: 
             ) from None
         say(f"Dask: {len(workers(client))} worker(s) at {sched}; dashboard {dashboard(client)}")
         yield client
+
+
+class Connecting:
+    """:func:`connect` in a thread, begun as the command starts, so that the client's own
+    start (importing the stage, listing and pairing the frames, building the fitter, checking
+    the outputs) overlaps the cluster's (a LocalCluster spawns its worker processes, which
+    import Dask and the preloaded stage: seconds). ``result()`` waits for the client and
+    raises what connecting raised; ``close()`` ends the connection (after waiting for it)."""
+
+    def __init__(self, sched: Scheduler, say=print, timeout: float = 30.0, preload=()):
+        import threading
+
+        self._client, self._error = None, None
+        self._up, self._done = threading.Event(), threading.Event()
+        args = (sched, say, timeout, preload)
+        self._thread = threading.Thread(target=self._run, args=args, daemon=True,
+                                        name="rigkit-dask-connect")  # fmt: skip
+        self._thread.start()
+
+    def _run(self, *args) -> None:
+        # the client is closed in the thread that opened it (Dask keeps it in a context var)
+        try:
+            with connect(*args) as client:
+                self._client = client
+                self._up.set()
+                self._done.wait()
+        except BaseException as exc:  # handed to the caller by result()
+            self._error = exc
+        finally:
+            self._up.set()
+
+    def result(self):
+        self._up.wait()
+        if self._error is not None:
+            raise self._error
+        return self._client
+
+    def close(self) -> None:
+        self._done.set()
+        self._thread.join()
 
 
 def dashboard(client) -> str:
@@ -236,9 +290,21 @@ class DaskExecutor:
     ):
         if chunk is not None and chunk < 1:
             raise RigkitError("--chunk-frames N needs N >= 1")
-        self.client, self.chunk, self.target_s = client, chunk, target_s
+        self._client, self.chunk, self.target_s = client, chunk, target_s
         self.first, self.spread, self.in_flight = first, spread, in_flight
         self.stats: dict = {"chunks": 0, "sizes": [], "seconds": []}
+
+    @property
+    def client(self):
+        """The Dask client (waited for, when it is still :class:`Connecting`)."""
+        if isinstance(self._client, Connecting):
+            self._client = self._client.result()
+        return self._client
+
+    def ready(self) -> None:
+        """Wait for the connection, and raise its error, before a stage opens its batch (so
+        an unreachable scheduler leaves no manifest behind)."""
+        self.client  # noqa: B018
 
     def chunk_size(self, remaining: int, n_workers: int, per_frame_s: float | None) -> int:
         """Frames for the next task: ``target_s`` worth at the measured ``per_frame_s``, capped

@@ -30,6 +30,7 @@ from .batch import (
     commit,
     failed_row,
     manifest_path,
+    ready,
 )
 from .fit import (
     FitRun,
@@ -267,6 +268,7 @@ def fit_recording(
 
         folders = {Path(p).parent for p in outs(monos[0].stem).values()}
         made = [f for f in sorted(folders) if not f.exists()]  # by this run, if it writes none
+        ready(executor)  # a cluster connected before the manifest is opened
         try:
             with Batch(config, manifest_path(out, many), on_error, resume, folders) as batch:
                 if executor is None:
