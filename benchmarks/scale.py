@@ -9,6 +9,8 @@
   ``--scheduler local:1`` and ``--scheduler local:2``. Prints frames/s and the two ratios of
   the issue: local:2 / local:1 (target >= 1.7) and the cluster / the plain batch with the same
   number of processes (target >= 0.95).
+- ``startup``: where the fixed seconds of a ``--scheduler local:2`` run go (``cli.main``
+  with Dask's and rigkit's steps timed), against the plain run of the same frames.
 - ``memory``: the client's peak RSS for ``--tiny`` counts of tiny frames (8x6 reproject)
   through ``--scheduler tcp://`` (a scheduler and 2 workers as their own processes, so the
   client's RSS is the client's alone).
@@ -22,7 +24,8 @@ Every figure is printed with the load average; run it on a quiet machine for doc
 
 usage: nice -n 10 .venv/bin/python -u benchmarks/scale.py [--frames 1000] [--tiny 1000,100000]
        [--small 2000] [--rec-frames 120] [--rec-chunk 10] [--repeats 3]
-       [--parts overhead,scaling,memory,driver,recording] [--work DIR]
+       [--startup-frames 8] [--parts overhead,startup,scaling,memory,driver,recording]
+       [--work DIR]
 """
 
 from __future__ import annotations
@@ -235,6 +238,70 @@ def scaling(args, work: Path) -> None:
     print(f"cluster / plain, 1 process = {verdict(r_c1, 0.95)}")
     print(f"cluster / plain, 2 processes = {verdict(r_c2, 0.95)}")
     print(f"{load()} at the end")
+
+
+def startup(args, work: Path) -> None:
+    """Where a ``--scheduler local:2`` run's fixed seconds go: ``--startup-frames`` feature
+    frames through ``cli.main`` in a child process, with Dask's and rigkit's steps timed from
+    the command's start (a child so that ``distributed`` is not imported yet)."""
+    base = frame_files(work / "big", args.startup_frames, (1920, 1080), (640, 480), "feature")
+    code = """
+import sys, time
+T0 = time.perf_counter()
+def mark(what):
+    print(f"| {what} | {time.perf_counter() - T0:.2f} |", flush=True)
+def main():
+    from rigkit import cli
+    from rigkit.pipeline import cluster
+    real = {k: getattr(cluster, k) for k in ("connect", "check_paths", "_result", "sweep")}
+    import contextlib
+    @contextlib.contextmanager
+    def connect(*a, **k):
+        mark("connecting starts (its thread: importing distributed)")
+        with real["connect"](*a, **k) as c:
+            mark("cluster up, workers connected")
+            yield c
+        mark("cluster shut down")
+    ready = cluster.DaskExecutor.ready
+    def waits(self):
+        mark("the stage has planned its frames; waits for the cluster")
+        ready(self)
+    cluster.DaskExecutor.ready = waits
+    def check_paths(*a, **k):
+        mark("the path check starts")
+        real["check_paths"](*a, **k)
+        mark("path check done, first chunks submitted")
+    n = []
+    def result(*a, **k):
+        r = real["_result"](*a, **k)
+        n.append(1)
+        if len(n) <= 2:
+            mark(f"chunk {len(n)} back ({r[1]:.2f} s on its worker, {len(r[0])} frame(s))")
+        return r
+    def sweep(*a, **k):
+        mark("last chunk back; sweep")
+        return real["sweep"](*a, **k)
+    cluster.connect, cluster.check_paths, cluster._result, cluster.sweep = (
+        connect, check_paths, result, sweep)
+    rc = cli.main(sys.argv[1:])
+    mark(f"command returns {rc}")
+if __name__ == "__main__":
+    main()
+"""
+    script = work / "startup.py"
+    script.write_text(code)
+    print(
+        f"\n## Start-up of --scheduler local:2, {args.startup_frames} feature frames ({load()})\n"
+    )
+    print("| step | seconds from the command's start |")
+    print("| --- | ---: |")
+    argv = base + ["--out", str(work / "st_c"), "--scheduler", "local:2"]
+    r = subprocess.run([sys.executable, str(script), *argv], capture_output=True, text=True)
+    print("\n".join(ln for ln in r.stdout.splitlines() if ln.startswith("|")))
+    t0 = time.perf_counter()
+    subprocess.run(RIGKIT + base + ["--out", str(work / "st_p")], capture_output=True, check=True)
+    print(f"\nthe plain run of the same frames, one process: {time.perf_counter() - t0:.2f} s "
+          f"to its exit; {load()}")  # fmt: skip
 
 
 # --- part 3: the client's memory --------------------------------------------------------------
@@ -466,6 +533,7 @@ def main() -> int:
     ap.add_argument("--tiny", default="1000,100000", help="frame counts of the memory part")
     ap.add_argument("--small", type=int, default=2000, help="frames per chunk size (overhead)")
     ap.add_argument("--rec-frames", type=int, default=120, help="frames of the recording part")
+    ap.add_argument("--startup-frames", type=int, default=8, help="frames of the startup part")
     ap.add_argument("--rec-chunk", type=int, default=10, help="frames a task (recording part)")
     ap.add_argument("--repeats", type=int, default=3, help="runs of each (recording part)")
     ap.add_argument("--parts", default="overhead,scaling,memory,recording")
@@ -478,6 +546,8 @@ def main() -> int:
         print(f"rigkit benchmarks/scale.py on {os.cpu_count()} cores; {load()}")
         if "overhead" in parts:
             overhead(args)
+        if "startup" in parts:
+            startup(args, work)
         if "scaling" in parts:
             scaling(args, work)
         if "memory" in parts:

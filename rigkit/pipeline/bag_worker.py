@@ -51,15 +51,36 @@ def check_seekable(rec) -> None:
         )
 
 
-def on_cluster(executor, batch, config, planned, jobs: list, skews: list, progress):
-    """Run a recording's ``planned`` [(job, skew)] (paired on the client) through
+class Planned:
+    """A recording's jobs as the client pairs them, handed to the executor while the pairing
+    still plays (the pass reads the whole recording: about 14 ms a frame, which the workers
+    would otherwise wait for). ``len``: the mono frames, a bound (as the plain run's progress
+    bar has); ``folders``: (input folders, output folders) for the executor's path check,
+    known before the pass. Keeps every (job, skew) it yields, and those ``--resume`` skips."""
+
+    def __init__(self, planned, n: int, folders, is_done):
+        self._planned, self._n, self.folders, self._is_done = planned, n, folders, is_done
+        self.seen: list = []
+
+    def __len__(self) -> int:
+        return self._n
+
+    def __iter__(self):
+        for job, skew in self._planned:
+            self.seen.append((job, skew))
+            if not self._is_done(job):
+                yield job
+
+
+def on_cluster(executor, batch, config, planned: Planned, jobs: list, skews: list, progress):
+    """Run a recording's ``planned`` jobs (paired on the client, as they are paired) through
     ``executor`` into ``batch``; the frames a worker found without depth are dropped as a
     plain run drops them (a warning, no row). Fills ``jobs`` and ``skews`` with those kept, as
     the plain run's are; returns the batch's summary."""
     import logging
 
     log = logging.getLogger("rigkit.fit")
-    todo = [j for j, _ in planned if not batch.is_done(j)]
+    planned._is_done = batch.is_done
     empty: set = set()
 
     def kept(rows):
@@ -71,8 +92,9 @@ def on_cluster(executor, batch, config, planned, jobs: list, skews: list, progre
             yield r
 
     what = config.params.get("method") or ""
-    summary = batch.consume(kept(executor(config, todo)), progress, f"fit {what} --bag", len(todo))
-    for job, skew in planned:
+    rows = kept(executor(config, planned))
+    summary = batch.consume(rows, progress, f"fit {what} --bag", len(planned))
+    for job, skew in planned.seen:
         if job.stem not in empty:
             jobs.append(job)
             skews.append(skew)

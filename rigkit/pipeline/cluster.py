@@ -108,9 +108,16 @@ def connect(spec: str | Scheduler, say: Callable[[str], None] = print, timeout: 
     sentence a scheduler it cannot reach or one with no worker after ``timeout`` seconds.
     preload: modules a local cluster's workers import as they start (rigkit's stage and
     OpenCV, numba, scipy with it), so the first task does not wait for them."""
+    import dask
+
     dd = distributed()
     sched = spec if isinstance(spec, Scheduler) else parse_scheduler(spec)
     with contextlib.ExitStack() as stack:
+        # Dask's batched comms keep their last 1,000 messages for debugging
+        # (distributed.admin.low-level-log-length), and a chunk of jobs is a message: that
+        # kept the jobs of a whole run in the client (and in a local cluster's scheduler, in
+        # this process): +42 MiB at 100,000 tiny frames (docs/scale.md). Keep 16.
+        stack.enter_context(dask.config.set({"distributed.admin.low-level-log-length": 16}))
         if sched.address is None:
             cluster = stack.enter_context(
                 dd.LocalCluster(
@@ -325,15 +332,15 @@ class DaskExecutor:
         the client gave them, and the killed workers' temporaries are swept at the end."""
         from .batch import run_chunk
 
-        first = next(iter(jobs), None)
-        if first is None:
-            return
-        # one pass over the jobs for their folders (a set of a few), none kept
-        check_paths(
-            self.client,
-            {os.path.dirname(os.path.abspath(p)) for j in jobs for p in j.files()},
-            {os.path.dirname(os.path.abspath(p)) for j in jobs for p in j.outputs.values()},
-        )
+        folders = getattr(jobs, "folders", None)  # (inputs, outputs), known to the stage
+        if folders is None:  # one pass over the jobs for their folders (a set of a few)
+            if next(iter(jobs), None) is None:
+                return
+            folders = (
+                {os.path.dirname(os.path.abspath(p)) for j in jobs for p in j.files()},
+                {os.path.dirname(os.path.abspath(p)) for j in jobs for p in j.outputs.values()},
+            )
+        check_paths(self.client, *folders)
         given: dict = {}  # stem -> the job as given, for the chunks in flight
 
         def prepare(part):
@@ -350,11 +357,11 @@ class DaskExecutor:
                 yield row
         finally:
             rows.close()  # the driver stopped (--on-error stop): cancel the chunks in flight
-            folders = {os.path.dirname(os.path.abspath(p)) for p in first.outputs.values()}
+            outs = folders[1]
             try:
-                sweep(self.client, folders)
+                sweep(self.client, outs)
             except Exception as exc:  # best effort: must not hide why the run ended
-                where = ", ".join(sorted(folders))
+                where = ", ".join(sorted(outs))
                 log.warning("could not sweep the workers' temporary files (%s); a later run "
                             "into %s removes them", exc, where)  # fmt: skip
 

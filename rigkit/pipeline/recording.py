@@ -21,7 +21,7 @@ import numpy as np
 from ..errors import RigkitError, given_by
 from ..io.realsense_frames import MAX_DEPTH_M
 from ..rig import Rig
-from .bag_worker import check_seekable, on_cluster, play_params
+from .bag_worker import Planned, check_seekable, on_cluster, play_params
 from .batch import (
     Batch,
     FrameJob,
@@ -274,10 +274,14 @@ def fit_recording(
                 if executor is None:
                     summary = batch.consume(rows())
                 else:
-                    planned = [
-                        (_bag_job(monos[order[k]], fr, rec, outs, play["path"], first_t, skew))
-                        for k, fr, skew in pairs
-                    ]
+                    planned = Planned(
+                        (_bag_job(monos[order[k]], fr, rec, outs, play["path"], first_t, skew)
+                         for k, fr, skew in pairs),
+                        len(monos),
+                        ({str(m.parent.resolve()) for m in monos} | {play["path"]},
+                         {str(Path(p).parent.resolve()) for p in outs(monos[0].stem).values()}),
+                        batch.is_done,
+                    )  # fmt: skip
                     summary = on_cluster(executor, batch, config, planned, jobs, skews, progress)
                 _fail_lost(batch, rec, bag, monos, order, jobs, outs, config.digest, direct)
         finally:

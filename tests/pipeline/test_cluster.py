@@ -395,6 +395,7 @@ def _recording(d: Path, n: int):
     rig.save(d / "rig.yaml")
     frames = [{"color": color, "depth": depth * (1 + 0.002 * i), "timestamp": 1000.0 + 100 * i}
               for i in range(n)]  # fmt: skip
+    frames[7]["depth"] = np.full_like(depth, np.nan)  # no valid depth: skipped, no row
     bag = write_bag(d / "r.db3", frames, rig["realsense"], rig["realsense"], fps=10, pace_s=0.01)
     (d / "m").mkdir()
     for i in range(n):
@@ -406,15 +407,16 @@ def _recording(d: Path, n: int):
 def test_a_recording_split_by_time_range_writes_what_one_machine_writes(dask_cluster, tmp_path):
     """--bag on a cluster: the client pairs once, each task of 5 frames opens the recording
     and seeks to its range; the outputs (the record with its pairing skews included) are a
-    plain run's, byte for byte, through a tcp scheduler and through local:2."""
+    plain run's, byte for byte, through a tcp scheduler and through local:2. The frame whose
+    depth holds nothing is skipped as the plain run skips it (no output, no row)."""
     argv = _recording(tmp_path, 40)
     assert cli.main([*argv, "--out", str(tmp_path / "ref")]) == 0
     ref = _outputs(tmp_path / "ref")
-    assert len([k for k in ref["files"] if k.endswith(".png")]) == 40
+    assert len([k for k in ref["files"] if k.endswith(".png")]) == 39 and ref["n_rows"] == 39
     for name, sched in (("tcp", dask_cluster.address), ("local", "local:2")):
         out = ["--out", str(tmp_path / name), "--scheduler", sched, "--chunk-frames", "5"]
         assert cli.main([*argv, *out]) == 0
-        _same_as_reference(_outputs(tmp_path / name), ref, 40)
+        _same_as_reference(_outputs(tmp_path / name), ref, 39)
 
 
 def test_scheduler_flags_refuse_in_one_sentence(tmp_path, capsys, monkeypatch):
