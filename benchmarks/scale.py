@@ -495,6 +495,25 @@ def recording(args, work: Path) -> None:
         io.write_image(monos / f"{1000 + i * 1000 / 30 + 2:.3f}.png", mono)
     rig.save(work / "rec_rig.yaml")
     kw = {"rig": str(work / "rec_rig.yaml")}
+    from rigkit.io.realsense import Recording
+
+    play = {}
+    for decode in (False, True, False, True):
+        t0 = time.perf_counter()
+        with Recording(path) as rec:
+            got = sum(1 for _ in rec.frames(decode=decode))
+        play.setdefault(decode, []).append((time.perf_counter() - t0) / got)
+    seeks = []
+    for k in range(3):
+        t0 = time.perf_counter()
+        it = Recording(path).frames(start_ms=1000.0 * (k + 1) * n / 120)
+        next(it)
+        it.close()
+        seeks.append(time.perf_counter() - t0)
+    print(f"\n- playing the recording on one core: {1e3 * min(play[False]):.1f} ms a frame "
+          f"reading only times and numbers (the client's pairing), {1e3 * min(play[True]):.1f} "
+          f"ms decoding the pixels; open + seek + first frame: median "
+          f"{1e3 * statistics.median(seeks):.0f} ms ({load()})")  # fmt: skip
     print(f"\n## Recordings: {n} mono frames + a {n}-frame 640x480 colour + depth recording, "
           f"reproject, local:2, {per_task} frames a task ({load()})\n")  # fmt: skip
     print("| run | seconds | frames/s |")

@@ -56,7 +56,11 @@ class Planned:
     still plays (the pass reads the whole recording: about 14 ms a frame, which the workers
     would otherwise wait for). ``len``: the mono frames, a bound (as the plain run's progress
     bar has); ``folders``: (input folders, output folders) for the executor's path check,
-    known before the pass. Keeps every (job, skew) it yields, and those ``--resume`` skips."""
+    known before the pass. Keeps every (job, skew) it yields, and those ``--resume`` skips.
+    ``task_s``: the seconds of work a task should hold, so that its seek (0.2 to 0.4 s) and
+    the frames it plays before its own cost a few percent (docs/scale.md, "Recordings")."""
+
+    task_s = 10.0
 
     def __init__(self, planned, n: int, folders, is_done):
         self._planned, self._n, self.folders, self._is_done = planned, n, folders, is_done

@@ -300,6 +300,7 @@ class DaskExecutor:
         self._client, self.chunk, self.target_s = client, chunk, target_s
         self.first, self.spread, self.in_flight = first, spread, in_flight
         self.stats: dict = {"chunks": 0, "sizes": [], "seconds": []}
+        self.task_s = target_s  # this run's: a stage's jobs may ask for longer tasks
 
     @property
     def client(self):
@@ -321,7 +322,7 @@ class DaskExecutor:
         if per_frame_s is None:
             size = self.first
         else:
-            size = math.ceil(self.target_s / max(per_frame_s, 1e-6))
+            size = math.ceil(self.task_s / max(per_frame_s, 1e-6))
         fair = math.ceil(remaining / max(1, n_workers * self.spread))
         return max(1, min(size, fair))
 
@@ -341,6 +342,8 @@ class DaskExecutor:
                 {os.path.dirname(os.path.abspath(p)) for j in jobs for p in j.outputs.values()},
             )
         check_paths(self.client, *folders)
+        # a recording's task seeks first (~0.3 s): its jobs ask for longer tasks (task_s)
+        self.task_s = max(self.target_s, getattr(jobs, "task_s", 0.0))
         given: dict = {}  # stem -> the job as given, for the chunks in flight
 
         def prepare(part):

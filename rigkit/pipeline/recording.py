@@ -203,7 +203,7 @@ def fit_recording(
             max_skew_ms=depth_skew,
             max_depth=max_depth,
             aligner=depth_aligner() if executor is None else None,
-            **({} if executor is None else {"decode": False}),
+            **({} if executor is None else {"decode": False}),  # (a ROS bag has no decode=)
         )
         first_t: list = []  # the first frame's time: the origin of the seek positions
         if times is None:  # one image without a time: it takes the first recorded frame
