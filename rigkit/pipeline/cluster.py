@@ -282,8 +282,9 @@ class DaskExecutor:
 
     chunk: frames per task, or None to size them so a task lasts about ``target_s`` seconds,
     from the median time per frame of the last chunks (starting at ``first`` frames, never
-    more than a worker's fair share: at least ``spread`` chunks per worker). in_flight: chunks
-    submitted per worker at a time, which bounds the client's memory. ``stats`` after the
+    more than a worker's fair share: at least ``spread`` chunks per worker, nor more than
+    ``max_frames``). in_flight: chunks submitted per worker at a time; with ``max_frames``
+    it bounds the client's memory. ``stats`` after the
     run: chunks, their sizes and seconds."""
 
     def __init__(
@@ -294,11 +295,16 @@ class DaskExecutor:
         first: int = 2,
         spread: int = 4,
         in_flight: int = 3,
+        max_frames: int = 256,
     ):
         if chunk is not None and chunk < 1:
             raise RigkitError("--chunk-frames N needs N >= 1")
         self._client, self.chunk, self.target_s = client, chunk, target_s
         self.first, self.spread, self.in_flight = first, spread, in_flight
+        # a chunk's jobs and rows travel whole: at most this many frames a task (~0.5 s of
+        # 2 ms frames) keeps the client's messages in flight, and its memory, the same size
+        # from 1,000 frames to 100,000 (docs/scale.md, "The client's memory")
+        self.max_frames = max_frames
         self.stats: dict = {"chunks": 0, "sizes": [], "seconds": []}
         self.task_s = target_s  # this run's: a stage's jobs may ask for longer tasks
 
@@ -324,7 +330,7 @@ class DaskExecutor:
         else:
             size = math.ceil(self.task_s / max(per_frame_s, 1e-6))
         fair = math.ceil(remaining / max(1, n_workers * self.spread))
-        return max(1, min(size, fair))
+        return max(1, min(size, fair, self.max_frames))
 
     def __call__(self, config, jobs: Sequence) -> Iterator[dict]:
         """The stages' executor (``fit_frames(..., executor=)``): ``batch.run_chunk`` over
