@@ -210,6 +210,27 @@ def test_free_function_agrees_with_the_fitter_and_threads_do_not_change_the_resu
         reproject_depth(rs_depth[:-1], ReprojectPlan(rig["realsense"], rig["mono"], T))
 
 
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_support_codes_do_not_depend_on_the_thread_count_at_band_edges(seed):
+    # A rotated rig and sparse depth: the field-of-view polygon's slanted edges cross the
+    # boundaries of the bands of target rows that threads share. Filled band by band (until
+    # issue 12, round 4), it left some boundary pixels OUTSIDE that one band marked UNKNOWN.
+    rng = np.random.default_rng(seed)
+    src, dst = _cam(48, 36, 40.0), _cam(360, 225, 200.0)
+    R = cv2.Rodrigues(np.deg2rad(rng.uniform(-8, 8, 3)))[0]
+    T = np.eye(4)
+    T[:3, :3], T[:3, 3] = R, [rng.uniform(-0.1, 0.1), rng.uniform(-0.05, 0.05), 0.0]
+    depth = (2.0 + rng.uniform(0, 0.3, (36, 48))).astype(np.float32)
+    depth[rng.random((36, 48)) < 0.6] = np.nan
+    d1, s1, c1 = reproject_depth(depth, ReprojectPlan(src, dst, T, threads=1))
+    assert c1["unknown"] > 1000 and c1["outside"] > 1000  # the polygon's edges are in view
+    for threads in (2, 3):
+        d, s, c = reproject_depth(depth, ReprojectPlan(src, dst, T, threads=threads))
+        np.testing.assert_array_equal(d, d1)
+        np.testing.assert_array_equal(s, s1)
+        assert c == c1
+
+
 def test_middlebury_motorcycle_view1_depth_transfers_into_view0(data_root):
     """Real calibration (calib.txt: K0, K1 with doffs, 193 mm baseline). Measured: coverage
     99.90 % of view 0's non-occluded pixels, median relative error 0.016 % (0.48 mm), 0.48 %
