@@ -1,7 +1,7 @@
 """The one batch core of ``fit_frames``, ``fit_recording`` and ``stereo_frames``.
 
-(Some 420 lines: the job, the worker seam, the driver and the manifest it reads back are one
-contract, read together; the stages' workers live beside their stages.)
+(Some 450 lines: the job, the worker seam and the driver are one contract, read together; the
+manifest's reader is ``manifest.py``, the stages' workers live beside their stages.)
 
 A batch is a list of frame jobs run by a per-frame worker, whose manifest rows a driver
 consumes (docs/reliability.md, "Keep-going, manifest, resume"; the manifest's format is in
@@ -60,10 +60,10 @@ from pathlib import Path
 
 from .._atomic import atomic_paths, remove_stray_temporaries
 from ..errors import DiskFullError, RigkitError
+from .manifest import MANIFEST, DoneFrames, complete_frames, read_manifest  # noqa: F401
 
 log = logging.getLogger("rigkit.batch")
 
-MANIFEST = "manifest.jsonl"
 ON_ERROR = ("stop", "skip")
 MAX_REASONS = 20  # failures whose sentence the summary keeps (the manifest has them all)
 EXIT_FAILED_FRAMES = 3  # the CLI's exit code when --on-error skip left frames failed
@@ -72,11 +72,59 @@ EXIT_FAILED_FRAMES = 3  # the CLI's exit code when --on-error skip left frames f
 @dataclass(frozen=True)
 class FrameJob:
     """One frame of a batch: ``stem``, ``inputs`` {role: path} and ``outputs`` {role: path},
-    all plain strings, so a job pickles small and reads the same on every machine."""
+    all plain strings, so a job pickles small and reads the same on every machine.
+
+    source: where a worker finds a frame that is not a file of its own, or None: a
+    recording's frame is ``{"recording": absolute path, "frame": its number, "t": its time
+    (ms), "seek_ms": where to seek}``, decided on the client (``inputs["recording"]`` then
+    names it, "NAME frame N", for the manifest and the messages)."""
 
     stem: str
     inputs: dict[str, str]
     outputs: dict[str, str]
+    source: dict | None = None
+
+    def files(self) -> list[str]:
+        """The files this job reads (a recording's frame: the recording)."""
+        paths = [p for role, p in self.inputs.items() if role != "recording"]
+        return paths + ([self.source["recording"]] if self.source else [])
+
+
+class JobList(Sequence):
+    """``n`` frame jobs, each built by ``make(i)`` when asked: a batch of 100,000 frames holds
+    its pairing (``io.pairing.Frames``, a few bytes a frame), never 100,000 FrameJobs."""
+
+    def __init__(self, n: int, make: Callable[[int], FrameJob]):
+        self._n, self._make = n, make
+
+    def __len__(self) -> int:
+        return self._n
+
+    def __getitem__(self, i):
+        if isinstance(i, slice):
+            return [self._make(k) for k in range(*i.indices(self._n))]
+        if i < 0:
+            i += self._n
+        if not 0 <= i < self._n:
+            raise IndexError(i)
+        return self._make(i)
+
+    def __iter__(self):
+        return (self._make(i) for i in range(self._n))
+
+
+class Pending:
+    """The jobs of a batch that ``--resume`` did not find complete: iterable (lazily, again
+    each time) with a known length, for the executor and the progress bar."""
+
+    def __init__(self, jobs: Iterable[FrameJob], done, n: int):
+        self._jobs, self._done, self._n = jobs, done, n
+
+    def __len__(self) -> int:
+        return self._n
+
+    def __iter__(self):
+        return (j for j in self._jobs if j.stem not in self._done)
 
 
 @dataclass(frozen=True)
@@ -132,6 +180,10 @@ def manifest_path(out, many: bool) -> Path:
 def build_worker(config: BatchConfig, **prebuilt):
     """The per-frame worker of ``config.stage``; ``prebuilt`` hands objects already built on
     this process to it (the fitter) instead of building them again."""
+    if config.stage == "fit" and config.params.get("play"):
+        from .bag_worker import BagWorker
+
+        return BagWorker(config, **prebuilt)
     if config.stage == "fit":
         from .fit_worker import FitWorker
 
@@ -158,8 +210,13 @@ def worker_for(config: BatchConfig):
 
 def run_chunk(config: BatchConfig, jobs: Sequence[FrameJob]) -> list[dict]:
     """Run ``jobs`` with this process's worker for ``config``; their manifest rows, in the
-    jobs' order. The task of a distributed executor: picklable in, small rows out."""
+    jobs' order. The task of a distributed executor: picklable in, small rows out. A worker
+    that reads its frames from one source for the whole chunk (a recording: one open and
+    seek a chunk) has its own ``run_chunk(jobs)``."""
     worker = worker_for(config)
+    chunk = getattr(worker, "run_chunk", None)
+    if chunk is not None:
+        return chunk(jobs)
     return [worker.process(job) for job in jobs]
 
 
@@ -275,7 +332,7 @@ class Batch:
         self.resume = resume
         self.folders = sorted({Path(f) for f in folders} | {Path(manifest).parent}, key=str)
         self.summary = BatchSummary(Path(manifest))
-        self._done: set[str] = set()
+        self._done: DoneFrames = DoneFrames(())
         self._file = None
 
     def __enter__(self) -> Batch:
@@ -307,9 +364,14 @@ class Batch:
             return True
         return False
 
-    def todo(self, jobs: Iterable[FrameJob]) -> list[FrameJob]:
-        """The jobs not already complete."""
-        return [j for j in jobs if not self.is_done(j)]
+    def todo(self, jobs: Sequence[FrameJob]):
+        """The jobs not already complete: ``jobs`` itself when nothing is, else a lazy
+        :class:`Pending` view (counted once here, for the summary and the progress bar)."""
+        if not len(self._done):
+            return jobs
+        n_done = sum(1 for j in jobs if j.stem in self._done)
+        self.summary.resumed += n_done
+        return Pending(jobs, self._done, len(jobs) - n_done)
 
     def add(self, r: dict) -> None:
         """Write one row to the manifest (flushed), count it, apply ``on_error``."""
@@ -345,7 +407,7 @@ def run_batch(config: BatchConfig, jobs: Sequence[FrameJob], manifest, on_error=
     executor: ``executor(config, jobs) -> iterable of rows`` (any order), e.g. chunks of
     :func:`run_chunk` on a cluster; None runs them here, in order (:func:`local_rows`), with a
     worker given ``prebuilt`` (the stage's fitter or stereo pipeline, already built)."""
-    folders = {Path(p).parent for j in jobs[:1] for p in j.outputs.values()}
+    folders = {Path(p).parent for j in list(jobs[:1]) for p in j.outputs.values()}
     with Batch(config, manifest, on_error, resume, folders) as batch:
         todo = batch.todo(jobs)
         what = config.params.get("method") or config.params.get("preset") or ""
@@ -354,59 +416,6 @@ def run_batch(config: BatchConfig, jobs: Sequence[FrameJob], manifest, on_error=
         else:
             rows = executor(config, todo)
         return batch.consume(rows, progress, f"{config.stage} {what}", len(todo))
-
-
-def read_manifest(path) -> Iterator[dict]:
-    """The rows of a manifest. A last line cut by a kill (no newline) is dropped; any other
-    line that does not parse is an error naming the file and the line."""
-    with open(path, encoding="utf-8") as f:
-        for n, line in enumerate(f, 1):
-            if not line.endswith("\n"):
-                return  # the row in flight when the run was killed
-            try:
-                yield json.loads(line)
-            except json.JSONDecodeError:
-                raise RigkitError(
-                    f"{path} line {n} is not a JSON row; it is not a manifest rigkit wrote, so "
-                    "move it away or run without --resume"
-                ) from None
-
-
-def complete_frames(path: Path, digest: str) -> set[str]:
-    """The stems a manifest shows complete under ``digest``: the frame's last row is ok and
-    every output it lists exists with its recorded size. A manifest of another configuration
-    is refused. A cut last line is removed from the file, so rows appended after it parse."""
-    _drop_cut_line(path)
-    last: dict[str, dict] = {}
-    for r in read_manifest(path):
-        if r.get("config") != digest:
-            out = path.parent if path.name == MANIFEST else path
-            raise RigkitError(
-                f"{path} was written under another configuration (method, options, rig, scales "
-                f"or outputs differ), so --resume cannot reuse its frames; give another --out "
-                f"than {out}, or run without --resume to redo every frame"
-            )
-        last[r["frame"]] = r
-    done = set()
-    for stem, r in last.items():
-        outs = r.get("outputs") or {}
-        if r.get("status") == "ok" and all(_same_size(o) for o in outs.values()):
-            done.add(stem)
-    return done
-
-
-def _same_size(o: dict) -> bool:
-    try:
-        return os.path.getsize(o["path"]) == o["bytes"]
-    except (OSError, KeyError, TypeError):
-        return False
-
-
-def _drop_cut_line(path: Path) -> None:
-    with open(path, "rb+") as f:
-        data = f.read()
-        if data and not data.endswith(b"\n"):
-            f.truncate(data.rfind(b"\n") + 1)
 
 
 class Outputs(Sequence):
