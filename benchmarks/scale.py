@@ -9,9 +9,13 @@
   ``--scheduler local:1`` and ``--scheduler local:2``. Prints frames/s and the two ratios of
   the issue: local:2 / local:1 (target >= 1.7) and the cluster / the plain batch with the same
   number of processes (target >= 0.95).
+- ``startup``: where the fixed seconds of a ``--scheduler local:2`` run go (``cli.main``
+  with Dask's and rigkit's steps timed), against the plain run of the same frames.
 - ``memory``: the client's peak RSS for ``--tiny`` counts of tiny frames (8x6 reproject)
   through ``--scheduler tcp://`` (a scheduler and 2 workers as their own processes, so the
   client's RSS is the client's alone).
+- ``driver``: the batch driver's own memory (``fit_frames``, a stub worker, empty files) for
+  the ``--tiny`` counts: tracemalloc's peak, so what the client holds a frame shows alone.
 - ``recording``: ``rigkit fit --bag`` on ``local:2`` end to end, the recording split by time
   range (each task opens it and seeks: the real ``--scheduler``) against chunks written on
   the client (a benchmark-only executor), interleaved, medians of ``--repeats``.
@@ -20,7 +24,8 @@ Every figure is printed with the load average; run it on a quiet machine for doc
 
 usage: nice -n 10 .venv/bin/python -u benchmarks/scale.py [--frames 1000] [--tiny 1000,100000]
        [--small 2000] [--rec-frames 120] [--rec-chunk 10] [--repeats 3]
-       [--parts overhead,scaling,memory,recording] [--work DIR]
+       [--startup-frames 8] [--parts overhead,startup,scaling,memory,driver,recording]
+       [--work DIR]
 """
 
 from __future__ import annotations
@@ -175,49 +180,128 @@ def frame_files(d: Path, n: int, mono_size, rs_size, method: str) -> list[str]:
     return argv + ["--rig", str(one / "rig.yaml")]
 
 
-def timed(argv_list: list[list[str]]) -> float:
-    """Run the commands at once (one process each); wall seconds until the last ends."""
-    t0 = time.perf_counter()
+def timed(argv_list: list[list[str]], outs: list[Path]) -> tuple[float, float]:
+    """Run the commands at once (one process each, each paying its own start); (seconds from
+    their start to the last output written, seconds until the last process ended). The last
+    output is the newest file under ``outs`` (the record and the manifest are written after
+    every frame), so a cluster's shutdown and an interpreter's exit count in neither run."""
+    t0_wall, t0 = time.time(), time.perf_counter()
     procs = [subprocess.Popen(RIGKIT + a, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                               text=True) for a in argv_list]  # fmt: skip
     for p, a in zip(procs, argv_list, strict=True):
         out, err = p.communicate()
         if p.returncode != 0:
             raise SystemExit(f"rigkit {' '.join(a)} failed ({p.returncode}):\n{err[-2000:]}")
-    return time.perf_counter() - t0
+    ended = time.perf_counter() - t0
+    last = max(f.stat().st_mtime for o in outs for f in o.rglob("*") if f.is_file())
+    return last - t0_wall, ended
 
 
 def scaling(args, work: Path) -> None:
+    """The issue's two scaling targets, each run from the command's start to its last output
+    (so the plain run with 2 processes pays both processes' start, as the cluster pays its
+    own): local:2 / local:1 >= 1.7 and the cluster >= 0.95x the plain batch with as many
+    processes. Prints PASS / FAIL for each."""
     n = args.frames
     base = frame_files(work / "big", n, (1920, 1080), (640, 480), "feature")
     half = frame_files(work / "big", n // 2, (1920, 1080), (640, 480), "feature")
+    other = half if n % 2 == 0 else frame_files(work / "big", n - n // 2, (1920, 1080),
+                                                (640, 480), "feature")  # fmt: skip
     out = work / "big" / "out"
     runs = {
         "plain, 1 process": [base + ["--out", str(out / "p1")]],
         "plain, 2 processes (half each)": [
             half + ["--out", str(out / "p2a")],
-            half + ["--out", str(out / "p2b")],
+            other + ["--out", str(out / "p2b")],
         ],
         "--scheduler local:1": [base + ["--out", str(out / "c1"), "--scheduler", "local:1"]],
         "--scheduler local:2": [base + ["--out", str(out / "c2"), "--scheduler", "local:2"]],
     }
-    frames = {"plain, 2 processes (half each)": 2 * (n // 2)}
     print(f"\n## {n} frames, feature, 1920x1080 mono + 640x480 RealSense ({load()} at start)\n")
-    print("| run | seconds | frames/s |")
-    print("| --- | ---: | ---: |")
+    print("| run | seconds to the last output | frames/s | seconds to exit |")
+    print("| --- | ---: | ---: | ---: |")
     fps = {}
     for name, argv_list in runs.items():
-        seconds = timed(argv_list)
-        fps[name] = frames.get(name, n) / seconds
-        print(f"| {name} | {seconds:.1f} | {fps[name]:.2f} |")
+        outs = [Path(a[a.index("--out") + 1]) for a in argv_list]
+        seconds, ended = timed(argv_list, outs)
+        fps[name] = n / seconds
+        print(f"| {name} | {seconds:.1f} | {fps[name]:.2f} | {ended:.1f} |")
         shutil.rmtree(out, ignore_errors=True)
     r2 = fps["--scheduler local:2"] / fps["--scheduler local:1"]
     r_c1 = fps["--scheduler local:1"] / fps["plain, 1 process"]
     r_c2 = fps["--scheduler local:2"] / fps["plain, 2 processes (half each)"]
+
+    def verdict(r, target):
+        return f"{r:.2f}x (target >= {target}: {'PASS' if r >= target else 'FAIL'})"
+
+    print(f"\nlocal:2 / local:1 = {verdict(r2, 1.7)}")
+    print(f"cluster / plain, 1 process = {verdict(r_c1, 0.95)}")
+    print(f"cluster / plain, 2 processes = {verdict(r_c2, 0.95)}")
+    print(f"{load()} at the end")
+
+
+def startup(args, work: Path) -> None:
+    """Where a ``--scheduler local:2`` run's fixed seconds go: ``--startup-frames`` feature
+    frames through ``cli.main`` in a child process, with Dask's and rigkit's steps timed from
+    the command's start (a child so that ``distributed`` is not imported yet)."""
+    base = frame_files(work / "big", args.startup_frames, (1920, 1080), (640, 480), "feature")
+    code = """
+import sys, time
+T0 = time.perf_counter()
+def mark(what):
+    print(f"| {what} | {time.perf_counter() - T0:.2f} |", flush=True)
+def main():
+    from rigkit import cli
+    from rigkit.pipeline import cluster
+    real = {k: getattr(cluster, k) for k in ("connect", "check_paths", "_result", "sweep")}
+    import contextlib
+    @contextlib.contextmanager
+    def connect(*a, **k):
+        mark("connecting starts (its thread: importing distributed)")
+        with real["connect"](*a, **k) as c:
+            mark("cluster up, workers connected")
+            yield c
+        mark("cluster shut down")
+    ready = cluster.DaskExecutor.ready
+    def waits(self):
+        mark("the stage has planned its frames; waits for the cluster")
+        ready(self)
+    cluster.DaskExecutor.ready = waits
+    def check_paths(*a, **k):
+        mark("the path check starts")
+        real["check_paths"](*a, **k)
+        mark("path check done, first chunks submitted")
+    n = []
+    def result(*a, **k):
+        r = real["_result"](*a, **k)
+        n.append(1)
+        if len(n) <= 2:
+            mark(f"chunk {len(n)} back ({r[1]:.2f} s on its worker, {len(r[0])} frame(s))")
+        return r
+    def sweep(*a, **k):
+        mark("last chunk back; sweep")
+        return real["sweep"](*a, **k)
+    cluster.connect, cluster.check_paths, cluster._result, cluster.sweep = (
+        connect, check_paths, result, sweep)
+    rc = cli.main(sys.argv[1:])
+    mark(f"command returns {rc}")
+if __name__ == "__main__":
+    main()
+"""
+    script = work / "startup.py"
+    script.write_text(code)
     print(
-        f"\nlocal:2 / local:1 = {r2:.2f}x (target >= 1.7); cluster / plain: 1 process "
-        f"{r_c1:.2f}x, 2 processes {r_c2:.2f}x (target >= 0.95); {load()} at the end"
+        f"\n## Start-up of --scheduler local:2, {args.startup_frames} feature frames ({load()})\n"
     )
+    print("| step | seconds from the command's start |")
+    print("| --- | ---: |")
+    argv = base + ["--out", str(work / "st_c"), "--scheduler", "local:2"]
+    r = subprocess.run([sys.executable, str(script), *argv], capture_output=True, text=True)
+    print("\n".join(ln for ln in r.stdout.splitlines() if ln.startswith("|")))
+    t0 = time.perf_counter()
+    subprocess.run(RIGKIT + base + ["--out", str(work / "st_p")], capture_output=True, check=True)
+    print(f"\nthe plain run of the same frames, one process: {time.perf_counter() - t0:.2f} s "
+          f"to its exit; {load()}")  # fmt: skip
 
 
 # --- part 3: the client's memory --------------------------------------------------------------
@@ -274,6 +358,44 @@ def memory(args, work: Path) -> None:
         for p in reversed(procs):
             p.kill()
             p.wait()
+
+
+def driver(args, work: Path) -> None:
+    """The batch driver's own memory (``fit_frames`` with a stub worker: no reading, no
+    fitting, empty files): tracemalloc's peak for each ``--tiny`` count, in this process."""
+    import tracemalloc
+
+    from rigkit.pipeline import batch, fit_frames, fit_worker
+
+    def stub(self, job, frame=None):
+        return batch.row(job, self.config.digest, "ok", None, {}, {"coverage": 1.0})
+
+    real, fit_worker.FitWorker.process = fit_worker.FitWorker.process, stub
+    syn.example_rig(mono_size=(8, 6), rs_size=(8, 6)).save(work / "stub_rig.yaml")
+    print(f"\n## The driver's memory, stub worker, tracemalloc peak ({load()})\n")
+    print("| frames | seconds | peak (MB) | bytes a frame over the first row |")
+    print("| ---: | ---: | ---: | ---: |")
+    first = None
+    try:
+        for n in args.tiny:
+            d = work / f"stub{n}"
+            for k in "md":
+                (d / k).mkdir(parents=True)
+                for i in range(n):
+                    (d / k / f"{i:06d}.png").touch()
+            tracemalloc.start()
+            base = tracemalloc.get_traced_memory()[0]
+            t0 = time.perf_counter()
+            fit_frames("reproject", d / "m", d / "d", d / "o", rig=work / "stub_rig.yaml")
+            seconds = time.perf_counter() - t0
+            peak = tracemalloc.get_traced_memory()[1] - base
+            tracemalloc.stop()
+            first = first or (n, peak)
+            per = (peak - first[1]) / (n - first[0]) if n != first[0] else 0.0
+            print(f"| {n} | {seconds:.1f} | {peak / 1e6:.2f} | {per:.0f} |")
+            shutil.rmtree(d)
+    finally:
+        fit_worker.FitWorker.process = real
 
 
 # --- part 4: a recording's frames to the workers ----------------------------------------------
@@ -373,6 +495,25 @@ def recording(args, work: Path) -> None:
         io.write_image(monos / f"{1000 + i * 1000 / 30 + 2:.3f}.png", mono)
     rig.save(work / "rec_rig.yaml")
     kw = {"rig": str(work / "rec_rig.yaml")}
+    from rigkit.io.realsense import Recording
+
+    play = {}
+    for decode in (False, True, False, True):
+        t0 = time.perf_counter()
+        with Recording(path) as rec:
+            got = sum(1 for _ in rec.frames(decode=decode))
+        play.setdefault(decode, []).append((time.perf_counter() - t0) / got)
+    seeks = []
+    for k in range(3):
+        t0 = time.perf_counter()
+        it = Recording(path).frames(start_ms=1000.0 * (k + 1) * n / 120)
+        next(it)
+        it.close()
+        seeks.append(time.perf_counter() - t0)
+    print(f"\n- playing the recording on one core: {1e3 * min(play[False]):.1f} ms a frame "
+          f"reading only times and numbers (the client's pairing), {1e3 * min(play[True]):.1f} "
+          f"ms decoding the pixels; open + seek + first frame: median "
+          f"{1e3 * statistics.median(seeks):.0f} ms ({load()})")  # fmt: skip
     print(f"\n## Recordings: {n} mono frames + a {n}-frame 640x480 colour + depth recording, "
           f"reproject, local:2, {per_task} frames a task ({load()})\n")  # fmt: skip
     print("| run | seconds | frames/s |")
@@ -411,6 +552,7 @@ def main() -> int:
     ap.add_argument("--tiny", default="1000,100000", help="frame counts of the memory part")
     ap.add_argument("--small", type=int, default=2000, help="frames per chunk size (overhead)")
     ap.add_argument("--rec-frames", type=int, default=120, help="frames of the recording part")
+    ap.add_argument("--startup-frames", type=int, default=8, help="frames of the startup part")
     ap.add_argument("--rec-chunk", type=int, default=10, help="frames a task (recording part)")
     ap.add_argument("--repeats", type=int, default=3, help="runs of each (recording part)")
     ap.add_argument("--parts", default="overhead,scaling,memory,recording")
@@ -423,10 +565,14 @@ def main() -> int:
         print(f"rigkit benchmarks/scale.py on {os.cpu_count()} cores; {load()}")
         if "overhead" in parts:
             overhead(args)
+        if "startup" in parts:
+            startup(args, work)
         if "scaling" in parts:
             scaling(args, work)
         if "memory" in parts:
             memory(args, work)
+        if "driver" in parts:
+            driver(args, work)
         if "recording" in parts:
             recording(args, work)
     return 0

@@ -90,14 +90,34 @@ def parse_scheduler(spec: str) -> Scheduler:
     )
 
 
+def available() -> None:
+    """Raise :func:`distributed`'s sentence when Dask distributed is not installed, without
+    importing it (a second, in :class:`Connecting`'s thread)."""
+    import importlib.util
+    import sys
+
+    if sys.modules.get("distributed", False) is None or not importlib.util.find_spec("distributed"):
+        distributed()
+
+
 @contextlib.contextmanager
-def connect(spec: str | Scheduler, say: Callable[[str], None] = print, timeout: float = 30.0):
+def connect(spec: str | Scheduler, say: Callable[[str], None] = print, timeout: float = 30.0,
+            preload: Sequence[str] = ()):  # fmt: skip
     """A ``distributed.Client`` for ``spec`` (:func:`parse_scheduler`), closed (and a local
     cluster shut down) when the block ends. ``say`` gets the dashboard line. Refuses in one
-    sentence a scheduler it cannot reach or one with no worker after ``timeout`` seconds."""
+    sentence a scheduler it cannot reach or one with no worker after ``timeout`` seconds.
+    preload: modules a local cluster's workers import as they start (rigkit's stage and
+    OpenCV, numba, scipy with it), so the first task does not wait for them."""
+    import dask
+
     dd = distributed()
     sched = spec if isinstance(spec, Scheduler) else parse_scheduler(spec)
     with contextlib.ExitStack() as stack:
+        # Dask's batched comms keep their last 1,000 messages for debugging
+        # (distributed.admin.low-level-log-length), and a chunk of jobs is a message: that
+        # kept the jobs of a whole run in the client (and in a local cluster's scheduler, in
+        # this process): +42 MiB at 100,000 tiny frames (docs/scale.md). Keep 16.
+        stack.enter_context(dask.config.set({"distributed.admin.low-level-log-length": 16}))
         if sched.address is None:
             cluster = stack.enter_context(
                 dd.LocalCluster(
@@ -106,6 +126,7 @@ def connect(spec: str | Scheduler, say: Callable[[str], None] = print, timeout: 
                     processes=True,
                     dashboard_address=":0",  # a free port: several runs may share a machine
                     silence_logs=logging.ERROR,
+                    **({"preload": list(preload)} if preload else {}),
                 )
             )
             client = stack.enter_context(dd.Client(cluster))
@@ -126,6 +147,46 @@ def connect(spec: str | Scheduler, say: Callable[[str], None] = print, timeout: 
             ) from None
         say(f"Dask: {len(workers(client))} worker(s) at {sched}; dashboard {dashboard(client)}")
         yield client
+
+
+class Connecting:
+    """:func:`connect` in a thread, begun as the command starts, so that the client's own
+    start (importing the stage, listing and pairing the frames, building the fitter, checking
+    the outputs) overlaps the cluster's (a LocalCluster spawns its worker processes, which
+    import Dask and the preloaded stage: seconds). ``result()`` waits for the client and
+    raises what connecting raised; ``close()`` ends the connection (after waiting for it)."""
+
+    def __init__(self, sched: Scheduler, say=print, timeout: float = 30.0, preload=()):
+        import threading
+
+        self._client, self._error = None, None
+        self._up, self._done = threading.Event(), threading.Event()
+        args = (sched, say, timeout, preload)
+        self._thread = threading.Thread(target=self._run, args=args, daemon=True,
+                                        name="rigkit-dask-connect")  # fmt: skip
+        self._thread.start()
+
+    def _run(self, *args) -> None:
+        # the client is closed in the thread that opened it (Dask keeps it in a context var)
+        try:
+            with connect(*args) as client:
+                self._client = client
+                self._up.set()
+                self._done.wait()
+        except BaseException as exc:  # handed to the caller by result()
+            self._error = exc
+        finally:
+            self._up.set()
+
+    def result(self):
+        self._up.wait()
+        if self._error is not None:
+            raise self._error
+        return self._client
+
+    def close(self) -> None:
+        self._done.set()
+        self._thread.join()
 
 
 def dashboard(client) -> str:
@@ -221,8 +282,9 @@ class DaskExecutor:
 
     chunk: frames per task, or None to size them so a task lasts about ``target_s`` seconds,
     from the median time per frame of the last chunks (starting at ``first`` frames, never
-    more than a worker's fair share: at least ``spread`` chunks per worker). in_flight: chunks
-    submitted per worker at a time, which bounds the client's memory. ``stats`` after the
+    more than a worker's fair share: at least ``spread`` chunks per worker, nor more than
+    ``max_frames``). in_flight: chunks submitted per worker at a time; with ``max_frames``
+    it bounds the client's memory. ``stats`` after the
     run: chunks, their sizes and seconds."""
 
     def __init__(
@@ -233,12 +295,30 @@ class DaskExecutor:
         first: int = 2,
         spread: int = 4,
         in_flight: int = 3,
+        max_frames: int = 256,
     ):
         if chunk is not None and chunk < 1:
             raise RigkitError("--chunk-frames N needs N >= 1")
-        self.client, self.chunk, self.target_s = client, chunk, target_s
+        self._client, self.chunk, self.target_s = client, chunk, target_s
         self.first, self.spread, self.in_flight = first, spread, in_flight
+        # a chunk's jobs and rows travel whole: at most this many frames a task (~0.5 s of
+        # 2 ms frames) keeps the client's messages in flight, and its memory, the same size
+        # from 1,000 frames to 100,000 (docs/scale.md, "The client's memory")
+        self.max_frames = max_frames
         self.stats: dict = {"chunks": 0, "sizes": [], "seconds": []}
+        self.task_s = target_s  # this run's: a stage's jobs may ask for longer tasks
+
+    @property
+    def client(self):
+        """The Dask client (waited for, when it is still :class:`Connecting`)."""
+        if isinstance(self._client, Connecting):
+            self._client = self._client.result()
+        return self._client
+
+    def ready(self) -> None:
+        """Wait for the connection, and raise its error, before a stage opens its batch (so
+        an unreachable scheduler leaves no manifest behind)."""
+        self.client  # noqa: B018
 
     def chunk_size(self, remaining: int, n_workers: int, per_frame_s: float | None) -> int:
         """Frames for the next task: ``target_s`` worth at the measured ``per_frame_s``, capped
@@ -248,9 +328,9 @@ class DaskExecutor:
         if per_frame_s is None:
             size = self.first
         else:
-            size = math.ceil(self.target_s / max(per_frame_s, 1e-6))
+            size = math.ceil(self.task_s / max(per_frame_s, 1e-6))
         fair = math.ceil(remaining / max(1, n_workers * self.spread))
-        return max(1, min(size, fair))
+        return max(1, min(size, fair, self.max_frames))
 
     def __call__(self, config, jobs: Sequence) -> Iterator[dict]:
         """The stages' executor (``fit_frames(..., executor=)``): ``batch.run_chunk`` over
@@ -259,15 +339,17 @@ class DaskExecutor:
         the client gave them, and the killed workers' temporaries are swept at the end."""
         from .batch import run_chunk
 
-        first = next(iter(jobs), None)
-        if first is None:
-            return
-        # one pass over the jobs for their folders (a set of a few), none kept
-        check_paths(
-            self.client,
-            {os.path.dirname(os.path.abspath(p)) for j in jobs for p in j.files()},
-            {os.path.dirname(os.path.abspath(p)) for j in jobs for p in j.outputs.values()},
-        )
+        folders = getattr(jobs, "folders", None)  # (inputs, outputs), known to the stage
+        if folders is None:  # one pass over the jobs for their folders (a set of a few)
+            if next(iter(jobs), None) is None:
+                return
+            folders = (
+                {os.path.dirname(os.path.abspath(p)) for j in jobs for p in j.files()},
+                {os.path.dirname(os.path.abspath(p)) for j in jobs for p in j.outputs.values()},
+            )
+        check_paths(self.client, *folders)
+        # a recording's task seeks first (~0.3 s): its jobs ask for longer tasks (task_s)
+        self.task_s = max(self.target_s, getattr(jobs, "task_s", 0.0))
         given: dict = {}  # stem -> the job as given, for the chunks in flight
 
         def prepare(part):
@@ -284,11 +366,11 @@ class DaskExecutor:
                 yield row
         finally:
             rows.close()  # the driver stopped (--on-error stop): cancel the chunks in flight
-            folders = {os.path.dirname(os.path.abspath(p)) for p in first.outputs.values()}
+            outs = folders[1]
             try:
-                sweep(self.client, folders)
+                sweep(self.client, outs)
             except Exception as exc:  # best effort: must not hide why the run ended
-                where = ", ".join(sorted(folders))
+                where = ", ".join(sorted(outs))
                 log.warning("could not sweep the workers' temporary files (%s); a later run "
                             "into %s removes them", exc, where)  # fmt: skip
 

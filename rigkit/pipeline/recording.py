@@ -21,7 +21,7 @@ import numpy as np
 from ..errors import RigkitError, given_by
 from ..io.realsense_frames import MAX_DEPTH_M
 from ..rig import Rig
-from .bag_worker import check_seekable, on_cluster, play_params
+from .bag_worker import Planned, check_seekable, on_cluster, play_params
 from .batch import (
     Batch,
     FrameJob,
@@ -30,6 +30,7 @@ from .batch import (
     commit,
     failed_row,
     manifest_path,
+    ready,
 )
 from .fit import (
     FitRun,
@@ -202,7 +203,7 @@ def fit_recording(
             max_skew_ms=depth_skew,
             max_depth=max_depth,
             aligner=depth_aligner() if executor is None else None,
-            **({} if executor is None else {"decode": False}),
+            **({} if executor is None else {"decode": False}),  # (a ROS bag has no decode=)
         )
         first_t: list = []  # the first frame's time: the origin of the seek positions
         if times is None:  # one image without a time: it takes the first recorded frame
@@ -267,15 +268,20 @@ def fit_recording(
 
         folders = {Path(p).parent for p in outs(monos[0].stem).values()}
         made = [f for f in sorted(folders) if not f.exists()]  # by this run, if it writes none
+        ready(executor)  # a cluster connected before the manifest is opened
         try:
             with Batch(config, manifest_path(out, many), on_error, resume, folders) as batch:
                 if executor is None:
                     summary = batch.consume(rows())
                 else:
-                    planned = [
-                        (_bag_job(monos[order[k]], fr, rec, outs, play["path"], first_t, skew))
-                        for k, fr, skew in pairs
-                    ]
+                    planned = Planned(
+                        (_bag_job(monos[order[k]], fr, rec, outs, play["path"], first_t, skew)
+                         for k, fr, skew in pairs),
+                        len(monos),
+                        ({str(m.parent.resolve()) for m in monos} | {play["path"]},
+                         {str(Path(p).parent.resolve()) for p in outs(monos[0].stem).values()}),
+                        batch.is_done,
+                    )  # fmt: skip
                     summary = on_cluster(executor, batch, config, planned, jobs, skews, progress)
                 _fail_lost(batch, rec, bag, monos, order, jobs, outs, config.digest, direct)
         finally:
