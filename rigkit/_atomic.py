@@ -138,10 +138,13 @@ def stray_temporaries(folder) -> list[Path]:
     if not folder.is_dir():
         return []
     out = []
-    for p in folder.iterdir():
-        m = _TEMP_RE.match(p.name)
-        if m and m["host"] == _HOST and not _alive(int(m["pid"])) and p.is_file():
-            out.append(p)
+    # os.scandir streams the entries: Path.iterdir lists the whole folder first, which for
+    # an output folder of 100,000 frames (200,000 files) was the client's peak memory
+    with os.scandir(folder) as entries:
+        for e in entries:
+            m = _TEMP_RE.match(e.name)
+            if m and m["host"] == _HOST and not _alive(int(m["pid"])) and e.is_file():
+                out.append(folder / e.name)
     return sorted(out)
 
 
