@@ -118,6 +118,14 @@ def connect(spec: str | Scheduler, say: Callable[[str], None] = print, timeout: 
         # kept the jobs of a whole run in the client (and in a local cluster's scheduler, in
         # this process): +42 MiB at 100,000 tiny frames (docs/scale.md). Keep 16.
         stack.enter_context(dask.config.set({"distributed.admin.low-level-log-length": 16}))
+        # A nanny starts its worker with MALLOC_TRIM_THRESHOLD_=65536, which turns off glibc's
+        # dynamic mmap threshold: every large numpy/OpenCV temporary is then mmapped and
+        # faulted in afresh. That made `fit --method feature` at 1080p 35-40 % slower than
+        # the same frames in a plain process (docs/scale.md). A local cluster's workers get
+        # the same allocator as a plain run; dask's thread caps (OMP_NUM_THREADS=1, ...) stay.
+        env = dict(dask.config.get("distributed.nanny.pre-spawn-environ", {}) or {})
+        env.pop("MALLOC_TRIM_THRESHOLD_", None)
+        stack.enter_context(dask.config.set({"distributed.nanny.pre-spawn-environ": env}))
         if sched.address is None:
             cluster = stack.enter_context(
                 dd.LocalCluster(

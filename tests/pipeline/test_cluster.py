@@ -430,3 +430,17 @@ def test_scheduler_flags_refuse_in_one_sentence(tmp_path, capsys, monkeypatch):
     err = capsys.readouterr().err
     assert "install it with: pip install 'rigkit[cluster]'" in err and "Traceback" not in err
     assert not (tmp_path / "o").exists()
+
+
+def _trim_threshold():
+    import os
+
+    return os.environ.get("MALLOC_TRIM_THRESHOLD_")
+
+
+def test_a_local_clusters_workers_keep_the_plain_allocator():
+    # Dask's nanny default MALLOC_TRIM_THRESHOLD_=65536 made feature fits 35-40 % slower
+    # than in a plain process (docs/scale.md): a local cluster must not set it
+    with cluster.connect("local:1", say=lambda s: None) as client:
+        seen = client.run(_trim_threshold)
+    assert list(seen.values()) == [None]
