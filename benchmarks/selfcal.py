@@ -222,24 +222,33 @@ def speed(cache: Path, repeats: int) -> dict:
     cv2.setNumThreads(n_all)
     auto = FITTERS["auto"](fill=False)
     auto.calibrate(frames, rig["realsense"])
-    rep = FITTERS["reproject"]()
-    ta, tr = [], []
+    # the same rig for the filled variants: auto's default fill, its median fill, reproject's
+    fitters = {
+        "auto per frame after calibration": (auto, False),
+        "reproject per frame": (FITTERS["reproject"](), True),
+        "auto + fill per frame": (FITTERS["auto"](), False),
+        "auto + fill median per frame": (FITTERS["auto"](fill_method="median"), False),
+        "reproject + fill per frame": (FITTERS["reproject"](fill=True), True),
+    }
+    for f, _ in fitters.values():
+        f.calibration = auto.calibration
+    times = {k: [] for k in fitters}
     for k in range(max(repeats, 5) * len(frames)):  # interleaved, warm (JIT compiled)
         mono, color, depth = frames[k % len(frames)]
-        t0 = time.perf_counter()
-        auto.fit(mono, color, depth)
-        ta.append(time.perf_counter() - t0)
-        t0 = time.perf_counter()
-        rep.fit(mono, color, depth, auto.calibration.rig)
-        tr.append(time.perf_counter() - t0)
-    out["auto per frame after calibration"] = float(np.median(ta[len(frames) :]))
-    out["reproject per frame"] = float(np.median(tr[len(frames) :]))
+        for label, (f, needs_rig) in fitters.items():
+            t0 = time.perf_counter()
+            f.fit(mono, color, depth, auto.calibration.rig if needs_rig else None)
+            times[label].append(time.perf_counter() - t0)
+    for label, ts in times.items():
+        out[label] = float(np.median(ts[len(frames) :]))
     print("\n| timing (median) | s |")
     print("| --- | ---: |")
     for k, v in out.items():
         print(f"| {k} | {v:.3f} |")
     ratio = out["auto per frame after calibration"] / out["reproject per frame"]
     print(f"auto / reproject per frame: {ratio:.2f}")
+    for fill in ("auto + fill per frame", "auto + fill median per frame"):
+        print(f"{fill} / reproject + fill: {out[fill] / out['reproject + fill per frame']:.2f}")
     return out
 
 
@@ -255,7 +264,8 @@ def middlebury(
     self-calibrate falls back to feature robust, as auto's fit does); ``auto-fill-view`` fills
     only inside the RealSense's view, as reproject-fill does (``fill_outside=false``);
     ``auto-fill-reach`` fills as far as ``fill_reach`` only (``fill_all=false``); ``auto-fill``
-    is auto's default (then the nearest depth for what is left); ``reach+robust`` gives what
+    is auto's default (then the row's depth outside the view, the nearest depth for what is
+    left); ``auto-fill-median`` is ``fill_method=median``; ``reach+robust`` gives what
     auto-fill-reach leaves robust's depth instead (robust's transfer as the alternative)."""
     from transfer_middlebury import low_texture
 
@@ -271,6 +281,7 @@ def middlebury(
         "auto-fill-view": {"fill_outside": False, "fill_all": False, "selfcal": sc},
         "auto-fill-reach": {"fill_all": False, "selfcal": sc},
         "auto-fill": {"selfcal": sc},
+        "auto-fill-median": {"fill_method": "median", "selfcal": sc},
     }
     others = {
         "reproject": ("reproject", {}),
@@ -311,7 +322,7 @@ def middlebury(
                         res = got[label] = fitter.fit(mono, color, f.rs_depth, only_rs)
                         g[label] = depth_metrics(res.depth, f.gt, f.mask)["good_rate"]
                     g["auto_source"] = res.info["rig_source"]["source"]
-                    auto_fill = res  # the last of autos
+                    auto_fill = got["auto-fill"]
                     for label, (method, opts) in others.items():
                         try:
                             res = FITTERS[method](**opts).fit(mono, color, f.rs_depth, f.rig)
@@ -355,10 +366,15 @@ def middlebury(
                 print(f"#   mean ({texture}, {cond}) auto-fill's pixels: " + _pixels_line(mean_px))
             print(
                 f"mean ({texture}, {cond}, {len(rs)} frames): "
-                + ", ".join(f"{k} {v:.3f}" for k, v in m.items())
+                + ", ".join(f"{k} {v:.4f}" for k, v in m.items())
                 + f"; worst auto / reproject {worst:.3f}; auto-fill above robust on {above} "
-                f"and at least as good on {as_good} of {len(rs)} (smallest margin {margin:+.3f}); "
+                f"and at least as good on {as_good} of {len(rs)} (smallest margin {margin:+.4f}); "
                 f"fell back to robust on {fell}"
+            )
+            med = [r["auto-fill-median"] - r["robust"] for r in rs]
+            print(
+                f"  auto-fill-median - robust: mean {np.mean(med):+.4f}, at least as good on "
+                f"{sum(v >= -0.0005 for v in med)} of {len(rs)} (smallest margin {min(med):+.4f})"
             )
     return rows
 

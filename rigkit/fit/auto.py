@@ -64,8 +64,18 @@ class AutoFitter(FitterBase):
         # (docs/selfcal.md)
         "fill_all": Option(
             True,
-            "after the fill, every pixel still without depth takes the nearest one (FILLED)",
+            "after the fill, every pixel still without depth takes a depth (FILLED): outside "
+            "the RealSense's view the nearest one along its row, else the nearest one",
             bool,
+        ),
+        # the median of three edge-aware fills (rigkit.densify_auto): better with a
+        # well-textured mono image, worse with a poor one (low contrast, blur, plain
+        # patches), and about 2-3 times the fill's cost: docs/selfcal.md, "The fill"
+        "fill_method": choice(
+            "guided",
+            ("guided", "median"),
+            "guided: reproject's fill; median: the median of it, OpenCV's fast global "
+            "smoother and domain transform (for well-textured scenes)",
         ),
         "fallback": choice(
             "robust",
@@ -187,20 +197,25 @@ class AutoFitter(FitterBase):
         return res
 
     def _fill(self, res: DepthResult, mono) -> DepthResult:
-        """reproject's hole fill (``rigkit.densify.fill_holes``), with OUTSIDE pixels too when
-        ``fill_outside``; then, with ``fill_all``, the nearest depth for every pixel of those
-        codes that is still unknown (``rigkit.densify.fill_nearest``)."""
-        from ..densify import DEFAULT_FILL_CODES, fill_holes, fill_nearest
+        """reproject's hole fill (``rigkit.densify.fill_holes``, through
+        ``rigkit.densify_auto.fill_auto``), with OUTSIDE pixels too when ``fill_outside``;
+        with ``fill_method`` median, each filled pixel the median of three fills; then, with
+        ``fill_all``, every pixel of those codes still unknown takes a depth: an OUTSIDE one its
+        row's, the rest the nearest (``rigkit.densify.fill_nearest``)."""
+        from ..densify import DEFAULT_FILL_CODES, fill_nearest
+        from ..densify_auto import fill_auto
 
         t1 = time.perf_counter()
         codes = DEFAULT_FILL_CODES + ((Support.OUTSIDE,) if self.conf["fill_outside"] else ())
-        depth, support = fill_holes(
+        depth, support = fill_auto(
             res.depth,
             mono,
             res.support,
             reach=int(self.conf["fill_reach"]),
             sigma_color=float(self.conf["fill_sigma"]),
             fill_codes=codes,
+            rows_beyond_reach=bool(self.conf["fill_all"]),
+            median=self.conf["fill_method"] == "median",
         )
         if self.conf["fill_all"]:
             depth, support = fill_nearest(depth, support, codes)

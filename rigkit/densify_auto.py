@@ -1,0 +1,131 @@
+"""``auto``'s hole fill: ``densify.fill_holes`` with the strip outside the RealSense's view
+continued along the rows, and optionally the median of three edge-aware fills.
+
+``fill_auto`` fills the pixels that ``rigkit.densify.fill_holes`` fills (the same support codes,
+the same ``reach``, marked FILLED), with ``fill_holes``' value, and adds:
+
+- **Rows for the strip outside the view** (``rows_beyond_reach``, ``auto``'s ``fill_all``).
+  Pixels outside the RealSense's view (``row_codes``, OUTSIDE) farther than ``reach`` from
+  known depth take their **row background** (the farther of the nearest known depths left and
+  right in the row; in the strip beside the image, the nearest known depth along the row) where
+  the row holds known depth, before ``densify.fill_nearest`` finishes the rest with the nearest
+  depth in any direction. The strip the RealSense cannot see lies along the baseline, which
+  runs along the rows (as ``fill_holes``' background prior assumes), so the row keeps the
+  surface that the strip continues.
+- **The median of three fills** (``median=True``, ``auto``'s ``--set fill_method=median``). Each
+  filled pixel takes the median of three normalized convolutions of the same far-side sources
+  (``densify._far_side``: the background prior), each guided by the mono image in its own way:
+  ``fill_holes`` itself (OpenCV's guided filter, radius 8, then its coarse levels); OpenCV's
+  fast global smoother (``cv2.ximgproc.createFastGlobalSmootherFilter``, lambda 100, sigma
+  colour 8), ``FGS(z * w) / FGS(w)``; OpenCV's domain transform (``cv2.ximgproc.createDTFilter``,
+  recursive, sigma spatial 100, sigma colour 32), the same way. With a well-textured guide
+  they err in different places and the median keeps the value two agree on; with a poor
+  guide (low contrast, blur, plain patches) the two global filters leak along the same weak
+  edges and outvote the guided filter, so it is not the default. With it, the ``row_codes``
+  pixels that the full-size guided filter does not reach (no far-side source within about
+  twice its radius: ``fill_holes``' own test) take their row background too (measured as one
+  configuration with the median).
+
+Measured in ``benchmarks/fill_auto.py`` against each part and the library baselines alone
+(docs/selfcal.md, "The fill").
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+from . import densify
+from .support import Support
+
+FGS_LAMBDA, FGS_SIGMA = 100.0, 8.0  # OpenCV's FGS: smoothness, colour sigma (grey levels)
+DT_SIGMA_S, DT_SIGMA_C = 100.0, 32.0  # OpenCV's domain transform: spatial (px), colour sigma
+ROW_CODES = (Support.OUTSIDE,)
+# the global filters' weight decays across each colour edge (the domain transform's by
+# exp(-contrast / sigma) per edge), so a hole behind several edges still has a well-defined
+# ratio at a weight of 1e-4 or less: 1e-3 left 31 % of art's pixels without the domain
+# transform's value, 1e-6 scores 0.9045 against 0.9032 on the degraded seeds 1 and 2
+# (benchmarks/fill_auto.py; not the dev frames); float32 holds the ratio far below that
+_MIN_WEIGHT = 1e-6
+
+
+def fill_auto(
+    depth: np.ndarray,
+    guide: np.ndarray,
+    support: np.ndarray | None = None,
+    reach: float = 24.0,
+    sigma_color: float = 16.0,
+    fill_codes=densify.DEFAULT_FILL_CODES,
+    radius: int = 8,
+    jump: float = 0.1,
+    row_codes=ROW_CODES,
+    rows_beyond_reach: bool = False,
+    median: bool = False,
+) -> tuple[np.ndarray, np.ndarray]:
+    """``rigkit.densify.fill_holes``, with rows for the strip outside the view and optionally
+    the median of three fills (module docstring).
+
+    depth: H x W float32 metres, NaN unknown. guide: H x W x 3 uint8 BGR (or H x W grey) image
+    of the same camera. support: H x W uint8 ``Support`` codes, or None. reach, sigma_color,
+    fill_codes, radius, jump: as ``fill_holes`` (which checks them). row_codes: the codes (of
+    those in fill_codes) that the rows rules apply to. rows_beyond_reach: their pixels farther
+    than ``reach`` from known depth take their row background, where their row holds known
+    depth (the rest stays unknown: ``densify.fill_nearest`` completes the map). median: every
+    filled pixel takes the median of the three fills, and the ``row_codes`` pixels that the
+    full-size guided filter does not reach take their row background too. Returns (depth
+    H x W float32 metres, support H x W uint8 with filled pixels FILLED): new arrays; known
+    pixels keep their depth.
+    """
+    out, sup = densify.fill_holes(
+        depth, guide, support, reach, sigma_color, fill_codes, radius, jump
+    )
+    unknown = ~(np.asarray(depth) > 0)  # True for NaN
+    new = (sup == Support.FILLED) & unknown
+    codes = (
+        np.where(unknown, Support.UNKNOWN, Support.OBSERVED).astype(np.uint8)
+        if support is None
+        else np.asarray(support).astype(np.uint8)
+    )
+    rows = unknown & (_lut(row_codes) & _lut(fill_codes))[codes]
+    if not ((median and new.any()) or (rows_beyond_reach and rows.any())):
+        return out, sup
+    z = np.where(unknown, 0, depth).astype(np.float32)
+    background = densify._row_background(z)
+    if median and new.any():
+        src, zsrc = densify._far_side(z, radius, jump, background)
+        fgs = cv2.ximgproc.createFastGlobalSmootherFilter(guide, FGS_LAMBDA, FGS_SIGMA)
+        dt = cv2.ximgproc.createDTFilter(guide, DT_SIGMA_S, DT_SIGMA_C, cv2.ximgproc.DTF_RF)
+        a = out[new]
+        b = _normalized(fgs, src, zsrc)[new]
+        c = _normalized(dt, src, zsrc)[new]
+        # median of three; where a global filter found no source, the guided filter's value
+        both = (b > 0) & (c > 0)
+        med = np.maximum(np.minimum(a, b), np.minimum(np.maximum(a, b), c))
+        out[new] = np.where(both, med, a)
+        rows_new = rows & new
+        if rows_new.any():
+            # not reached at full size: fill_holes' own test (its guided filter's weight)
+            grey = guide if guide.ndim == 2 else cv2.cvtColor(guide, cv2.COLOR_BGR2GRAY)
+            gf = cv2.ximgproc.createGuidedFilter(grey, radius, float(sigma_color) ** 2)
+            far = ~(gf.filter(src) > densify._MIN_WEIGHT)
+            take = rows_new & far & (background > 0)
+            out[take] = background[take]
+    if rows_beyond_reach:
+        take = rows & ~new & (background > 0)
+        out[take] = background[take]
+        sup[take] = Support.FILLED
+    return out, sup
+
+
+def _normalized(f, w: np.ndarray, zw: np.ndarray) -> np.ndarray:
+    """f(z w) / f(w) (float32 metres), 0 where the filtered weight is under _MIN_WEIGHT."""
+    num, den = f.filter(zw), f.filter(w)
+    est = np.zeros_like(num)
+    np.divide(num, den, out=est, where=den > _MIN_WEIGHT)
+    return est
+
+
+def _lut(codes) -> np.ndarray:
+    lut = np.zeros(256, bool)
+    lut[[int(c) for c in codes]] = True
+    return lut
