@@ -80,17 +80,20 @@ def fill_auto(
         depth, guide, support, reach, sigma_color, fill_codes, radius, jump
     )
     unknown = ~(np.asarray(depth) > 0)  # True for NaN
-    new = (sup == Support.FILLED) & unknown
     codes = (
         np.where(unknown, Support.UNKNOWN, Support.OBSERVED).astype(np.uint8)
         if support is None
         else np.asarray(support).astype(np.uint8)
     )
-    rows = unknown & (_lut(row_codes) & _lut(fill_codes))[codes]
-    if not ((median and new.any()) or (rows_beyond_reach and rows.any())):
+    lut = (_lut(row_codes) & _lut(fill_codes)).view(np.uint8)
+    rows = cv2.LUT(codes, lut).view(bool) & unknown  # a row code, to fill
+    left = rows & (sup != Support.FILLED) if rows_beyond_reach else None  # beyond reach
+    has_left = left is not None and left.any()
+    if not (median or has_left):
         return out, sup
     z = np.where(unknown, 0, depth).astype(np.float32)
     background = densify._row_background(z)
+    new = (sup == Support.FILLED) & unknown
     if median and new.any():
         src, zsrc = densify._far_side(z, radius, jump, background)
         fgs = cv2.ximgproc.createFastGlobalSmootherFilter(guide, FGS_LAMBDA, FGS_SIGMA)
@@ -110,8 +113,8 @@ def fill_auto(
             far = ~(gf.filter(src) > densify._MIN_WEIGHT)
             take = rows_new & far & (background > 0)
             out[take] = background[take]
-    if rows_beyond_reach:
-        take = rows & ~new & (background > 0)
+    if has_left:
+        take = left & (background > 0)
         out[take] = background[take]
         sup[take] = Support.FILLED
     return out, sup
