@@ -160,8 +160,9 @@ def test_auto_fill_reaches_outside_the_realsense_view_and_is_right_there(rig, fr
     rel = np.abs(res.depth[got] / gt[got] - 1)
     assert np.median(rel) < 0.06 and np.mean(rel < 0.05) > 0.4 and np.mean(rel < 0.2) > 0.9
     assert res.info["counts"]["outside"] == int(np.sum(res.support == Support.OUTSIDE))
-    # the default (fill_all) completes the map: what the reach left takes the nearest depth,
-    # marked FILLED, and every pixel the reach filled stays as it was
+    # the default (fill_all) completes the map: what the reach left takes its row's depth
+    # outside the view, else the nearest depth, marked FILLED; every pixel the reach filled
+    # stays as it was
     full = FITTERS["auto"]().fit(mono, color, depth, rig)
     left = ~np.isfinite(res.depth)
     assert left.sum() > 500 and np.isfinite(full.depth).all()
@@ -170,10 +171,12 @@ def test_auto_fill_reaches_outside_the_realsense_view_and_is_right_there(rig, fr
     assert np.array_equal(full.support[~left], res.support[~left])
     assert full.info["counts"]["unknown"] == full.info["counts"]["outside"] == 0
     # most of them see no surface at all (above the room's walls: depth there is made up,
-    # and marked so); those on the walls and floor lie within 20 % (measured: median 7 %)
+    # and marked so); those on the walls and floor (a 4 px column at the right border) lie
+    # within 20 % (measured: median 12 %, 4 of 50 within 5 %; the nearest depth in 2-D, the
+    # rule before the rows: median 7 %, 2 of 50)
     ev = left & np.isfinite(gt)
     rel = np.abs(full.depth[ev] / gt[ev] - 1)
-    assert ev.sum() >= 30 and np.median(rel) < 0.12 and np.mean(rel < 0.2) > 0.9
+    assert ev.sum() >= 30 and np.median(rel) < 0.15 and np.mean(rel < 0.2) > 0.9
 
 
 def test_too_few_inliers_after_the_fit_are_refused(rig, frames):
