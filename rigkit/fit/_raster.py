@@ -25,7 +25,7 @@ from numba import njit
 
 from ._jit import light_caches
 from ._raster_cells import cell_rows2, cell_rows3, cell_rows4
-from ._raster_project import _project_row
+from ._raster_project import _fill_row, _project_row, _rays_of_row, _span
 from ._raster_scalar import cell
 from ._raster_types import (
     CELL_DONE,
@@ -73,54 +73,107 @@ def border_footprints(g, corners, P, shape, ratio, fp, i0, i1):
     corners: the source's corner rays ((h+1) x (w+1) x 2 float32); P: the packed projection
     (``_raster_project.pack``). Built once per call, while these rows are in the cache, so
     ``rasterise`` only paints them (``_footprint_box`` says how)."""
+    s = _border_scratch(g.IZ.shape[1])
+    c = P.copy()  # scalars from a private copy: no aliasing with the outputs
+    for i in range(i0, i1):
+        _border_row(g, corners, c, shape, 1.0 / ratio, fp, i, s)
+
+
+@njit(cache=True, nogil=True)
+def prepare_rows(g, rays, P, fallback, corners, shape, ratio, fp, i0, i1):
+    """Everything per source row for rows [i0, i1), in one pass while each row is in the
+    cache: ``_raster_project.place_rows`` (stand-ins, projection, span), ``full_cells`` and
+    ``border_footprints``, the same results as those three one after the other.
+
+    Row r is placed, then cell row r - 1 classified (it needs rows r - 1 and r), then pixel
+    row r - 1's footprints (they need cell rows r - 2 and r - 1). So that threads running
+    neighbouring ranges need no barrier between the three, each also places the rows just
+    outside its range (i0 - 1 and i1) and classifies cell row i0 - 1: the range's neighbours
+    compute those too, and both write the same final values (the stand-in row is built in a
+    private row first, so no thread ever reads another's half-done row)."""
+    depth, fill, U, V, IZ = g.depth, g.fill, g.U, g.V, g.IZ
+    h, w = depth.shape
+    c = P.copy()  # scalars from a private copy: no aliasing with the outputs
+    ray_row = np.empty(w, np.float32)  # a pinhole source's y/z, repeated along a row
+    fill_row = np.empty(w, np.float32)
+    s = _border_scratch(w)
+    inv_ratio = 1.0 / ratio
+    p0, p1 = max(i0 - 1, 0), min(i1 + 1, h)
+    for r in range(p0, i1 + 1):
+        if r < p1:
+            _place_row(depth[r], fallback, fill_row, fill[r], rays, r, ray_row, c, U, V, IZ)
+            g.lo[r], g.hi[r] = _span(V[r])
+        q = r - 1
+        if q >= p0 and q < h - 1:
+            _full_row(depth[q], depth[q + 1], IZ[q], IZ[q + 1], ratio, g.full[q + 1, 1:])
+        if q >= i0 and q < i1:
+            _border_row(g, corners, c, shape, inv_ratio, fp, q, s)
+
+
+@njit(cache=True, inline="always")
+def _place_row(d, fallback, own, fill_i, rays, i, ray_row, c, U, V, IZ):
+    """Source row i of ``place_rows`` without its span: the stand-ins into the private row
+    ``own``, then copied into ``fill_i`` (final values only: see ``prepare_rows``)."""
+    _fill_row(d, fallback, own)
+    rxi, ryi = _rays_of_row(rays, i, ray_row)
+    _project_row(d, rxi, ryi, own, c, U[i], V[i], IZ[i])
+    fill_i[:] = own
+
+
+@njit(cache=True, inline="always")
+def _border_scratch(w):
+    """Scratch rows of ``_border_row``, allocated once per kernel call: the border-pixel mask
+    (uint8, padded to whole 8-byte words, which stay 0), their columns (int32) and their
+    corners' rays, depths and projections (11 x w float32)."""
+    mask = np.zeros((w + 7) // 8 * 8, np.uint8)
+    return mask, np.empty(w, np.int32), np.empty((11, w), np.float32)
+
+
+@njit(cache=True, inline="always")
+def _border_row(g, corners, c, shape, inv_ratio, fp, i, s):
+    """Pixel row i of ``border_footprints`` (c: a private copy of P; s: ``_border_scratch``)."""
     depth, U, V, IZ, full = g.depth, g.U, g.V, g.IZ, g.full
     H, W = shape
     w = IZ.shape[1]
-    inv_ratio = 1.0 / ratio
     one = np.uint8(1)
-    w8 = (w + 7) // 8 * 8
-    mask = np.zeros(w8, np.uint8)  # padded to whole 8-byte words, which stay 0
+    mask, cols, t = s
     words = mask.view(np.uint64)
-    cols = np.empty(w, np.int32)
     # the two corners' rays and depths of a row's border pixels, gathered, so that one call of
     # the vectorised ``_project_row`` per corner places them all
-    t = np.empty((11, w), np.float32)
     rx1, ry1, rx2, ry2, z = t[0], t[1], t[2], t[3], t[4]
     u1, v1, w1, u2, v2, w2 = t[5], t[6], t[7], t[8], t[9], t[10]
-    c = P.copy()  # scalars from a private copy: no aliasing with the outputs
-    for i in range(i0, i1):
-        # a uint8 mask in one branch-free (vectorised) loop, then a compaction that skips
-        # 8 pixels at a time where none is a border pixel (most of a row): five times faster
-        # than one loop with "and"
-        iz, f1, f2 = IZ[i], full[i], full[i + 1]
-        for j in range(w):
-            four = np.uint8(f1[j] & f1[j + 1] & f2[j] & f2[j + 1])
-            mask[j] = np.uint8(iz[j] > 0) & (one - four)
-        n = 0
-        for k in range(w8 // 8):
-            if words[k] != 0:
-                for j in range(8 * k, 8 * k + 8):
-                    cols[n] = j
-                    n += mask[j]
-        for k in range(n):
-            j = cols[k]
-            rx1[k], ry1[k] = corners[i + 1, j + 1, 0], corners[i + 1, j + 1, 1]
-            rx2[k], ry2[k] = corners[i, j + 1, 0], corners[i, j + 1, 1]
-            z[k] = depth[i, j]
-        _project_row(z[:n], rx1[:n], ry1[:n], z[:n], c, u1[:n], v1[:n], w1[:n])
-        _project_row(z[:n], rx2[:n], ry2[:n], z[:n], c, u2[:n], v2[:n], w2[:n])
-        m = 0
-        for k in range(n):
-            j = cols[k]
-            ok, x0, x1, y0, y1 = _footprint_box(
-                (U[i, j], V[i, j]), (u1[k], v1[k], w1[k]), (u2[k], v2[k], w2[k]), H, W
-            )
-            if ok:
-                fp.boxes[i, m, 0], fp.boxes[i, m, 1] = x0, x1
-                fp.boxes[i, m, 2], fp.boxes[i, m, 3] = y0, y1
-                fp.izs[i, m] = IZ[i, j] * inv_ratio
-                m += 1
-        fp.count[i] = m
+    # a uint8 mask in one branch-free (vectorised) loop, then a compaction that skips
+    # 8 pixels at a time where none is a border pixel (most of a row): five times faster
+    # than one loop with "and"
+    iz, f1, f2 = IZ[i], full[i], full[i + 1]
+    for j in range(w):
+        four = np.uint8(f1[j] & f1[j + 1] & f2[j] & f2[j + 1])
+        mask[j] = np.uint8(iz[j] > 0) & (one - four)
+    n = 0
+    for k in range(mask.shape[0] // 8):
+        if words[k] != 0:
+            for j in range(8 * k, 8 * k + 8):
+                cols[n] = j
+                n += mask[j]
+    for k in range(n):
+        j = cols[k]
+        rx1[k], ry1[k] = corners[i + 1, j + 1, 0], corners[i + 1, j + 1, 1]
+        rx2[k], ry2[k] = corners[i, j + 1, 0], corners[i, j + 1, 1]
+        z[k] = depth[i, j]
+    _project_row(z[:n], rx1[:n], ry1[:n], z[:n], c, u1[:n], v1[:n], w1[:n])
+    _project_row(z[:n], rx2[:n], ry2[:n], z[:n], c, u2[:n], v2[:n], w2[:n])
+    m = 0
+    for k in range(n):
+        j = cols[k]
+        ok, x0, x1, y0, y1 = _footprint_box(
+            (U[i, j], V[i, j]), (u1[k], v1[k], w1[k]), (u2[k], v2[k], w2[k]), H, W
+        )
+        if ok:
+            fp.boxes[i, m, 0], fp.boxes[i, m, 1] = x0, x1
+            fp.boxes[i, m, 2], fp.boxes[i, m, 3] = y0, y1
+            fp.izs[i, m] = IZ[i, j] * inv_ratio
+            m += 1
+    fp.count[i] = m
 
 
 @njit(cache=True, inline="always")

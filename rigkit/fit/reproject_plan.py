@@ -209,27 +209,26 @@ def _run(depth: np.ndarray, plan: ReprojectPlan, scratch: _Scratch):
     rows = _splits(h, plan.threads)
     bands = _splits(H, 1 if plan.threads == 1 else 4 * plan.threads)  # more bands: balance
 
-    _each(pool, lambda a, b: _raster_project.place_rows(g, rays, P, fallback, a, b), rows)
-    _each(pool, lambda a, b: _raster.full_cells(g, lim.ratio, a, b), rows)
-
-    def field_of_view():
-        # what the RealSense frame covers is HOLE unless depth or OCCLUDED lands on it: one
-        # fillPoly over the whole image (each call costs about its polygon's 4,000 edges, so
-        # one call per band cost 1.3 ms of CPU at 1080p with 8 bands instead of 0.2 ms, and
-        # left two boundary pixels out at 4K)
-        reason[:] = 0
-        poly = _raster.fov_polygon(g.U, g.V)
-        if len(poly) >= 3:
-            pts = np.round(poly * 16).astype(np.int32)  # 4 fraction bits
-            cv2.fillPoly(reason, [pts], int(_raster.REASON_HOLE), cv2.LINE_8, 4)
-
-    # in this thread while the pool places the footprint boxes (OpenCV releases the GIL)
+    # One task per range of source rows does all the per-row work (``prepare_rows``: rows
+    # just outside its range are computed by both neighbours, so no barrier in between);
+    # this thread meanwhile clears the reasons.
     _each(
         pool,
-        lambda a, b: _raster.border_footprints(g, rays.corners, P, (H, W), lim.ratio, fp, a, b),
+        lambda a, b: _raster.prepare_rows(
+            g, rays, P, fallback, rays.corners, (H, W), lim.ratio, fp, a, b
+        ),
         rows,
-        meanwhile=field_of_view,
+        meanwhile=lambda: reason.fill(0),
     )
+    # What the RealSense frame covers is HOLE unless depth or OCCLUDED lands on it: one
+    # fillPoly over the whole image (each call costs about its polygon's 4,000 edges, so one
+    # call per band cost 1.3 ms of CPU at 1080p with 8 bands instead of 0.2 ms, and left two
+    # boundary pixels out at 4K). It needs the border rows' placement, so it runs here,
+    # between the two pool phases (0.4 ms at 1080p).
+    poly = _raster.fov_polygon(g.U, g.V)
+    if len(poly) >= 3:
+        pts = np.round(poly * 16).astype(np.int32)  # 4 fraction bits
+        cv2.fillPoly(reason, [pts], int(_raster.REASON_HOLE), cv2.LINE_8, 4)
 
     def band(a, b):
         # One task per band of target rows, from zeroing the depth to the support codes, so
