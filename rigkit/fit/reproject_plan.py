@@ -15,6 +15,7 @@ the figures.
 from __future__ import annotations
 
 import os
+import threading
 import weakref
 from concurrent.futures import ThreadPoolExecutor
 
@@ -114,8 +115,8 @@ class _Shared:
         self.r2max = max_radius2(dst)
         self.spare: list[dict] = []  # scratch sets between calls, one per concurrent call
         self.pool = None
-        if threads > 1:
-            self.pool = ThreadPoolExecutor(threads, thread_name_prefix="rigkit-reproject")
+        if threads > 1:  # the calling thread works too (``_each``): threads - 1 in the pool
+            self.pool = ThreadPoolExecutor(threads - 1, thread_name_prefix="rigkit-reproject")
             weakref.finalize(self, self.pool.shutdown, wait=False)
 
 
@@ -205,20 +206,20 @@ def _run(depth: np.ndarray, plan: ReprojectPlan, scratch: _Scratch):
     fallback = _raster_project.known_mean(depth[::8, ::8])
     buf = np.empty((H, W), np.float32)  # each band zeroes its own rows (in its thread)
     reason = np.empty((H, W), np.uint8)
-    pool = plan._shared.pool
+    pool, workers = plan._shared.pool, plan.threads - 1
     rows = _splits(h, plan.threads)
     bands = _splits(H, 1 if plan.threads == 1 else 4 * plan.threads)  # more bands: balance
 
+    reason.fill(0)
     # One task per range of source rows does all the per-row work (``prepare_rows``: rows
-    # just outside its range are computed by both neighbours, so no barrier in between);
-    # this thread meanwhile clears the reasons.
+    # just outside its range are computed by both neighbours, so no barrier in between).
     _each(
         pool,
+        workers,
         lambda a, b: _raster.prepare_rows(
             g, rays, P, fallback, rays.corners, (H, W), lim.ratio, fp, a, b
         ),
         rows,
-        meanwhile=lambda: reason.fill(0),
     )
     # What the RealSense frame covers is HOLE unless depth or OCCLUDED lands on it: one
     # fillPoly over the whole image (each call costs about its polygon's 4,000 edges, so one
@@ -238,7 +239,7 @@ def _run(depth: np.ndarray, plan: ReprojectPlan, scratch: _Scratch):
         _raster.rasterise(g, fp, lim, plan.K, rows_ab)
         return _raster.finish(rows_ab, _CODES, lim.ratio)
 
-    return buf, reason, sum(_each(pool, band, bands))
+    return buf, reason, sum(_each(pool, workers, band, bands))
 
 
 class _Scratch:
@@ -266,18 +267,39 @@ def _splits(n: int, parts: int) -> list[tuple[int, int]]:
     return [(a, b) for a, b in zip(edges[:-1], edges[1:], strict=True) if b > a]
 
 
-def _each(pool: ThreadPoolExecutor | None, fn, ranges, meanwhile=None):
-    """Run ``fn(start, stop)`` for every range (in the pool when there are several), and
-    ``meanwhile()`` (if given) in this thread while the pool works."""
+def _each(pool: ThreadPoolExecutor | None, workers: int, fn, ranges) -> list:
+    """``fn(start, stop)`` for every range, in order of the ranges, returning the results.
+
+    With a pool (of ``workers`` threads), its threads and this one take the next range in turn
+    until none is left: the calling thread works instead of waiting (with as many pool threads
+    as cores, it competed with them for a core at every phase), and a thread that finishes
+    early takes more ranges.
+    A pool thread busy with another call simply takes none, so concurrent calls cannot wait
+    on each other."""
     if len(ranges) == 1 or pool is None:
-        out = [fn(*r) for r in ranges]
-        if meanwhile is not None:
-            meanwhile()
-        return out
-    futures = [pool.submit(fn, *r) for r in ranges]
-    if meanwhile is not None:
-        meanwhile()
-    return [f.result() for f in futures]
+        return [fn(*r) for r in ranges]
+    out = [None] * len(ranges)
+    todo = iter(range(len(ranges)))
+    lock = threading.Lock()
+
+    def work():
+        while True:
+            with lock:
+                k = next(todo, None)
+            if k is None:
+                return
+            out[k] = fn(*ranges[k])
+
+    futures = [pool.submit(work) for _ in range(min(workers, len(ranges) - 1))]
+    try:
+        work()
+    finally:  # on an error here, leave the pool nothing more to start, and wait for it
+        with lock:
+            for _ in todo:
+                pass
+        for f in futures:
+            f.result()
+    return out
 
 
 def default_threads() -> int:
