@@ -87,6 +87,9 @@ def main(argv=None) -> int:
         "border footprints (boxes)": lambda: _raster.border_footprints(
             g, rays.corners, P, (H, W), lim.ratio, fp, 0, h
         ),
+        "the five in one pass (prepare_rows)": lambda: _raster.prepare_rows(
+            g, rays, P, fallback, rays.corners, (H, W), lim.ratio, fp, 0, h
+        ),
         "zeroing + field of view": zero_and_polygon,
         "cells (rasterise, no footprints)": lambda: _raster.rasterise(g, no_fp, lim, K, band),
         "cells + footprints (rasterise)": lambda: (

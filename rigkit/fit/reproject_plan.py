@@ -273,9 +273,8 @@ def _each(pool: ThreadPoolExecutor | None, workers: int, fn, ranges) -> list:
     With a pool (of ``workers`` threads), its threads and this one take the next range in turn
     until none is left: the calling thread works instead of waiting (with as many pool threads
     as cores, it competed with them for a core at every phase), and a thread that finishes
-    early takes more ranges.
-    A pool thread busy with another call simply takes none, so concurrent calls cannot wait
-    on each other."""
+    early takes more ranges. A pool thread busy with another call takes none of this call's
+    ranges, and this call does not wait for it."""
     if len(ranges) == 1 or pool is None:
         return [fn(*r) for r in ranges]
     out = [None] * len(ranges)
@@ -288,17 +287,25 @@ def _each(pool: ThreadPoolExecutor | None, workers: int, fn, ranges) -> list:
                 k = next(todo, None)
             if k is None:
                 return
-            out[k] = fn(*ranges[k])
+            try:
+                out[k] = fn(*ranges[k])
+            except BaseException:
+                with lock:  # an error: hand out no more ranges
+                    for _ in todo:
+                        pass
+                raise
 
     futures = [pool.submit(work) for _ in range(min(workers, len(ranges) - 1))]
     try:
         work()
-    finally:  # on an error here, leave the pool nothing more to start, and wait for it
-        with lock:
-            for _ in todo:
-                pass
-        for f in futures:
-            f.result()
+    finally:
+        # no range is left to hand out: a task not yet started (its pool thread busy with
+        # another call) is cancelled; those started may still use this call's arrays
+        started = [f for f in futures if not f.cancel()]
+        for f in started:
+            f.exception()
+    for f in started:
+        f.result()  # a pool thread's error
     return out
 
 
