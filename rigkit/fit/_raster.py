@@ -5,9 +5,9 @@ numpy can only do with ``np.minimum.at`` (slow, and it leaves salt holes) and Op
 as ``registerDepth`` (4-8x slower than rs.align at 4K).
 
 The stages, in the order ``reproject_plan.reproject_depth`` runs them:
-- ``_raster_project``: stand-in depths, the projection of every source pixel and the span of
-  target rows of each source row (a ``Grid``; ``place_rows`` does all three in one pass);
-- here, per source row: ``full_cells``, ``border_footprints``;
+- per source row, all in one pass (``prepare_rows``, one task per range of rows): the stand-in
+  depths, the projection of every source pixel and the span of target rows of each source row
+  (``_raster_project``; a ``Grid``), then here ``full_cells`` and ``border_footprints``;
 - here, per band of target rows: ``rasterise`` (the vector cell rows of ``_raster_cells``, the
   scalar cells of ``_raster_scalar``, the footprints) and ``finish`` (the support codes).
 
