@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import glob
 import os
+from array import array
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from functools import reduce
@@ -27,8 +28,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import RigkitError
-
-_BATCH = 4096  # directory entries turned into arrays at a time while a folder is read
+from .compact import Arith, Numbered, StemColumn, Template, bounds, ints, stems_array
 
 
 class FileList(list):
@@ -40,13 +40,16 @@ class FileList(list):
 
 class Listing:
     """The files of one role, compact, in path order: ``folders`` (distinct parents), and per
-    file its folder's index, its stem (``os.fsencode``d, a numpy ``S`` array) and its
-    extension's index into ``exts``. ``links``: {resolved path: path} of the entries that are
+    file its folder's index, its stem (``stems``: a column of ``os.fsencode``d stems,
+    ``io.compact``: a name template and a number a file, or a numpy ``S`` array) and its
+    extension's index into ``exts`` (integer columns, ``compact.ints``: three integers when
+    every file has the same). ``links``: {resolved path: path} of the entries that are
     symbolic links (an output check must follow them). ``named_file``: the spec named one."""
 
     def __init__(self, folders, folder_idx, stems, exts, ext_idx, named_file=False, links=None):
         self.folders, self.exts = list(folders), list(exts)
-        self.folder_idx, self.stems, self.ext_idx = folder_idx, stems, ext_idx
+        self.folder_idx, self.ext_idx = ints(folder_idx), ints(ext_idx)
+        self.stems = stems
         self.named_file = named_file
         self.links: dict[str, Path] = dict(links or {})
         self._by_stem = self._sorted = None
@@ -56,15 +59,14 @@ class Listing:
         """A listing of ``paths`` (kept in their order)."""
         folders: dict[str, int] = {}
         exts: dict[str, int] = {}
-        fi, st, ei = [], [], []
+        fi, ei, col = array("q"), array("q"), StemColumn()
         for p in paths:
             p = Path(p)
             fi.append(folders.setdefault(str(p.parent), len(folders)))
-            st.append(os.fsencode(p.stem))
+            col.add(os.fsencode(p.stem))
             ei.append(exts.setdefault(p.suffix, len(exts)))
-        named = len(st) == 1 if named_file is None else named_file
-        return cls(folders, np.array(fi, np.int32), np.array(st, "S"), exts,
-                   np.array(ei, np.int32), named)  # fmt: skip
+        named = col.n == 1 if named_file is None else named_file
+        return cls(folders, _q(fi), col.column(), exts, _q(ei), named)
 
     def __len__(self) -> int:
         return len(self.stems)
@@ -79,11 +81,25 @@ class Listing:
     def __iter__(self):
         return (self.path(i) for i in range(len(self)))
 
-    def by_stem(self) -> np.ndarray:
+    def keys(self):
+        """(the files' indices in stem order, their sort keys in that order): the numbers of
+        a numbered listing whose numbers give the stems' byte order (integers: 8 bytes a
+        file while pairing, nothing kept), else the stems (a numpy ``S`` array)."""
+        col = self.stems
+        if isinstance(col, Numbered) and col.sorted_keys():
+            nums = np.asarray(col.nums)
+            if _ascending(nums):
+                return Arith(0, 1, len(nums)), nums
+            order = np.argsort(nums, kind="stable")
+            return ints(order), nums[order]
+        return self.by_stem(), self._sorted
+
+    def by_stem(self):
         """The files' indices in stem order (stable: path order within one stem)."""
         if self._by_stem is None:
-            self._by_stem = np.argsort(self.stems, kind="stable")
-            self._sorted = self.stems[self._by_stem]
+            names = stems_array(self.stems)
+            self._by_stem = _argsort(names)
+            self._sorted = names[np.asarray(self._by_stem)]
         return self._by_stem
 
     def forget_order(self) -> None:
@@ -101,6 +117,19 @@ class Listing:
                 return True
             lo += 1
         return False
+
+
+def _q(a: array) -> np.ndarray:
+    return np.frombuffer(a, np.int64) if len(a) else np.zeros(0, np.int64)
+
+
+def _ascending(a: np.ndarray) -> bool:
+    return len(a) < 2 or bool((a[1:] > a[:-1]).all())
+
+
+def _argsort(a) -> np.ndarray | Arith:
+    """A stable argsort, as an ``Arith`` when ``a`` is already in order (a folder's numbers)."""
+    return ints(np.argsort(a, kind="stable"))
 
 
 def scan_files(spec, exts: tuple[str, ...]) -> Listing:
@@ -129,37 +158,33 @@ def scan_files(spec, exts: tuple[str, ...]) -> Listing:
 
 
 def _scan_folder(p: Path, exts: tuple[str, ...]) -> Listing:
-    """A folder's files with one of ``exts`` (any case), read in batches of entries so that
-    no per-file Python object outlives its batch."""
-    names, stems, ext_idx, links = [], [], [], {}
+    """A folder's files with one of ``exts`` (any case), each stem added to a compact column
+    as it is read (no per-file Python object outlives its entry), in name order: by number
+    when the numbers give it (one template, one extension, one length), else sorted by the
+    names, built for the sort and freed after it."""
+    col, ext_idx, links = StemColumn(), array("B"), {}  # a folder has a few extensions
     found: dict[str, int] = {}
-    b_names, b_stems, b_ext = [], [], []
-
-    def flush():
-        if b_names:
-            names.append(np.array(b_names, "S"))
-            stems.append(np.array(b_stems, "S"))
-            ext_idx.append(np.array(b_ext, np.int32))
-            b_names.clear(), b_stems.clear(), b_ext.clear()
-
     with os.scandir(p) as it:
         for e in it:
             stem, ext = os.path.splitext(e.name)
             if ext.lower() not in exts or not e.is_file():
                 continue
-            b_names.append(os.fsencode(e.name))
-            b_stems.append(os.fsencode(stem))
-            b_ext.append(found.setdefault(ext, len(found)))
+            col.add(os.fsencode(stem))
+            ext_idx.append(found.setdefault(ext, len(found)))
             if e.is_symlink():
                 links[str(Path(e.path).resolve())] = p / e.name
-            if len(b_names) >= _BATCH:
-                flush()
-    flush()
-    if not names:
+    if not col.n:
         return Listing([str(p)], np.zeros(0, np.int32), np.zeros(0, "S1"), [], np.zeros(0))
-    order = np.argsort(np.concatenate(names), kind="stable")  # path order: by name
-    st, ei = np.concatenate(stems)[order], np.concatenate(ext_idx)[order]
-    return Listing([str(p)], np.zeros(len(st), np.int8), st, found, ei, links=links)
+    ei = np.frombuffer(ext_idx, np.uint8)
+    if len(found) == 1 and col.ascending():
+        order = col.number_order()  # path order: the numbers' (one template, length, ext)
+    else:
+        ext_names = np.array([os.fsencode(x) for x in found], "S")
+        names = np.char.add(col.names(), ext_names[ei])
+        order = np.argsort(names, kind="stable")  # path order: by name
+        del names
+    return Listing([str(p)], np.zeros(col.n, np.int8), col.column(order), found, ei[order],
+                   links=links)  # fmt: skip
 
 
 def list_files(spec, exts: tuple[str, ...]) -> FileList:
@@ -173,9 +198,11 @@ def list_files(spec, exts: tuple[str, ...]) -> FileList:
 
 
 class Stems(Sequence):
-    """The stems of paired frames, sorted: a sequence of str with a fast ``in``."""
+    """The stems of paired frames, sorted: a sequence of str with a fast ``in``. ``arr``: a
+    sorted numpy ``S`` array, or a ``compact.Numbered`` column whose numbers ascend in the
+    stems' byte order (``pair_listings``: three integers when the frames are a numbered run)."""
 
-    def __init__(self, arr: np.ndarray):
+    def __init__(self, arr):
         self.arr = arr
 
     def __len__(self) -> int:
@@ -183,14 +210,16 @@ class Stems(Sequence):
 
     def __getitem__(self, i):
         if isinstance(i, slice):
-            return [os.fsdecode(s) for s in self.arr[i]]
+            return [os.fsdecode(self.arr[k]) for k in range(*i.indices(len(self)))]
         return os.fsdecode(self.arr[i])
 
     def __iter__(self):
-        return (os.fsdecode(s) for s in self.arr)
+        return (os.fsdecode(self.arr[k]) for k in range(len(self)))
 
     def __contains__(self, stem) -> bool:
         key = os.fsencode(stem)
+        if isinstance(self.arr, Numbered):
+            return self.arr.index(key) >= 0
         i = np.searchsorted(self.arr, key)
         return bool(i < len(self.arr) and self.arr[i] == key)
 
@@ -262,19 +291,28 @@ def pair_listings(
             f"--{singles[0]} is one file but --{folders[0]} holds several frames; per-frame "
             "inputs pair by file name, so give a folder (or glob) for each, or one file each"
         )
-    sorted_stems = {}
+    template = _one_template(per_frame.values())  # pair the numbers, not the names
+    run = _one_run(per_frame.values()) if template else None
+    if run is not None:  # every input holds the same numbered run: nothing to compute
+        roles = {k: (ls, Arith(0, 1, len(ls))) for k, ls in per_frame.items()}
+        return Pairing(Frames(roles, common, Stems(Numbered(template, run))))
+    sorted_stems, orders = {}, {}
     for k, ls in per_frame.items():
-        ls.by_stem()
-        st = ls._sorted
+        order, st = ls.keys() if template else (ls.by_stem(), ls._sorted)
         if len(st) > 1 and (st[1:] == st[:-1]).any():
             _refuse_duplicate(k, ls)
-        sorted_stems[k] = st
+        sorted_stems[k], orders[k] = st, order
+
+    def as_str(keys) -> list[str]:
+        return [os.fsdecode(template.format(n) if template else n) for n in keys]
+
     every = reduce(np.union1d, sorted_stems.values())
     missing = {}
     for k, st in sorted_stems.items():
         lack = np.setdiff1d(every, st, assume_unique=True)
         if len(lack):
-            missing[k] = [os.fsdecode(s) for s in lack]
+            missing[k] = as_str(lack)
+    del every
     stems = reduce(lambda a, b: np.intersect1d(a, b, assume_unique=True), sorted_stems.values())
     if not len(stems):
         names = " and ".join(f"--{k}" for k in per_frame)
@@ -289,10 +327,36 @@ def pair_listings(
     roles = {}
     for k, ls in per_frame.items():
         pos = np.searchsorted(sorted_stems[k], stems)
-        roles[k] = (ls, ls.by_stem()[pos].astype(np.int32 if len(ls) < 2**31 else np.int64))
+        roles[k] = (ls, ints(orders[k][pos]))  # an Arith when every input has every frame
         ls.forget_order()  # only the frames' indices are kept
-    del sorted_stems
-    return Pairing(Frames(roles, common, Stems(stems)), missing)
+    del sorted_stems, orders
+    column = Numbered(template, stems) if template else stems
+    return Pairing(Frames(roles, common, Stems(column)), missing)
+
+
+def _one_run(listings) -> Arith | None:
+    """The numbers of every listing, when they are one and the same ascending run."""
+    runs = [ls.stems.nums for ls in listings]
+    first = runs[0]
+    if not isinstance(first, Arith) or first.step <= 0:
+        return None
+    same = (isinstance(r, Arith) and (r.start, r.step, r.n) == (first.start, first.step, first.n)
+            for r in runs)  # fmt: skip
+    return first if all(same) else None
+
+
+def _one_template(listings) -> Template | None:
+    """The name template every listing's stems share, when their numbers alone give the
+    stems' byte order across all of them (one template, no other names, one length)."""
+    cols = [ls.stems for ls in listings]
+    if not cols or not all(isinstance(c, Numbered) and c.sorted_keys() for c in cols):
+        return None
+    t = cols[0].template
+    if any(c.template != t for c in cols):
+        return None
+    lo = min(bounds(c.nums)[0] for c in cols)
+    hi = max(bounds(c.nums)[1] for c in cols)
+    return t if t.same_length(lo, hi) else None
 
 
 def _refuse_duplicate(role: str, ls: Listing) -> None:

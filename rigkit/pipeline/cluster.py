@@ -118,14 +118,17 @@ def connect(spec: str | Scheduler, say: Callable[[str], None] = print, timeout: 
         # kept the jobs of a whole run in the client (and in a local cluster's scheduler, in
         # this process): +42 MiB at 100,000 tiny frames (docs/scale.md). Keep 16.
         stack.enter_context(dask.config.set({"distributed.admin.low-level-log-length": 16}))
-        # A nanny starts its worker with MALLOC_TRIM_THRESHOLD_=65536, which turns off glibc's
-        # dynamic mmap threshold: every large numpy/OpenCV temporary is then mmapped and
-        # faulted in afresh. That made `fit --method feature` at 1080p 35-40 % slower than
-        # the same frames in a plain process (docs/scale.md). A local cluster's workers get
-        # the same allocator as a plain run; dask's thread caps (OMP_NUM_THREADS=1, ...) stay.
-        env = dict(dask.config.get("distributed.nanny.pre-spawn-environ", {}) or {})
-        env.pop("MALLOC_TRIM_THRESHOLD_", None)
-        stack.enter_context(dask.config.set({"distributed.nanny.pre-spawn-environ": env}))
+        # A local cluster's workers run the frames as a plain run does (docs/scale.md,
+        # "Start-up"): a nanny starts its worker with MALLOC_TRIM_THRESHOLD_=65536, which
+        # turns off glibc's dynamic mmap threshold, so that every large numpy/OpenCV
+        # temporary was mmapped and faulted in afresh (feature at 1080p 35-40 % slower), and
+        # with OMP/MKL/OPENBLAS_NUM_THREADS=1, which a plain run on the same cores does not
+        # have (a local:N run on N cores is N plain processes side by side). So no
+        # pre-spawn environment at all, and no sampling profiler (every 10 ms it walks the
+        # stacks of the thread that fits, under the GIL) unless the environment asks for it.
+        stack.enter_context(dask.config.set({"distributed.nanny.pre-spawn-environ": {}}))
+        if "DASK_DISTRIBUTED__WORKER__PROFILE__ENABLED" not in os.environ:
+            stack.enter_context(dask.config.set({"distributed.worker.profile.enabled": False}))
         if sched.address is None:
             cluster = stack.enter_context(
                 dd.LocalCluster(
@@ -133,11 +136,15 @@ def connect(spec: str | Scheduler, say: Callable[[str], None] = print, timeout: 
                     threads_per_worker=1,
                     processes=True,
                     dashboard_address=":0",  # a free port: several runs may share a machine
+                    # the dashboard's bokeh app is attached once the workers are up
+                    # (serve_dashboard): importing it held up the workers' start by 0.7-1.5 s
+                    scheduler_kwargs={"dashboard": False},
                     silence_logs=logging.ERROR,
                     **({"preload": list(preload)} if preload else {}),
                 )
             )
             client = stack.enter_context(dd.Client(cluster))
+            stack.callback(serve_dashboard(client).join, 5.0)
         else:
             try:
                 client = stack.enter_context(dd.Client(sched.address, timeout=f"{timeout}s"))
@@ -195,6 +202,36 @@ class Connecting:
     def close(self) -> None:
         self._done.set()
         self._thread.join()
+
+
+def serve_dashboard(client):
+    """Attach Dask's dashboard (its bokeh app) to a local cluster's scheduler, which was
+    started without it, in a thread: the scheduler lives in this process, and importing
+    bokeh's dashboard takes 0.7 s of CPU on a quiet 2-core machine (1.5 s loaded), which held
+    up the spawn of every worker while it came first (docs/scale.md, "Start-up"). The link
+    printed at start is live once this is done, a second or so into the run. Returns the
+    thread. Without bokeh the link serves Dask's own "install bokeh" page, as before."""
+    import threading
+
+    def attach():
+        try:
+            from distributed.dashboard import scheduler as dash  # bokeh: the slow import
+        except ImportError:
+            return
+        try:
+            client.run_on_scheduler(_attach_dashboard, dash.connect)
+        except Exception as exc:  # a closing run, or another Dask: the run goes on
+            log.debug("the Dask dashboard could not be started: %s", exc)
+
+    thread = threading.Thread(target=attach, daemon=True, name="rigkit-dask-dashboard")
+    thread.start()
+    return thread
+
+
+def _attach_dashboard(connect, dask_scheduler=None) -> None:
+    """On the scheduler's event loop: what ``Scheduler(dashboard=True)`` does at its start."""
+    s = dask_scheduler
+    connect(s.http_application, s.http_server, s, prefix="/")
 
 
 def dashboard(client) -> str:

@@ -228,15 +228,12 @@ def test_fit_recording_skips_a_bad_mono_frame_and_resumes_it(tmp_path):
         assert (tmp_path / "o" / p.name).read_bytes() == p.read_bytes()
 
 
-def test_the_drivers_memory_does_not_grow_with_the_frame_count(tmp_path, monkeypatch):
-    """Issue 16: the client's memory stays flat from 1,000 to 100,000 frames. The batch holds
-    its pairing compactly and builds each job when it runs it, so 10x the frames may cost a
-    few bytes a frame (the pairing's arrays), never a FrameJob, a Path or a row a frame (about
-    1.8 kB a frame before). What is held is measured as the last row arrives (the job list
-    built up front and the rows kept were all alive then), in blocks under 256 kB: the one
-    big block that comes and goes is the interpreter's table of interned strings, which
-    pathlib's churn resizes at times, whatever the frame count. A stub worker (no reading,
-    no fitting, empty files) keeps it fast."""
+def _held_per_frame(tmp_path, monkeypatch, name) -> float:
+    """Bytes a frame the batch driver holds as its last row arrives, 1,000 against 10,000
+    frames named ``name(i)``: what is held is measured then (the job list built up front and
+    the rows kept were all alive then), in blocks under 256 kB: the one big block that comes
+    and goes is the interpreter's table of interned strings, which pathlib's churn resizes at
+    times, whatever the frame count. A stub worker (no reading, no fitting, empty files)."""
     import tracemalloc
 
     from rigkit.pipeline import fit_worker
@@ -260,7 +257,7 @@ def test_the_drivers_memory_does_not_grow_with_the_frame_count(tmp_path, monkeyp
         for k in "md":
             (d / k).mkdir(parents=True)
             for i in range(n):
-                (d / k / f"{i:06d}.png").touch()
+                (d / k / f"{name(i)}.png").touch()
         tracemalloc.start()
         try:
             run = fit_frames("reproject", d / "m", d / "d", d / "o", rig=tmp_path / "rig.yaml",
@@ -269,5 +266,26 @@ def test_the_drivers_memory_does_not_grow_with_the_frame_count(tmp_path, monkeyp
             tracemalloc.stop()
         assert len(run.written) == n and n in held
         assert len((d / "o" / "manifest.jsonl").read_text().splitlines()) == n
-    per_frame = (held[10000] - held[1000]) / 9000
-    assert per_frame < 100, f"{per_frame:.0f} bytes a frame (held {held})"
+    return (held[10000] - held[1000]) / 9000
+
+
+def test_the_drivers_memory_does_not_grow_with_the_frame_count(tmp_path, monkeypatch):
+    """Issue 16: the client's memory stays flat from 1,000 to 100,000 frames. The batch holds
+    its pairing compactly and builds each job when it runs it: numbered frames (the usual
+    ``000123.png``) are a name template and a run of numbers (``io.compact``), a few integers
+    however many frames, so 10x the frames costs next to nothing: never a FrameJob, a Path or
+    a row a frame (about 1.8 kB a frame once), nor the stems' arrays (51 bytes a frame before
+    the templates)."""
+    per_frame = _held_per_frame(tmp_path, monkeypatch, lambda i: f"{i:06d}")
+    assert per_frame < 5, f"{per_frame:.1f} bytes a frame"
+
+
+def test_names_that_fit_no_template_still_cost_only_a_few_bytes_a_frame(tmp_path, monkeypatch):
+    # the fallback: names with no number (hashes) are kept as one numpy array of their stems
+    import hashlib
+
+    def name(i):
+        return "x" + hashlib.sha1(str(i).encode()).hexdigest()[:12]
+
+    per_frame = _held_per_frame(tmp_path, monkeypatch, name)
+    assert per_frame < 100, f"{per_frame:.1f} bytes a frame"

@@ -432,15 +432,30 @@ def test_scheduler_flags_refuse_in_one_sentence(tmp_path, capsys, monkeypatch):
     assert not (tmp_path / "o").exists()
 
 
-def _trim_threshold():
+def _environment():
     import os
 
-    return os.environ.get("MALLOC_TRIM_THRESHOLD_")
+    import dask
+
+    keys = ("MALLOC_TRIM_THRESHOLD_", "OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+    profile = dask.config.get("distributed.worker.profile.enabled")
+    return {k: os.environ.get(k) for k in keys}, profile
 
 
-def test_a_local_clusters_workers_keep_the_plain_allocator():
+def test_a_local_clusters_workers_keep_the_plain_environment(monkeypatch):
     # Dask's nanny default MALLOC_TRIM_THRESHOLD_=65536 made feature fits 35-40 % slower
-    # than in a plain process (docs/scale.md): a local cluster must not set it
+    # than in a plain process, and its thread caps (OMP_NUM_THREADS=1, ...) are not a plain
+    # run's either (docs/scale.md): a local cluster's workers get this process's
+    # environment, and no sampling profiler
+    for k in (
+        "MALLOC_TRIM_THRESHOLD_",
+        "OMP_NUM_THREADS",
+        "OPENBLAS_NUM_THREADS",
+        "MKL_NUM_THREADS",
+    ):
+        monkeypatch.delenv(k, raising=False)
+    monkeypatch.delenv("DASK_DISTRIBUTED__WORKER__PROFILE__ENABLED", raising=False)
     with cluster.connect("local:1", say=lambda s: None) as client:
-        seen = client.run(_trim_threshold)
-    assert list(seen.values()) == [None]
+        seen = client.run(_environment)
+    env, profile = _environment()
+    assert list(seen.values()) == [(env, False)] and set(env.values()) == {None}
