@@ -9,8 +9,9 @@
   ``--scheduler local:1`` and ``--scheduler local:2``. Prints frames/s and the two ratios of
   the issue: local:2 / local:1 (target >= 1.7) and the cluster / the plain batch with the same
   number of processes (target >= 0.95).
-- ``startup``: where the fixed seconds of a ``--scheduler local:2`` run go (``cli.main``
-  with Dask's and rigkit's steps timed), against the plain run of the same frames.
+- ``startup``: where the fixed seconds of a ``--scheduler local:N`` run go (``cli.main``
+  with Dask's and rigkit's steps timed, ``--startup-workers N``, default 1), against the
+  plain run of the same frames.
 - ``memory``: the client's peak RSS for ``--tiny`` counts of tiny frames (8x6 reproject)
   through ``--scheduler tcp://`` (a scheduler and 2 workers as their own processes, so the
   client's RSS is the client's alone).
@@ -24,8 +25,8 @@ Every figure is printed with the load average; run it on a quiet machine for doc
 
 usage: nice -n 10 .venv/bin/python -u benchmarks/scale.py [--frames 1000] [--tiny 1000,100000]
        [--small 2000] [--rec-frames 120] [--rec-chunk 10] [--repeats 3]
-       [--startup-frames 8] [--parts overhead,startup,scaling,memory,driver,recording]
-       [--work DIR]
+       [--startup-frames 8] [--startup-workers 1] [--work DIR]
+       [--parts overhead,startup,scaling,memory,driver,recording]
 """
 
 from __future__ import annotations
@@ -241,7 +242,7 @@ def scaling(args, work: Path) -> None:
 
 
 def startup(args, work: Path) -> None:
-    """Where a ``--scheduler local:2`` run's fixed seconds go: ``--startup-frames`` feature
+    """Where a ``--scheduler local:N`` run's fixed seconds go: ``--startup-frames`` feature
     frames through ``cli.main`` in a child process, with Dask's and rigkit's steps timed from
     the command's start (a child so that ``distributed`` is not imported yet)."""
     base = frame_files(work / "big", args.startup_frames, (1920, 1080), (640, 480), "feature")
@@ -253,8 +254,33 @@ def mark(what):
 def main():
     from rigkit import cli
     from rigkit.pipeline import cluster
-    real = {k: getattr(cluster, k) for k in ("connect", "check_paths", "_result", "sweep")}
+    real = {k: getattr(cluster, k) for k in ("connect", "check_paths", "_result", "sweep",
+                                             "distributed", "serve_dashboard")}
     import contextlib
+    def distributed():
+        if "distributed" in sys.modules:
+            return real["distributed"]()
+        mark("import distributed starts (its thread)")
+        dd = real["distributed"]()
+        mark("import distributed done")
+        import distributed.nanny as N
+        start = N.Nanny.start_unsafe
+        async def nanny(self):
+            mark("a nanny spawns its worker process")
+            up = await start(self)
+            mark("its worker is up (imported distributed and the preload)")
+            return up
+        N.Nanny.start_unsafe = nanny
+        return dd
+    def serve_dashboard(client):
+        thread = real["serve_dashboard"](client)
+        def watch():
+            thread.join()
+            mark("the dashboard's bokeh app attached (its thread)")
+        import threading
+        threading.Thread(target=watch, daemon=True).start()
+        return thread
+    cluster.distributed, cluster.serve_dashboard = distributed, serve_dashboard
     @contextlib.contextmanager
     def connect(*a, **k):
         mark("connecting starts (its thread: importing distributed)")
@@ -290,12 +316,11 @@ if __name__ == "__main__":
 """
     script = work / "startup.py"
     script.write_text(code)
-    print(
-        f"\n## Start-up of --scheduler local:2, {args.startup_frames} feature frames ({load()})\n"
-    )
+    print(f"\n## Start-up of --scheduler local:{args.startup_workers}, {args.startup_frames} "
+          f"feature frames ({load()})\n")  # fmt: skip
     print("| step | seconds from the command's start |")
     print("| --- | ---: |")
-    argv = base + ["--out", str(work / "st_c"), "--scheduler", "local:2"]
+    argv = base + ["--out", str(work / "st_c"), "--scheduler", f"local:{args.startup_workers}"]
     r = subprocess.run([sys.executable, str(script), *argv], capture_output=True, text=True)
     print("\n".join(ln for ln in r.stdout.splitlines() if ln.startswith("|")))
     t0 = time.perf_counter()
@@ -553,6 +578,7 @@ def main() -> int:
     ap.add_argument("--small", type=int, default=2000, help="frames per chunk size (overhead)")
     ap.add_argument("--rec-frames", type=int, default=120, help="frames of the recording part")
     ap.add_argument("--startup-frames", type=int, default=8, help="frames of the startup part")
+    ap.add_argument("--startup-workers", type=int, default=1, help="local:N of the startup part")
     ap.add_argument("--rec-chunk", type=int, default=10, help="frames a task (recording part)")
     ap.add_argument("--repeats", type=int, default=3, help="runs of each (recording part)")
     ap.add_argument("--parts", default="overhead,scaling,memory,recording")

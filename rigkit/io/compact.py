@@ -286,9 +286,15 @@ class StemColumn:
         a = np.frombuffer(self.nums, np.int64)
         return self.template.same_length(int(a.min()), int(a.max()))
 
-    def number_order(self) -> np.ndarray:
-        """The entries' order by number (stable)."""
-        return np.argsort(np.frombuffer(self.nums, np.int64), kind="stable")
+    def sorted_column(self) -> Numbered:
+        """The column in the numbers' order, sorted in place (no copy, no permutation: the
+        numbers of a folder whose names all fit, with one extension, are unique)."""
+        nums = np.frombuffer(self.nums, np.int64)
+        nums.sort()
+        n = len(nums)
+        if n > 1 and nums[-1] - nums[0] == n - 1:  # unique and sorted: a run of consecutive
+            return Numbered(self.template, Arith(int(nums[0]), 1, n))
+        return Numbered(self.template, nums.copy())
 
 
 def stems_array(column) -> np.ndarray:

@@ -175,14 +175,14 @@ def _scan_folder(p: Path, exts: tuple[str, ...]) -> Listing:
                 links[str(Path(e.path).resolve())] = p / e.name
     if not col.n:
         return Listing([str(p)], np.zeros(0, np.int32), np.zeros(0, "S1"), [], np.zeros(0))
+    if len(found) == 1 and col.ascending():  # path order: the numbers' (one template, length)
+        one = Arith(0, 0, col.n)
+        return Listing([str(p)], one, col.sorted_column(), found, one, links=links)
     ei = np.frombuffer(ext_idx, np.uint8)
-    if len(found) == 1 and col.ascending():
-        order = col.number_order()  # path order: the numbers' (one template, length, ext)
-    else:
-        ext_names = np.array([os.fsencode(x) for x in found], "S")
-        names = np.char.add(col.names(), ext_names[ei])
-        order = np.argsort(names, kind="stable")  # path order: by name
-        del names
+    ext_names = np.array([os.fsencode(x) for x in found], "S")
+    names = np.char.add(col.names(), ext_names[ei])
+    order = np.argsort(names, kind="stable")  # path order: by name
+    del names
     return Listing([str(p)], np.zeros(col.n, np.int8), col.column(order), found, ei[order],
                    links=links)  # fmt: skip
 

@@ -340,15 +340,18 @@ class DaskExecutor:
         first: int = 2,
         spread: int = 4,
         in_flight: int = 3,
-        max_frames: int = 256,
+        max_frames: int = 64,
     ):
         if chunk is not None and chunk < 1:
             raise RigkitError("--chunk-frames N needs N >= 1")
         self._client, self.chunk, self.target_s = client, chunk, target_s
         self.first, self.spread, self.in_flight = first, spread, in_flight
-        # a chunk's jobs and rows travel whole: at most this many frames a task (~0.5 s of
-        # 2 ms frames) keeps the client's messages in flight, and its memory, the same size
-        # from 1,000 frames to 100,000 (docs/scale.md, "The client's memory")
+        # a chunk's jobs and rows travel whole: at most this many frames a task keeps the
+        # client's messages in flight, and its memory, the same size from 1,000 frames to
+        # 100,000; 256 let the chunks of tiny frames grow past what 1,000 frames give them
+        # (a quarter of a worker's share), +3.3 MiB at 30,000 frames against +2.1 with 64
+        # (docs/scale.md, "The client's memory"). 64 frames of 1 ms are still 10x a task's
+        # few ms of overhead; real frames (0.3 s) make 1-s tasks of a few frames anyway.
         self.max_frames = max_frames
         self.stats: dict = {"chunks": 0, "sizes": [], "seconds": []}
         self.task_s = target_s  # this run's: a stage's jobs may ask for longer tasks

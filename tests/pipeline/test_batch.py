@@ -230,10 +230,11 @@ def test_fit_recording_skips_a_bad_mono_frame_and_resumes_it(tmp_path):
 
 def _held_per_frame(tmp_path, monkeypatch, name) -> float:
     """Bytes a frame the batch driver holds as its last row arrives, 1,000 against 10,000
-    frames named ``name(i)``: what is held is measured then (the job list built up front and
-    the rows kept were all alive then), in blocks under 256 kB: the one big block that comes
-    and goes is the interpreter's table of interned strings, which pathlib's churn resizes at
-    times, whatever the frame count. A stub worker (no reading, no fitting, empty files)."""
+    frames named ``name(i)``, after a first run that warms up. What is held is measured then
+    (the job list built up front and the rows kept were all alive then), in blocks under
+    256 kB: the one big block that comes and goes is the interpreter's table of interned
+    strings, which pathlib's churn resizes at times, whatever the frame count. A stub worker
+    (no reading, no fitting, empty files)."""
     import tracemalloc
 
     from rigkit.pipeline import fit_worker
@@ -252,8 +253,9 @@ def _held_per_frame(tmp_path, monkeypatch, name) -> float:
 
     monkeypatch.setattr(fit_worker.FitWorker, "process", stub)
     syn.example_rig(mono_size=(8, 6), rs_size=(8, 6)).save(tmp_path / "rig.yaml")
-    for n in (1000, 10000):
-        d = tmp_path / f"n{n}"
+    for run_no, n in enumerate((1000, 1000, 10000)):  # the first run warms up: it is the
+        # one that imports the stage's lazy modules and fills its caches, under the trace
+        d = tmp_path / f"n{n}-{run_no}"
         for k in "md":
             (d / k).mkdir(parents=True)
             for i in range(n):

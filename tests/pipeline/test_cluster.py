@@ -144,8 +144,11 @@ def test_an_unreachable_scheduler_is_one_sentence():
 def test_chunk_size_aims_at_the_target_and_keeps_every_worker_busy():
     ex = cluster.DaskExecutor(client=None, target_s=1.0, first=2, spread=4)
     assert ex.chunk_size(1000, 2, None) == 2  # nothing measured yet
-    assert ex.chunk_size(1000, 2, 0.005) == 125  # 8 chunks over 2 workers = fair share
-    assert ex.chunk_size(100_000, 2, 0.005) == 200  # 1 s of 5 ms frames
+    assert ex.chunk_size(400, 2, 0.05) == 20  # 1 s of 50 ms frames
+    assert ex.chunk_size(120, 2, 0.005) == 15  # 8 chunks over 2 workers = fair share
+    # tiny frames: at most 64 a task, so what a task's jobs and rows hold in flight is the
+    # same at 1,000 frames (fair share 125) as at 100,000 (1 s of 5 ms frames: 200)
+    assert ex.chunk_size(1000, 2, 0.005) == ex.chunk_size(100_000, 2, 0.005) == 64
     assert ex.chunk_size(100_000, 2, 3.0) == 1  # slow frames: one per task
     assert ex.chunk_size(3, 8, 0.001) == 1
     assert cluster.DaskExecutor(None, chunk=7).chunk_size(10**6, 2, 0.001) == 7
