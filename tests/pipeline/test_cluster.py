@@ -144,8 +144,11 @@ def test_an_unreachable_scheduler_is_one_sentence():
 def test_chunk_size_aims_at_the_target_and_keeps_every_worker_busy():
     ex = cluster.DaskExecutor(client=None, target_s=1.0, first=2, spread=4)
     assert ex.chunk_size(1000, 2, None) == 2  # nothing measured yet
-    assert ex.chunk_size(1000, 2, 0.005) == 125  # 8 chunks over 2 workers = fair share
-    assert ex.chunk_size(100_000, 2, 0.005) == 200  # 1 s of 5 ms frames
+    assert ex.chunk_size(400, 2, 0.05) == 20  # 1 s of 50 ms frames
+    assert ex.chunk_size(120, 2, 0.005) == 15  # 8 chunks over 2 workers = fair share
+    # tiny frames: at most 64 a task, so what a task's jobs and rows hold in flight is the
+    # same at 1,000 frames (fair share 125) as at 100,000 (1 s of 5 ms frames: 200)
+    assert ex.chunk_size(1000, 2, 0.005) == ex.chunk_size(100_000, 2, 0.005) == 64
     assert ex.chunk_size(100_000, 2, 3.0) == 1  # slow frames: one per task
     assert ex.chunk_size(3, 8, 0.001) == 1
     assert cluster.DaskExecutor(None, chunk=7).chunk_size(10**6, 2, 0.001) == 7
@@ -432,15 +435,30 @@ def test_scheduler_flags_refuse_in_one_sentence(tmp_path, capsys, monkeypatch):
     assert not (tmp_path / "o").exists()
 
 
-def _trim_threshold():
+def _environment():
     import os
 
-    return os.environ.get("MALLOC_TRIM_THRESHOLD_")
+    import dask
+
+    keys = ("MALLOC_TRIM_THRESHOLD_", "OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+    profile = dask.config.get("distributed.worker.profile.enabled")
+    return {k: os.environ.get(k) for k in keys}, profile
 
 
-def test_a_local_clusters_workers_keep_the_plain_allocator():
+def test_a_local_clusters_workers_keep_the_plain_environment(monkeypatch):
     # Dask's nanny default MALLOC_TRIM_THRESHOLD_=65536 made feature fits 35-40 % slower
-    # than in a plain process (docs/scale.md): a local cluster must not set it
+    # than in a plain process, and its thread caps (OMP_NUM_THREADS=1, ...) are not a plain
+    # run's either (docs/scale.md): a local cluster's workers get this process's
+    # environment, and no sampling profiler
+    for k in (
+        "MALLOC_TRIM_THRESHOLD_",
+        "OMP_NUM_THREADS",
+        "OPENBLAS_NUM_THREADS",
+        "MKL_NUM_THREADS",
+    ):
+        monkeypatch.delenv(k, raising=False)
+    monkeypatch.delenv("DASK_DISTRIBUTED__WORKER__PROFILE__ENABLED", raising=False)
     with cluster.connect("local:1", say=lambda s: None) as client:
-        seen = client.run(_trim_threshold)
-    assert list(seen.values()) == [None]
+        seen = client.run(_environment)
+    env, profile = _environment()
+    assert list(seen.values()) == [(env, False)] and set(env.values()) == {None}
