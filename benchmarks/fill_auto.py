@@ -19,7 +19,10 @@ Fillers:
   slic-plane    a plane in 1/z per SLIC superpixel (``rigkit.fit._superpixel``) through the far-side
                 known pixels of that superpixel, least squares then once more without residuals
                 over 2 %; holes of superpixels with a plane take it, the rest ``current``
-  planes        rigkit.densify.fill_planes (what --set fill_method=planes runs)
+  rows          rigkit.densify_auto.fill_auto without the median (auto's fill_method=guided)
+  median        rigkit.densify_auto.fill_auto with the median (auto's default fill)
+  median-wide   the same with FGS lambda 100 and DT sigma spatial 100 px (as first measured)
+  (and wmf-bg, lin-nc, dt-rest, freespace: see their docstrings)
 (``cv2.ximgproc.fastBilateralSolverFilter`` raises "needs to be compiled with EIGEN" in the pip
 build: checked and printed at start.)
 
@@ -325,8 +328,8 @@ def freespace(d, samples=64, tol=0.03):
 
 
 def rows(d, median=False):
-    """rigkit.densify_auto.fill_auto (rows beyond reach), then fill_nearest: auto's default
-    fill; ``median``: auto's fill with --set fill_method=median."""
+    """rigkit.densify_auto.fill_auto (rows beyond reach), then fill_nearest: auto's fill with
+    --set fill_method=guided; ``median``: auto's default fill (fill_method=median)."""
     from rigkit.densify_auto import fill_auto
 
     dd, s = fill_auto(
@@ -339,10 +342,24 @@ def median(d):
     return rows(d, median=True)
 
 
+def median_wide(d):
+    """``median`` with the global filters as first measured: FGS lambda 100, DT sigma
+    spatial 100 px (rigkit.densify_auto's constants before they were made local)."""
+    from rigkit import densify_auto as da
+
+    keep = da.FGS_LAMBDA, da.DT_SIGMA_S
+    da.FGS_LAMBDA, da.DT_SIGMA_S = 100.0, 100.0
+    try:
+        return rows(d, median=True)
+    finally:
+        da.FGS_LAMBDA, da.DT_SIGMA_S = keep
+
+
 METHODS = {
     "current": current,
     "rows": rows,
     "median": median,
+    "median-wide": median_wide,
     "gf-nc": gf_nc,
     "dt-nc": dt_nc,
     "fgs-nc": fgs_nc,

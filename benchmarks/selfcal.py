@@ -222,12 +222,12 @@ def speed(cache: Path, repeats: int) -> dict:
     cv2.setNumThreads(n_all)
     auto = FITTERS["auto"](fill=False)
     auto.calibrate(frames, rig["realsense"])
-    # the same rig for the filled variants: auto's default fill, its median fill, reproject's
+    # the same rig for the filled variants: auto's default fill (median), guided, reproject's
     fitters = {
         "auto per frame after calibration": (auto, False),
         "reproject per frame": (FITTERS["reproject"](), True),
         "auto + fill per frame": (FITTERS["auto"](), False),
-        "auto + fill median per frame": (FITTERS["auto"](fill_method="median"), False),
+        "auto + fill guided per frame": (FITTERS["auto"](fill_method="guided"), False),
         "reproject + fill per frame": (FITTERS["reproject"](fill=True), True),
     }
     for f, _ in fitters.values():
@@ -247,7 +247,7 @@ def speed(cache: Path, repeats: int) -> dict:
         print(f"| {k} | {v:.3f} |")
     ratio = out["auto per frame after calibration"] / out["reproject per frame"]
     print(f"auto / reproject per frame: {ratio:.2f}")
-    for fill in ("auto + fill per frame", "auto + fill median per frame"):
+    for fill in ("auto + fill per frame", "auto + fill guided per frame"):
         print(f"{fill} / reproject + fill: {out[fill] / out['reproject + fill per frame']:.2f}")
     return out
 
@@ -264,9 +264,10 @@ def middlebury(
     self-calibrate falls back to feature robust, as auto's fit does); ``auto-fill-view`` fills
     only inside the RealSense's view, as reproject-fill does (``fill_outside=false``);
     ``auto-fill-reach`` fills as far as ``fill_reach`` only (``fill_all=false``); ``auto-fill``
-    is auto's default (then the row's depth outside the view, the nearest depth for what is
-    left); ``auto-fill-median`` is ``fill_method=median``; ``reach+robust`` gives what
-    auto-fill-reach leaves robust's depth instead (robust's transfer as the alternative)."""
+    is auto's default (the median fill, then the row's depth outside the view, the nearest
+    depth for what is left); ``auto-fill-guided`` is ``fill_method=guided`` (reproject's fill
+    alone); ``reach+robust`` gives what auto-fill-reach leaves robust's depth instead
+    (robust's transfer as the alternative)."""
     from transfer_middlebury import low_texture
 
     from rigkit.compare import realsense_view
@@ -281,7 +282,7 @@ def middlebury(
         "auto-fill-view": {"fill_outside": False, "fill_all": False, "selfcal": sc},
         "auto-fill-reach": {"fill_all": False, "selfcal": sc},
         "auto-fill": {"selfcal": sc},
-        "auto-fill-median": {"fill_method": "median", "selfcal": sc},
+        "auto-fill-guided": {"fill_method": "guided", "selfcal": sc},
     }
     others = {
         "reproject": ("reproject", {}),
@@ -371,9 +372,9 @@ def middlebury(
                 f"and at least as good on {as_good} of {len(rs)} (smallest margin {margin:+.4f}); "
                 f"fell back to robust on {fell}"
             )
-            med = [r["auto-fill-median"] - r["robust"] for r in rs]
+            med = [r["auto-fill-guided"] - r["robust"] for r in rs]
             print(
-                f"  auto-fill-median - robust: mean {np.mean(med):+.4f}, at least as good on "
+                f"  auto-fill-guided - robust: mean {np.mean(med):+.4f}, at least as good on "
                 f"{sum(v >= -0.0005 for v in med)} of {len(rs)} (smallest margin {min(med):+.4f})"
             )
     return rows

@@ -12,19 +12,20 @@ the same ``reach``, marked FILLED), with ``fill_holes``' value, and adds:
   depth in any direction. The strip the RealSense cannot see lies along the baseline, which
   runs along the rows (as ``fill_holes``' background prior assumes), so the row keeps the
   surface that the strip continues.
-- **The median of three fills** (``median=True``, ``auto``'s ``--set fill_method=median``). Each
+- **The median of three fills** (``median=True``, ``auto``'s default ``fill_method=median``). Each
   filled pixel takes the median of three normalized convolutions of the same far-side sources
   (``densify._far_side``: the background prior), each guided by the mono image in its own way:
   ``fill_holes`` itself (OpenCV's guided filter, radius 8, then its coarse levels); OpenCV's
-  fast global smoother (``cv2.ximgproc.createFastGlobalSmootherFilter``, lambda 100, sigma
+  fast global smoother (``cv2.ximgproc.createFastGlobalSmootherFilter``, lambda 10, sigma
   colour 8), ``FGS(z * w) / FGS(w)``; OpenCV's domain transform (``cv2.ximgproc.createDTFilter``,
-  recursive, sigma spatial 100, sigma colour 32), the same way. With a well-textured guide
-  they err in different places and the median keeps the value two agree on; with a poor
-  guide (low contrast, blur, plain patches) the two global filters leak along the same weak
-  edges and outvote the guided filter, so it is not the default. With it, the ``row_codes``
-  pixels that the full-size guided filter does not reach (no far-side source within about
-  twice its radius: ``fill_holes``' own test) take their row background too (measured as one
-  configuration with the median).
+  recursive, sigma spatial 30, sigma colour 32), the same way. They err in different places
+  (the guided filter's window blends two surfaces near an edge, the global filters leak along
+  weak colour edges) and the median keeps the value two agree on. Kept local (lambda 10, 30
+  px): with lambda 100 and 100 px the two global filters leaked along the same weak edges of a
+  poor guide (low contrast, blur, plain patches) and outvoted the guided filter. With it,
+  the ``row_codes`` pixels that the full-size guided filter does not reach (no far-side source
+  within about twice its radius: ``fill_holes``' own test) take their row background too
+  (measured as one configuration with the median).
 
 Measured in ``benchmarks/fill_auto.py`` against each part and the library baselines alone
 (docs/selfcal.md, "The fill").
@@ -38,8 +39,11 @@ import numpy as np
 from . import densify
 from .support import Support
 
-FGS_LAMBDA, FGS_SIGMA = 100.0, 8.0  # OpenCV's FGS: smoothness, colour sigma (grey levels)
-DT_SIGMA_S, DT_SIGMA_C = 100.0, 32.0  # OpenCV's domain transform: spatial (px), colour sigma
+# the two global filters kept local (FGS lambda 10, DT sigma spatial 30 px): with lambda 100 and
+# 100 px they leaked across the plain patches and blurred edges of the low-texture variants;
+# chosen on the frames that are not the criterion's (docs/selfcal.md, "The fill")
+FGS_LAMBDA, FGS_SIGMA = 10.0, 8.0  # OpenCV's FGS: smoothness, colour sigma (grey levels)
+DT_SIGMA_S, DT_SIGMA_C = 30.0, 32.0  # OpenCV's domain transform: spatial (px), colour sigma
 ROW_CODES = (Support.OUTSIDE,)
 # the global filters' weight decays across each colour edge (the domain transform's by
 # exp(-contrast / sigma) per edge), so a hole behind several edges still has a well-defined

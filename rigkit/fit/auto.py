@@ -68,14 +68,14 @@ class AutoFitter(FitterBase):
             "the RealSense's view the nearest one along its row, else the nearest one",
             bool,
         ),
-        # the median of three edge-aware fills (rigkit.densify_auto): better with a
-        # well-textured mono image, worse with a poor one (low contrast, blur, plain
-        # patches), and about 2-3 times the fill's cost: docs/selfcal.md, "The fill"
+        # the median of three edge-aware fills (rigkit.densify_auto): better than reproject's
+        # fill alone on every set measured (other noise seeds, low texture, the dev scenes),
+        # at about 3 times its cost: docs/selfcal.md, "The fill"
         "fill_method": choice(
-            "guided",
-            ("guided", "median"),
-            "guided: reproject's fill; median: the median of it, OpenCV's fast global "
-            "smoother and domain transform (for well-textured scenes)",
+            "median",
+            ("median", "guided"),
+            "median: the median of reproject's fill, OpenCV's fast global smoother and its "
+            "domain transform; guided: reproject's fill alone (a third of the cost)",
         ),
         "fallback": choice(
             "robust",

@@ -145,10 +145,15 @@ def test_auto_fill_reaches_outside_the_realsense_view_and_is_right_there(rig, fr
     R, t = ss.world_poses(3, seed=3)[0]
     gt = sy.render(ss.room(3, boxes=3), mono_rays, R, t)[1]  # the mono camera's true depth
     bare = FITTERS["reproject"]().fit(mono, color, depth, rig)
-    inside = FITTERS["auto"](fill_outside=False, fill_all=False).fit(mono, color, depth, rig)
+    # reproject's fill alone (fill_method=guided): auto's default median is tested in
+    # tests/test_densify_auto.py
+    guided = {"fill_method": "guided"}
+    inside = FITTERS["auto"](fill_outside=False, fill_all=False, **guided).fit(
+        mono, color, depth, rig
+    )
     ref = FITTERS["reproject"](fill=True).fit(mono, color, depth, rig)
     assert np.array_equal(inside.depth, ref.depth, equal_nan=True)  # = reproject's own fill
-    res = FITTERS["auto"](fill_all=False).fit(mono, color, depth, rig)
+    res = FITTERS["auto"](fill_all=False, **guided).fit(mono, color, depth, rig)
     out = bare.support == Support.OUTSIDE
     assert out.sum() > 500  # the rig's blind strip is there to be filled
     got = out & (res.support == Support.FILLED)
@@ -163,7 +168,7 @@ def test_auto_fill_reaches_outside_the_realsense_view_and_is_right_there(rig, fr
     # the default (fill_all) completes the map: what the reach left takes its row's depth
     # outside the view, else the nearest depth, marked FILLED; every pixel the reach filled
     # stays as it was
-    full = FITTERS["auto"]().fit(mono, color, depth, rig)
+    full = FITTERS["auto"](**guided).fit(mono, color, depth, rig)
     left = ~np.isfinite(res.depth)
     assert left.sum() > 500 and np.isfinite(full.depth).all()
     assert np.all(full.support[left] == Support.FILLED)
