@@ -330,7 +330,7 @@ class DaskExecutor:
     more than a worker's fair share: at least ``spread`` chunks per worker, nor more than
     ``max_frames``). in_flight: chunks submitted per worker at a time; with ``max_frames``
     it bounds the client's memory. ``stats`` after the
-    run: chunks, their sizes and seconds."""
+    run: chunks, and the last 256 chunks' sizes and seconds."""
 
     def __init__(
         self,
@@ -353,7 +353,8 @@ class DaskExecutor:
         # (docs/scale.md, "The client's memory"). 64 frames of 1 ms are still 10x a task's
         # few ms of overhead; real frames (0.3 s) make 1-s tasks of a few frames anyway.
         self.max_frames = max_frames
-        self.stats: dict = {"chunks": 0, "sizes": [], "seconds": []}
+        # the last chunks' sizes and seconds (a run of 100,000 tiny frames makes thousands)
+        self.stats: dict = {"chunks": 0, "sizes": deque(maxlen=256), "seconds": deque(maxlen=256)}
         self.task_s = target_s  # this run's: a stage's jobs may ask for longer tasks
 
     @property
