@@ -1,5 +1,8 @@
 """A batch's chunks of frames on a Dask distributed cluster (``--scheduler``, rigkit[cluster]).
 
+(Some 500 lines: the connection, a local cluster's start, the path check, the executor and its
+sweep are one contract with Dask, read together; the batch core is ``batch.py``.)
+
 The batch core (``batch.py``) owns the work: ``run_chunk(config, jobs) -> rows`` fits a chunk of
 frames and writes their outputs atomically, and its driver writes the manifest, the summary and
 the progress from the rows it is handed. This module only moves chunks to Dask workers and rows
@@ -130,21 +133,26 @@ def connect(spec: str | Scheduler, say: Callable[[str], None] = print, timeout: 
         if "DASK_DISTRIBUTED__WORKER__PROFILE__ENABLED" not in os.environ:
             stack.enter_context(dask.config.set({"distributed.worker.profile.enabled": False}))
         if sched.address is None:
+            import importlib.util
+
+            # the dashboard's bokeh app is attached once the workers are up (serve_dashboard):
+            # importing it held up the workers' start by 0.7-1.5 s; without bokeh the
+            # scheduler serves Dask's own "install bokeh" page, as it always did
+            later = importlib.util.find_spec("bokeh") is not None
             cluster = stack.enter_context(
                 dd.LocalCluster(
                     n_workers=sched.workers,
                     threads_per_worker=1,
                     processes=True,
                     dashboard_address=":0",  # a free port: several runs may share a machine
-                    # the dashboard's bokeh app is attached once the workers are up
-                    # (serve_dashboard): importing it held up the workers' start by 0.7-1.5 s
-                    scheduler_kwargs={"dashboard": False},
+                    scheduler_kwargs={"dashboard": False} if later else {},
                     silence_logs=logging.ERROR,
                     **({"preload": list(preload)} if preload else {}),
                 )
             )
             client = stack.enter_context(dd.Client(cluster))
-            stack.callback(serve_dashboard(client).join, 5.0)
+            if later:
+                stack.callback(serve_dashboard(client).join, 5.0)
         else:
             try:
                 client = stack.enter_context(dd.Client(sched.address, timeout=f"{timeout}s"))
@@ -210,7 +218,7 @@ def serve_dashboard(client):
     bokeh's dashboard takes 0.7 s of CPU on a quiet 2-core machine (1.5 s loaded), which held
     up the spawn of every worker while it came first (docs/scale.md, "Start-up"). The link
     printed at start is live once this is done, a second or so into the run. Returns the
-    thread. Without bokeh the link serves Dask's own "install bokeh" page, as before."""
+    thread."""
     import threading
 
     def attach():
