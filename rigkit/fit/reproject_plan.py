@@ -15,6 +15,7 @@ the figures.
 from __future__ import annotations
 
 import os
+import threading
 import weakref
 from concurrent.futures import ThreadPoolExecutor
 
@@ -114,8 +115,8 @@ class _Shared:
         self.r2max = max_radius2(dst)
         self.spare: list[dict] = []  # scratch sets between calls, one per concurrent call
         self.pool = None
-        if threads > 1:
-            self.pool = ThreadPoolExecutor(threads, thread_name_prefix="rigkit-reproject")
+        if threads > 1:  # the calling thread works too (``_each``): threads - 1 in the pool
+            self.pool = ThreadPoolExecutor(threads - 1, thread_name_prefix="rigkit-reproject")
             weakref.finalize(self, self.pool.shutdown, wait=False)
 
 
@@ -205,31 +206,30 @@ def _run(depth: np.ndarray, plan: ReprojectPlan, scratch: _Scratch):
     fallback = _raster_project.known_mean(depth[::8, ::8])
     buf = np.empty((H, W), np.float32)  # each band zeroes its own rows (in its thread)
     reason = np.empty((H, W), np.uint8)
-    pool = plan._shared.pool
+    pool, workers = plan._shared.pool, plan.threads - 1
     rows = _splits(h, plan.threads)
     bands = _splits(H, 1 if plan.threads == 1 else 4 * plan.threads)  # more bands: balance
 
-    _each(pool, lambda a, b: _raster_project.place_rows(g, rays, P, fallback, a, b), rows)
-    _each(pool, lambda a, b: _raster.full_cells(g, lim.ratio, a, b), rows)
-
-    def field_of_view():
-        # what the RealSense frame covers is HOLE unless depth or OCCLUDED lands on it: one
-        # fillPoly over the whole image (each call costs about its polygon's 4,000 edges, so
-        # one call per band cost 1.3 ms of CPU at 1080p with 8 bands instead of 0.2 ms, and
-        # left two boundary pixels out at 4K)
-        reason[:] = 0
-        poly = _raster.fov_polygon(g.U, g.V)
-        if len(poly) >= 3:
-            pts = np.round(poly * 16).astype(np.int32)  # 4 fraction bits
-            cv2.fillPoly(reason, [pts], int(_raster.REASON_HOLE), cv2.LINE_8, 4)
-
-    # in this thread while the pool places the footprint boxes (OpenCV releases the GIL)
+    reason.fill(0)
+    # One task per range of source rows does all the per-row work (``prepare_rows``: rows
+    # just outside its range are computed by both neighbours, so no barrier in between).
     _each(
         pool,
-        lambda a, b: _raster.border_footprints(g, rays.corners, P, (H, W), lim.ratio, fp, a, b),
+        workers,
+        lambda a, b: _raster.prepare_rows(
+            g, rays, P, fallback, rays.corners, (H, W), lim.ratio, fp, a, b
+        ),
         rows,
-        meanwhile=field_of_view,
     )
+    # What the RealSense frame covers is HOLE unless depth or OCCLUDED lands on it: one
+    # fillPoly over the whole image (each call costs about its polygon's 4,000 edges, so one
+    # call per band cost 1.3 ms of CPU at 1080p with 8 bands instead of 0.2 ms, and left two
+    # boundary pixels out at 4K). It needs the border rows' placement, so it runs here,
+    # between the two pool phases (0.4 ms at 1080p).
+    poly = _raster.fov_polygon(g.U, g.V)
+    if len(poly) >= 3:
+        pts = np.round(poly * 16).astype(np.int32)  # 4 fraction bits
+        cv2.fillPoly(reason, [pts], int(_raster.REASON_HOLE), cv2.LINE_8, 4)
 
     def band(a, b):
         # One task per band of target rows, from zeroing the depth to the support codes, so
@@ -239,7 +239,7 @@ def _run(depth: np.ndarray, plan: ReprojectPlan, scratch: _Scratch):
         _raster.rasterise(g, fp, lim, plan.K, rows_ab)
         return _raster.finish(rows_ab, _CODES, lim.ratio)
 
-    return buf, reason, sum(_each(pool, band, bands))
+    return buf, reason, sum(_each(pool, workers, band, bands))
 
 
 class _Scratch:
@@ -267,18 +267,46 @@ def _splits(n: int, parts: int) -> list[tuple[int, int]]:
     return [(a, b) for a, b in zip(edges[:-1], edges[1:], strict=True) if b > a]
 
 
-def _each(pool: ThreadPoolExecutor | None, fn, ranges, meanwhile=None):
-    """Run ``fn(start, stop)`` for every range (in the pool when there are several), and
-    ``meanwhile()`` (if given) in this thread while the pool works."""
+def _each(pool: ThreadPoolExecutor | None, workers: int, fn, ranges) -> list:
+    """``fn(start, stop)`` for every range, in order of the ranges, returning the results.
+
+    With a pool (of ``workers`` threads), its threads and this one take the next range in turn
+    until none is left: the calling thread works instead of waiting (with as many pool threads
+    as cores, it competed with them for a core at every phase), and a thread that finishes
+    early takes more ranges. A pool thread busy with another call takes none of this call's
+    ranges, and this call does not wait for it."""
     if len(ranges) == 1 or pool is None:
-        out = [fn(*r) for r in ranges]
-        if meanwhile is not None:
-            meanwhile()
-        return out
-    futures = [pool.submit(fn, *r) for r in ranges]
-    if meanwhile is not None:
-        meanwhile()
-    return [f.result() for f in futures]
+        return [fn(*r) for r in ranges]
+    out = [None] * len(ranges)
+    todo = iter(range(len(ranges)))
+    lock = threading.Lock()
+
+    def work():
+        while True:
+            with lock:
+                k = next(todo, None)
+            if k is None:
+                return
+            try:
+                out[k] = fn(*ranges[k])
+            except BaseException:
+                with lock:  # an error: hand out no more ranges
+                    for _ in todo:
+                        pass
+                raise
+
+    futures = [pool.submit(work) for _ in range(min(workers, len(ranges) - 1))]
+    try:
+        work()
+    finally:
+        # no range is left to hand out: a task not yet started (its pool thread busy with
+        # another call) is cancelled; those started may still use this call's arrays
+        started = [f for f in futures if not f.cancel()]
+        for f in started:
+            f.exception()
+    for f in started:
+        f.result()  # a pool thread's error
+    return out
 
 
 def default_threads() -> int:
