@@ -1,5 +1,8 @@
 """A batch's chunks of frames on a Dask distributed cluster (``--scheduler``, rigkit[cluster]).
 
+(Some 500 lines: the connection, a local cluster's start, the path check, the executor and its
+sweep are one contract with Dask, read together; the batch core is ``batch.py``.)
+
 The batch core (``batch.py``) owns the work: ``run_chunk(config, jobs) -> rows`` fits a chunk of
 frames and writes their outputs atomically, and its driver writes the manifest, the summary and
 the progress from the rows it is handed. This module only moves chunks to Dask workers and rows
@@ -130,21 +133,26 @@ def connect(spec: str | Scheduler, say: Callable[[str], None] = print, timeout: 
         if "DASK_DISTRIBUTED__WORKER__PROFILE__ENABLED" not in os.environ:
             stack.enter_context(dask.config.set({"distributed.worker.profile.enabled": False}))
         if sched.address is None:
+            import importlib.util
+
+            # the dashboard's bokeh app is attached once the workers are up (serve_dashboard):
+            # importing it held up the workers' start by 0.7-1.5 s; without bokeh the
+            # scheduler serves Dask's own "install bokeh" page, as it always did
+            later = importlib.util.find_spec("bokeh") is not None
             cluster = stack.enter_context(
                 dd.LocalCluster(
                     n_workers=sched.workers,
                     threads_per_worker=1,
                     processes=True,
                     dashboard_address=":0",  # a free port: several runs may share a machine
-                    # the dashboard's bokeh app is attached once the workers are up
-                    # (serve_dashboard): importing it held up the workers' start by 0.7-1.5 s
-                    scheduler_kwargs={"dashboard": False},
+                    scheduler_kwargs={"dashboard": False} if later else {},
                     silence_logs=logging.ERROR,
                     **({"preload": list(preload)} if preload else {}),
                 )
             )
             client = stack.enter_context(dd.Client(cluster))
-            stack.callback(serve_dashboard(client).join, 5.0)
+            if later:
+                stack.callback(serve_dashboard(client).join, 5.0)
         else:
             try:
                 client = stack.enter_context(dd.Client(sched.address, timeout=f"{timeout}s"))
@@ -210,7 +218,7 @@ def serve_dashboard(client):
     bokeh's dashboard takes 0.7 s of CPU on a quiet 2-core machine (1.5 s loaded), which held
     up the spawn of every worker while it came first (docs/scale.md, "Start-up"). The link
     printed at start is live once this is done, a second or so into the run. Returns the
-    thread. Without bokeh the link serves Dask's own "install bokeh" page, as before."""
+    thread."""
     import threading
 
     def attach():
@@ -330,7 +338,7 @@ class DaskExecutor:
     more than a worker's fair share: at least ``spread`` chunks per worker, nor more than
     ``max_frames``). in_flight: chunks submitted per worker at a time; with ``max_frames``
     it bounds the client's memory. ``stats`` after the
-    run: chunks, their sizes and seconds."""
+    run: chunks, and the last 256 chunks' sizes and seconds."""
 
     def __init__(
         self,
@@ -353,7 +361,8 @@ class DaskExecutor:
         # (docs/scale.md, "The client's memory"). 64 frames of 1 ms are still 10x a task's
         # few ms of overhead; real frames (0.3 s) make 1-s tasks of a few frames anyway.
         self.max_frames = max_frames
-        self.stats: dict = {"chunks": 0, "sizes": [], "seconds": []}
+        # the last chunks' sizes and seconds (a run of 100,000 tiny frames makes thousands)
+        self.stats: dict = {"chunks": 0, "sizes": deque(maxlen=256), "seconds": deque(maxlen=256)}
         self.task_s = target_s  # this run's: a stage's jobs may ask for longer tasks
 
     @property
