@@ -135,7 +135,7 @@ def _z(d):
 
 def _far(d, r=8):
     """densify's far-side source weights (the background prior) and z times them."""
-    return densify._far_side(_z(d), r, 0.1)
+    return densify.far_side(_z(d), r, 0.1)
 
 
 def _nc(smooth, w, zw):
@@ -273,7 +273,7 @@ def _level0(d):
     src, _ = _far(d)
     den = cv2.ximgproc.createGuidedFilter(_grey(d), 8, 16.0**2).filter(src)
     dist = cv2.distanceTransform((~(d["depth"] > 0)).view(np.uint8), cv2.DIST_L2, 3)
-    return _want(d) & (den > densify._MIN_WEIGHT) & (dist <= 24)
+    return _want(d) & (den > densify.MIN_WEIGHT) & (dist <= 24)
 
 
 def dt_rest(d, sigma_s=100.0, sigma_c=32.0):

@@ -31,7 +31,7 @@ from .errors import InputError
 from .support import Support
 
 DEFAULT_FILL_CODES = (Support.UNKNOWN, Support.OCCLUDED)
-_MIN_WEIGHT = 0.01  # a pixel whose filtered source weight is below this has no source in reach
+MIN_WEIGHT = 0.01  # a pixel whose filtered source weight is below this has no source in reach
 
 
 def fill_holes(
@@ -91,7 +91,7 @@ def fill_holes(
     grey = guide if guide.ndim == 2 else cv2.cvtColor(guide, cv2.COLOR_BGR2GRAY)
     # level l reaches 2 r 2**l pixels from its sources: as many levels below as ``reach`` needs
     levels = max(0, int(np.ceil(np.log2(max(1.0, reach / (2 * radius))))))
-    src, zsrc = _far_side(z, radius, jump, background)
+    src, zsrc = far_side(z, radius, jump, background)
     gf = cv2.ximgproc.createGuidedFilter(grey, radius, float(sigma_color) ** 2)
     den, num = gf.filter(src), gf.filter(zsrc)
     out_depth, out_support, rest = _combine(
@@ -132,7 +132,7 @@ def fill_holes(
 def _prepare(depth, support, lut):
     """One pass over H x W ``depth`` (float32 metres, NaN unknown) and ``support`` (uint8):
     z (float32, 0 unknown), unknown (uint8 1/0, for the distance transform), the row background
-    of each hole pixel (``_row_background``), how many unknown pixels have a code in ``lut``
+    of each hole pixel (``row_background``), how many unknown pixels have a code in ``lut``
     (uint8 1 for the codes to fill), and how many pixels are known."""
     h, w = depth.shape
     z = np.empty((h, w), np.float32)
@@ -159,14 +159,14 @@ def _prepare(depth, support, lut):
 def _combine(depth, support, unknown, lut, dist, reach, den, num, filled):
     """The filled copies of ``depth`` and ``support``: each unknown pixel with a code in ``lut``
     within ``reach`` of known depth takes ``num / den`` (and the code ``filled``) where the
-    source weight ``den`` is at least ``_MIN_WEIGHT``. Returns (depth, support, the flat
+    source weight ``den`` is at least ``MIN_WEIGHT``. Returns (depth, support, the flat
     indices of the wanted pixels that got nothing: int64)."""
     h, w = depth.shape
     out = depth.copy()
     codes = support.copy()
     rest = np.empty(h * w, np.int64)
     n = 0
-    min_weight = np.float32(_MIN_WEIGHT)
+    min_weight = np.float32(MIN_WEIGHT)
     for y in range(h):
         for x in range(w):
             if unknown[y, x] and lut[support[y, x]] and dist[y, x] <= reach:
@@ -229,12 +229,12 @@ def _nearest_known(z, known, idx) -> np.ndarray:
 
 def _fill_level(z, grey, idx, r, eps, jump, levels: int, background=None) -> np.ndarray:
     """Normalized convolution of ``z`` (H x W float32 metres, 0 unknown) at the flat pixel
-    indices ``idx``, its sources the far-side pixels (``_far_side``, ``jump``):
+    indices ``idx``, its sources the far-side pixels (``far_side``, ``jump``):
     the guided filter on the full-size level (``grey`` given), a box filter on the levels
     below. Returns float32 metres per index, 0 where no source was in reach even ``levels``
-    levels below (each half the size of the one above). background: ``_row_background(z)``
+    levels below (each half the size of the one above). background: ``row_background(z)``
     when the caller has it."""
-    src, zsrc = _far_side(z, r, jump, background)
+    src, zsrc = far_side(z, r, jump, background)
     if grey is not None:
         gf = cv2.ximgproc.createGuidedFilter(grey, r, eps)
         den, num = gf.filter(src), gf.filter(zsrc)
@@ -243,7 +243,7 @@ def _fill_level(z, grey, idx, r, eps, jump, levels: int, background=None) -> np.
         num = cv2.boxFilter(zsrc, -1, (2 * r + 1, 2 * r + 1))
     d, n = den.ravel()[idx], num.ravel()[idx]
     est = np.zeros(idx.size, np.float32)
-    np.divide(n, d, out=est, where=d > _MIN_WEIGHT)
+    np.divide(n, d, out=est, where=d > MIN_WEIGHT)
     rest = ~(est > 0)
     if levels > 0 and min(z.shape) >= 4 * r and rest.any():
         est[rest] = _below(zsrc, src, idx[rest], r, jump, levels)
@@ -263,15 +263,15 @@ def _below(zsrc, src, idx, r, jump, levels: int) -> np.ndarray:
     return _fill_level(zs, None, cells, r, 0.0, jump, levels - 1)[back]
 
 
-def _far_side(z, r, jump, background=None) -> tuple[np.ndarray, np.ndarray]:
+def far_side(z, r, jump, background=None) -> tuple[np.ndarray, np.ndarray]:
     """(w, z * w), H x W float32: the source weight w is 1 for known pixels (z > 0) that are not
     the near side of a hole, else 0. A hole pixel's background is the farther of the nearest
-    known depths left and right of it in its row (``_row_background``: the baseline runs along
+    known depths left and right of it in its row (``row_background``: the baseline runs along
     the rows, so an occlusion shadow lies between its occluder and the surface behind); a known
     pixel more than ``jump`` nearer than the background of a hole pixel within the filter's
     reach (2 r) is the occluder's side, and feeds no hole."""
     k = cv2.getStructuringElement(cv2.MORPH_RECT, (4 * r + 1, 4 * r + 1))
-    far = cv2.dilate(_row_background(z) if background is None else background, k)
+    far = cv2.dilate(row_background(z) if background is None else background, k)
     return _sources(z, far, np.float32(1 - jump))
 
 
@@ -291,7 +291,7 @@ def _sources(z, far, keep):
 
 
 @njit(cache=True, nogil=True)
-def _row_background(z):
+def row_background(z):
     """H x W float32: for each hole pixel (z == 0) the farther of the nearest known depths to
     its left and right in its row (the one side where the other is open), 0 elsewhere."""
     out = np.zeros(z.shape, np.float32)
@@ -302,7 +302,7 @@ def _row_background(z):
 
 @njit(cache=True, nogil=True)
 def _row_sweeps(z, out, y):
-    """Row ``y`` of ``_row_background``: a sweep from the left, then one from the right."""
+    """Row ``y`` of ``row_background``: a sweep from the left, then one from the right."""
     w = z.shape[1]
     last = np.float32(0)
     for x in range(w):

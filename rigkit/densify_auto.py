@@ -14,7 +14,7 @@ the same ``reach``, marked FILLED), with ``fill_holes``' value, and adds:
   surface that the strip continues.
 - **The median of three fills** (``median=True``, ``auto``'s default ``fill_method=median``). Each
   filled pixel takes the median of three normalized convolutions of the same far-side sources
-  (``densify._far_side``: the background prior), each guided by the mono image in its own way:
+  (``densify.far_side``: the background prior), each guided by the mono image in its own way:
   ``fill_holes`` itself (OpenCV's guided filter, radius 8, then its coarse levels); OpenCV's
   fast global smoother (``cv2.ximgproc.createFastGlobalSmootherFilter``, lambda 10, sigma
   colour 8), ``FGS(z * w) / FGS(w)``; OpenCV's domain transform (``cv2.ximgproc.createDTFilter``,
@@ -96,10 +96,10 @@ def fill_auto(
     if not (median or has_left):
         return out, sup
     z = np.where(unknown, 0, depth).astype(np.float32)
-    background = densify._row_background(z)
+    background = densify.row_background(z)
     new = (sup == Support.FILLED) & unknown
     if median and new.any():
-        src, zsrc = densify._far_side(z, radius, jump, background)
+        src, zsrc = densify.far_side(z, radius, jump, background)
         fgs = cv2.ximgproc.createFastGlobalSmootherFilter(guide, FGS_LAMBDA, FGS_SIGMA)
         dt = cv2.ximgproc.createDTFilter(guide, DT_SIGMA_S, DT_SIGMA_C, cv2.ximgproc.DTF_RF)
         a = out[new]
@@ -114,7 +114,7 @@ def fill_auto(
             # not reached at full size: fill_holes' own test (its guided filter's weight)
             grey = guide if guide.ndim == 2 else cv2.cvtColor(guide, cv2.COLOR_BGR2GRAY)
             gf = cv2.ximgproc.createGuidedFilter(grey, radius, float(sigma_color) ** 2)
-            far = ~(gf.filter(src) > densify._MIN_WEIGHT)
+            far = ~(gf.filter(src) > densify.MIN_WEIGHT)
             take = rows_new & far & (background > 0)
             out[take] = background[take]
     if has_left:
