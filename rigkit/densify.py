@@ -22,6 +22,8 @@ pixels outside the RealSense's view), filled pixels are marked FILLED, and nothi
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import cv2
 import numpy as np
 from numba import njit
@@ -32,6 +34,18 @@ from .support import Support
 
 DEFAULT_FILL_CODES = (Support.UNKNOWN, Support.OCCLUDED)
 MIN_WEIGHT = 0.01  # a pixel whose filtered source weight is below this has no source in reach
+
+
+class Sources(NamedTuple):
+    """What ``fill_holes`` filtered, H x W float32 each, for fills built on it
+    (``rigkit.densify_auto``): ``background`` (``row_background``), ``src`` and ``zsrc``
+    (``far_side``) and ``den``, the guided filter of ``src`` (a pixel with ``den`` below
+    ``MIN_WEIGHT`` has no source in the guided filter's reach)."""
+
+    background: np.ndarray
+    src: np.ndarray
+    zsrc: np.ndarray
+    den: np.ndarray
 
 
 def fill_holes(
@@ -56,6 +70,19 @@ def fill_holes(
     that makes a known pixel the occluder's side (10 %). Returns (depth H x W float32 metres,
     support H x W uint8 with filled pixels set to FILLED); both are new arrays.
     """
+    out_depth, out_support, _ = fill_holes_sources(
+        depth, guide, support, reach, sigma_color, fill_codes, radius, jump
+    )
+    return out_depth, out_support
+
+
+def fill_holes_sources(
+    depth, guide, support=None, reach=24.0, sigma_color=16.0, fill_codes=DEFAULT_FILL_CODES,
+    radius=8, jump=0.1,
+) -> tuple[np.ndarray, np.ndarray, Sources | None]:  # fmt: skip
+    """``fill_holes`` (the same arguments and checks), and the ``Sources`` it filtered, so a
+    fill built on them does not compute them again; None when nothing was to be filled or
+    nothing is known (then no pixel was filled)."""
     if not isinstance(guide, np.ndarray) or guide.ndim != 2:
         guide = _check.bgr(guide, "guide")
     elif guide.dtype != np.uint8:
@@ -85,7 +112,7 @@ def fill_holes(
     # one pass for what the numpy version took six temporaries and a fancy index to find
     z, unknown, background, wanted, n_known = _prepare(depth, support.astype(np.uint8), lut)
     if wanted == 0 or n_known == 0:
-        return depth.copy(), support.astype(np.uint8, copy=True)
+        return depth.copy(), support.astype(np.uint8, copy=True), None
     # only pixels within reach of a known pixel
     dist = cv2.distanceTransform(unknown, cv2.DIST_L2, 3)
     grey = guide if guide.ndim == 2 else cv2.cvtColor(guide, cv2.COLOR_BGR2GRAY)
@@ -105,8 +132,9 @@ def fill_holes(
         num,
         np.uint8(Support.FILLED),
     )
+    sources = Sources(background, src, zsrc, den)
     if rest.size == 0:
-        return out_depth, out_support
+        return out_depth, out_support, sources
     est = np.zeros(rest.size, np.float32)
     if levels > 0 and min(z.shape) >= 4 * radius:
         est = _below(zsrc, src, rest, radius, jump, levels)
@@ -125,7 +153,7 @@ def fill_holes(
     got = est > 0
     out_depth.ravel()[rest[got]] = est[got]
     out_support.ravel()[rest[got]] = Support.FILLED
-    return out_depth, out_support
+    return out_depth, out_support, sources
 
 
 @njit(cache=True, nogil=True)

@@ -80,9 +80,11 @@ def fill_auto(
     H x W float32 metres, support H x W uint8 with filled pixels FILLED): new arrays; known
     pixels keep their depth.
     """
-    out, sup = densify.fill_holes(
+    out, sup, sources = densify.fill_holes_sources(
         depth, guide, support, reach, sigma_color, fill_codes, radius, jump
     )
+    if sources is None:  # nothing to fill, or nothing known to fill from
+        return out, sup
     unknown = ~(np.asarray(depth) > 0)  # True for NaN
     codes = (
         np.where(unknown, Support.UNKNOWN, Support.OBSERVED).astype(np.uint8)
@@ -95,11 +97,9 @@ def fill_auto(
     has_left = left is not None and left.any()
     if not (median or has_left):
         return out, sup
-    z = np.where(unknown, 0, depth).astype(np.float32)
-    background = densify.row_background(z)
+    background, src, zsrc = sources.background, sources.src, sources.zsrc
     new = (sup == Support.FILLED) & unknown
     if median and new.any():
-        src, zsrc = densify.far_side(z, radius, jump, background)
         fgs = cv2.ximgproc.createFastGlobalSmootherFilter(guide, FGS_LAMBDA, FGS_SIGMA)
         dt = cv2.ximgproc.createDTFilter(guide, DT_SIGMA_S, DT_SIGMA_C, cv2.ximgproc.DTF_RF)
         a = out[new]
@@ -112,9 +112,7 @@ def fill_auto(
         rows_new = rows & new
         if rows_new.any():
             # not reached at full size: fill_holes' own test (its guided filter's weight)
-            grey = guide if guide.ndim == 2 else cv2.cvtColor(guide, cv2.COLOR_BGR2GRAY)
-            gf = cv2.ximgproc.createGuidedFilter(grey, radius, float(sigma_color) ** 2)
-            far = ~(gf.filter(src) > densify.MIN_WEIGHT)
+            far = ~(sources.den > densify.MIN_WEIGHT)
             take = rows_new & far & (background > 0)
             out[take] = background[take]
     if has_left:
