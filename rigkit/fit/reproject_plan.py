@@ -204,13 +204,16 @@ def _run(depth: np.ndarray, plan: ReprojectPlan, scratch: _Scratch):
     lim = Limits(*plan.limits)
     rays, P = plan.rays, plan.P
     fallback = _raster_project.known_mean(depth[::8, ::8])
-    buf = np.empty((H, W), np.float32)  # each band zeroes its own rows (in its thread)
-    reason = np.empty((H, W), np.uint8)
+    # Zeroed by the allocator: a large array is fresh pages from the system, which come
+    # zeroed, so no pass of ours writes them (np.empty and a fill(0) per band cost 10 ms at
+    # 4096x3072 against 5.5 ms for the page faults alone, measured); a smaller one reused from
+    # the heap costs calloc's memset, what the fill cost.
+    buf = np.zeros((H, W), np.float32)
+    reason = np.zeros((H, W), np.uint8)
     pool, workers = plan._shared.pool, plan.threads - 1
     rows = _splits(h, plan.threads)
     bands = _splits(H, 1 if plan.threads == 1 else 4 * plan.threads)  # more bands: balance
 
-    reason.fill(0)
     # One task per range of source rows does all the per-row work (``prepare_rows``: rows
     # just outside its range are computed by both neighbours, so no barrier in between).
     _each(
@@ -232,9 +235,8 @@ def _run(depth: np.ndarray, plan: ReprojectPlan, scratch: _Scratch):
         cv2.fillPoly(reason, [pts], int(_raster.REASON_HOLE), cv2.LINE_8, 4)
 
     def band(a, b):
-        # One task per band of target rows, from zeroing the depth to the support codes, so
-        # the band's rows stay in this core's cache.
-        buf[a:b] = 0
+        # One task per band of target rows, from rasterising to the support codes, so the
+        # band's rows stay in this core's cache.
         rows_ab = Band(buf, reason, a, b - 1)
         _raster.rasterise(g, fp, lim, plan.K, rows_ab)
         return _raster.finish(rows_ab, _CODES, lim.ratio)
