@@ -284,14 +284,16 @@ def rasterise_body(g, fp, lim, band, cell_rows, K):
             continue
         for k in range(fp.count[i]):
             iz = fp.izs[i, k]
-            # a box left of the image has xmax < 0: a negative slice end would wrap
+            # a box left of the image has xmax < 0: no pixels
             b0 = fp.boxes[i, k, 0]
             b1 = max(fp.boxes[i, k, 1] + 1, b0)
             for y in range(max(fp.boxes[i, k, 2], ylo), min(fp.boxes[i, k, 3], yhi) + 1):
-                seg = buf[y, b0:b1]  # branch-free, indexed from 0: see ``_raster_scalar._quad``
-                for x in range(seg.shape[0]):
-                    old = seg[x]
-                    seg[x] = -iz if iz > abs(old) else old
+                # branch-free, unsigned indices: see ``_raster_scalar._quad_window``
+                yu = np.uint64(y)
+                for x in range(b1 - b0):
+                    xu = np.uint64(b0 + x)
+                    old = buf[yu, xu]
+                    buf[yu, xu] = -iz if iz > abs(old) else old
 
 
 # Runs of active cells closer than _GAP are merged, and every run is widened to at least

@@ -72,12 +72,13 @@ def _tri_at(buf, ylo, yhi, x0, y0, w0, x1, y1, w1, x2, y2, w2, max_side):
     ia = 1.0 / area
     d1, d2 = w1 - w0, w2 - w0
     for y in range(ymin, ymax + 1):
-        seg = buf[y, xmin : xmax + 1]  # indexed from 0: see ``_quad``
-        for k in range(seg.shape[0]):
+        yu = np.uint64(y)  # unsigned indices: see ``_quad_window``
+        for k in range(xmax + 1 - xmin):
+            xu = np.uint64(xmin + k)
             inside, l1, l2 = _weights(xmin + k - x0, y - y0, e1x, e1y, e2x, e2y, ia, _BARY_EPS)
             iz = w0 + l1 * d1 + l2 * d2
-            old = seg[k]
-            seg[k] = iz if inside & (iz > old) else old
+            old = buf[yu, xu]
+            buf[yu, xu] = iz if inside & (iz > old) else old
 
 
 @njit(cache=True, inline="always")
@@ -113,31 +114,35 @@ def _quad(buf, ylo, yhi, a, b, c, d, max_side):
         for xs in range(xmin, xmax + 1, _WIN):
             if W >= _WIN:
                 x0 = min(xs, W - _WIN)
-                _quad_window(buf[y, x0 : x0 + _WIN], _WIN, x0, y, xmin, xmax, a, b, t1, t2, w3)
+                _quad_window(buf, _WIN, x0, y, xmin, xmax, a, b, t1, t2, w3)
             else:  # a target narrower than a window, pixel by pixel
                 for x in range(xs, min(xs + _WIN, xmax + 1)):
-                    _quad_window(buf[y, x : x + 1], 1, x, y, xmin, xmax, a, b, t1, t2, w3)
+                    _quad_window(buf, 1, x, y, xmin, xmax, a, b, t1, t2, w3)
 
 
 @njit(cache=True, inline="always")
-def _quad_window(seg, n, x0, y, xmin, xmax, a, b, t1, t2, w3):
-    """``_quad`` on the n pixels of ``seg`` (a view of row y from column x0, indexed from 0:
-    an index numba cannot prove non-negative gets a wraparound select, which stops the
-    vectoriser); n is a literal at the fast call, so the loop becomes vector lanes."""
+def _quad_window(buf, n, x0, y, xmin, xmax, a, b, t1, t2, w3):
+    """``_quad`` on the n pixels of row y from column x0 (in the image). Unsigned indices: an
+    index numba cannot prove non-negative gets a wraparound select, which stops the
+    vectoriser (a view of the row would do too, but creating one costs more than the few
+    pixels of a small triangle's row); n is a literal at the fast call, so the loop becomes
+    vector lanes."""
     ua, va = a[0], a[1]
     ub, vb = b[0], b[1]
     e1x, e1y, e2x, e2y, i1 = t1
     f1x, f1y, f2x, f2y, i2 = t2
     wa, dw1b, dw1c, wb, dw2d, dw2c = w3
+    yu, x0u = np.uint64(y), np.uint64(x0)
     for k in range(n):
         x = x0 + k
         # weights of b and c in (a, b, c), else of d and c in (b, d, c)
         in1, l1, l2 = _weights(x - ua, y - va, e1x, e1y, e2x, e2y, i1, _BARY_EPS)
         in2, m1, m2 = _weights(x - ub, y - vb, f1x, f1y, f2x, f2y, i2, _BARY_EPS)
         iz = (wa + l1 * dw1b + l2 * dw1c) if in1 else (wb + m1 * dw2d + m2 * dw2c)
-        old = seg[k]
+        xu = x0u + np.uint64(k)
+        old = buf[yu, xu]
         hit = (x >= xmin) & (x <= xmax) & (in1 | in2) & (iz > old)
-        seg[k] = iz if hit else old
+        buf[yu, xu] = iz if hit else old
 
 
 @njit(cache=True, inline="always")
@@ -168,11 +173,12 @@ def _mark(reason, ylo, yhi, code, x0, y0, x1, y1, x2, y2, max_side):
         return
     ia = 1.0 / area
     for y in range(ymin, ymax + 1):
-        seg = reason[y, xmin : xmax + 1]  # branch-free, indexed from 0: see ``_quad``
-        for k in range(seg.shape[0]):
+        yu = np.uint64(y)  # branch-free, unsigned indices: see ``_quad_window``
+        for k in range(xmax + 1 - xmin):
+            xu = np.uint64(xmin + k)
             inside = _weights(xmin + k - x0, y - y0, e1x, e1y, e2x, e2y, ia, _BARY_EPS)[0]
-            old = seg[k]
-            seg[k] = code if inside & (old < code) else old
+            old = reason[yu, xu]
+            reason[yu, xu] = code if inside & (old < code) else old
 
 
 @njit(cache=True, inline="always")
