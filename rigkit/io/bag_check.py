@@ -14,12 +14,14 @@ from __future__ import annotations
 
 import re
 import sqlite3
+import threading
 from pathlib import Path
 
 from ..errors import RigkitError
 
 _TOPIC = re.compile(r"^/[A-Za-z0-9_/~]*$")
 _TYPE = re.compile(r"^[A-Za-z0-9_]+/(msg/)?[A-Za-z0-9_]+$")
+_MMAP_BYTES = 1 << 40  # as much as SQLite allows (its build caps it; the rest is read)
 
 
 def check_sqlite(path) -> dict | None:
@@ -30,13 +32,19 @@ def check_sqlite(path) -> dict | None:
     p = Path(path)
     uri = f"{p.resolve().as_uri()}?mode=ro&immutable=1"
     try:
-        con = sqlite3.connect(uri, uri=True)
+        con = sqlite3.connect(uri, uri=True, check_same_thread=False)  # closed in a thread
         con.text_factory = bytes  # damaged text must not raise inside sqlite3
+        # The check reads every page: through a memory map instead of a read() per page it
+        # takes a third of the time (a 471 MB recording, warm: 27 against 89 ms, measured),
+        # and opening a recording then costs less than pyrealsense2's pipeline start.
+        con.execute(f"PRAGMA mmap_size={_MMAP_BYTES}")
         try:
             rows = con.execute("PRAGMA quick_check").fetchall()
             topics = _tables(con)
         finally:
-            con.close()
+            # unmapping the pages the check read takes a while (8 ms for 471 MB): not on the
+            # way to the first frame
+            threading.Thread(target=con.close, name="rigkit-sqlite-close", daemon=True).start()
     except UnicodeDecodeError:  # the check's own report holds damaged names
         raise RigkitError(
             f"recording {p} is corrupt: SQLite's structure check reports damaged text in it; "

@@ -29,6 +29,7 @@ pyrealsense2 is imported only inside functions, through :func:`rigkit._deps.real
 from __future__ import annotations
 
 import logging
+import threading
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -65,6 +66,21 @@ ALIGN_MODES = ("auto", "rs", "rigkit", "none")
 _READ_TIMEOUT_S = 10.0  # longest silence from a playback that is not finished
 
 
+_CONTEXTS = threading.local()
+
+
+def _context(rs):
+    """This thread's librealsense context, kept between recordings: destroying a process's
+    last context tears down its backend, about 110 ms (measured), which every ``Recording()``
+    and every playback paid, so opening a recording cost three times what pyrealsense2's own
+    pipeline start does (``benchmarks/bag_throughput.py --long``). One per thread, so that
+    threads playing recordings at once never share one."""
+    kept = getattr(_CONTEXTS, "kept", None)
+    if kept is None or kept[0] is not rs:  # another module object: a test's stand-in
+        kept = _CONTEXTS.kept = (rs, rs.context())
+    return kept[1]
+
+
 def check_bag_path(path) -> Path:
     """The recording path, or a RigkitError saying why pyrealsense2 cannot play it."""
     p = Path(path)
@@ -91,7 +107,7 @@ class Recording(RecordingBase):
         rs = _rs("reading RealSense recordings")
         # Read everything static now and let the device go: each playback loads its own, so
         # nothing stays open between calls and a Recording needs no explicit close.
-        ctx = rs.context()
+        ctx = _context(rs)
         # librealsense prints its reader's complaints to fd 2 itself; they go into the
         # sentence instead (no rigkit thread runs yet when a recording is opened)
         with captured_stderr() as raw:
@@ -274,7 +290,7 @@ class Recording(RecordingBase):
         from collections import deque
 
         rs = _rs()
-        ctx = rs.context()
+        ctx = _context(rs)
         try:
             device = ctx.load_device(str(self.path))
         except RuntimeError as exc:
@@ -400,7 +416,12 @@ def open_recording(path, topics: dict | None = None):
     if is_ros_path(p):
         return RosRecording(p, topics)
     p = check_bag_path(p)
-    flavour = bag_flavour(p)  # one sentence when it is a bag of neither kind
+    if any(t.startswith("/device_") for t in counts):
+        # a .db3's topics, read by the check, already say it is librealsense's (what
+        # bag_flavour would find: rosbags' own open parses its metadata, 11 ms of a 70 ms open)
+        flavour = "librealsense"
+    else:
+        flavour = bag_flavour(p)  # one sentence when it is a bag of neither kind
     if flavour == "ros":
         return RosRecording(p, topics)
     if topics:

@@ -65,3 +65,26 @@ def test_recording_reports_the_real_error_not_the_clean_up(tmp_path, monkeypatch
     monkeypatch.setattr(rsrec, "_device_info", broken)
     with pytest.raises(RigkitError, match="cannot read .*rec.db3: no device info in the file"):
         rsrec.Recording(path)
+
+
+def test_recordings_keep_one_librealsense_context_per_thread():
+    # destroying a process's last context costs about 110 ms, which every open and every
+    # playback paid: the context is kept, one per thread
+    import threading
+
+    made = []
+
+    def context():
+        made.append(object())
+        return made[-1]
+
+    fake = SimpleNamespace(context=context)
+    first = rsrec._context(fake)
+    assert rsrec._context(fake) is first and len(made) == 1
+    other = []
+    t = threading.Thread(target=lambda: other.append(rsrec._context(fake)))
+    t.start()
+    t.join()
+    assert other[0] is not first and len(made) == 2
+    stand_in = SimpleNamespace(context=context)  # another module object gets its own
+    assert rsrec._context(stand_in) is not first and len(made) == 3
