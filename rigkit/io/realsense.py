@@ -109,7 +109,7 @@ class Recording(RecordingBase):
         # nothing stays open between calls and a Recording needs no explicit close.
         ctx = _context(rs)
         # librealsense prints its reader's complaints to fd 2 itself; they go into the
-        # sentence instead (no rigkit thread runs yet when a recording is opened)
+        # sentence instead (no rigkit thread that prints runs yet when a recording is opened)
         with captured_stderr() as raw:
             try:
                 device = ctx.load_device(str(self.path))
@@ -406,7 +406,7 @@ def open_recording(path, topics: dict | None = None):
     topic} overrides for ROS bags (kind: color, depth, color_info, depth_info).
     """
     from .bag_check import check_sqlite
-    from .ros_bag import RosRecording, bag_flavour, is_ros_path
+    from .ros_bag import RosRecording, bag_flavour, is_ros_path, librealsense_topics
 
     p = Path(path)
     counts: dict = {}
@@ -416,7 +416,7 @@ def open_recording(path, topics: dict | None = None):
     if is_ros_path(p):
         return RosRecording(p, topics)
     p = check_bag_path(p)
-    if any(t.startswith("/device_") for t in counts):
+    if librealsense_topics(counts):
         # a .db3's topics, read by the check, already say it is librealsense's (what
         # bag_flavour would find: rosbags' own open parses its metadata, 11 ms of a 70 ms open)
         flavour = "librealsense"

@@ -133,6 +133,12 @@ def _depth_name(topics: dict) -> str | None:
     return None
 
 
+def librealsense_topics(names) -> bool:
+    """Whether topic names are librealsense's own (``/device_N/...``): a file to play with
+    pyrealsense2."""
+    return any(t.startswith("/device_") for t in names)
+
+
 def bag_flavour(path) -> str:
     """ "librealsense" (``/device_N/...`` topics, written by librealsense: play with
     pyrealsense2), "ros" (sensor_msgs/Image topics, e.g. realsense2_camera) or "unreadable"
@@ -142,7 +148,7 @@ def bag_flavour(path) -> str:
             topics = sorted({(c.topic, c.msgtype) for c in conns})
     except RigkitError:
         return "unreadable"
-    if any(t.startswith("/device_") for t, _ in topics):
+    if librealsense_topics(t for t, _ in topics):
         return "librealsense"
     if any(m == _IMAGE for _, m in topics):
         return "ros"
