@@ -284,13 +284,12 @@ def rasterise_body(g, fp, lim, band, cell_rows, K):
             continue
         for k in range(fp.count[i]):
             iz = fp.izs[i, k]
-            # a box left of the image has xmax < 0: no pixels
-            b0 = fp.boxes[i, k, 0]
-            b1 = max(fp.boxes[i, k, 1] + 1, b0)
+            # a box left of the image has xmax < 0: a negative count, no pixels
+            b0, n = fp.boxes[i, k, 0], fp.boxes[i, k, 1] + 1 - fp.boxes[i, k, 0]
             for y in range(max(fp.boxes[i, k, 2], ylo), min(fp.boxes[i, k, 3], yhi) + 1):
                 # branch-free, unsigned indices: see ``_raster_scalar._quad_window``
                 yu = np.uint64(y)
-                for x in range(b1 - b0):
+                for x in range(n):
                     xu = np.uint64(b0 + x)
                     old = buf[yu, xu]
                     buf[yu, xu] = -iz if iz > abs(old) else old
