@@ -162,10 +162,13 @@ def cell_rows4(g, band, lim, i, starts, stops, nr, row):
 
 def cells_per_side(scale: float) -> int:
     """K for ``_raster.rasterise``: the K x K target pixels a full cell covers at most, at a
-    target with ``scale`` times the source's pixel density (a cell's box spans about ``scale``
-    pixels, some more on slanted surfaces, hence the 20 % margin). Larger cells take the scalar
-    path."""
-    return int(min(4, max(2, int(1.2 * scale) + 1)))
+    target with ``scale`` times the source's pixel density. A cell spans about ``scale``
+    pixels, so its box holds at most int(scale) + 1 of them a side; slanted surfaces stretch
+    some cells beyond that, and those take the scalar path. That costs less than a larger K
+    for every cell (the vector pass and the painting grow with K²): the fastest K, timed at
+    scales 1.5-4.3 on a clean, a hole-heavy and a real scene, changes from 2 to 3 at about
+    1.95-2.1 and from 3 to 4 at about 2.8-3.1 (docs/reproject.md, round 7)."""
+    return int(min(4, max(2, int(scale + 0.05) + 1)))
 
 
 light_caches(globals())  # cache loads without numba's registry refresh (see _jit)
