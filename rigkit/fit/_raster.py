@@ -25,7 +25,7 @@ from numba import njit
 
 from ._jit import light_caches
 from ._raster_cells import cell_rows2, cell_rows3, cell_rows4
-from ._raster_project import _fill_row, _project_row, _rays_of_row, _span
+from ._raster_project import _fill_row, _project_row, _rays_of_row, _span, known_words
 from ._raster_scalar import cell
 from ._raster_types import (
     CELL_DONE,
@@ -96,12 +96,13 @@ def prepare_rows(g, rays, P, fallback, corners, shape, ratio, fp, i0, i1):
     c = P.copy()  # scalars from a private copy: no aliasing with the outputs
     ray_row = np.empty(w, np.float32)  # a pinhole source's y/z, repeated along a row
     fill_row = np.empty(w, np.float32)
+    kn = known_words(w)
     s = _border_scratch(w)
     inv_ratio = 1.0 / ratio
     p0, p1 = max(i0 - 1, 0), min(i1 + 1, h)
     for r in range(p0, i1 + 1):
         if r < p1:
-            _place_row(depth[r], fallback, fill_row, fill[r], rays, r, ray_row, c, U, V, IZ)
+            _place_row(depth[r], fallback, fill_row, kn, fill[r], rays, r, ray_row, c, U, V, IZ)
             g.lo[r], g.hi[r] = _span(V[r])
         q = r - 1
         if q >= p0 and q < h - 1:
@@ -111,10 +112,11 @@ def prepare_rows(g, rays, P, fallback, corners, shape, ratio, fp, i0, i1):
 
 
 @njit(cache=True, inline="always")
-def _place_row(d, fallback, own, fill_i, rays, i, ray_row, c, U, V, IZ):
+def _place_row(d, fallback, own, kn, fill_i, rays, i, ray_row, c, U, V, IZ):
     """Source row i of ``place_rows`` without its span: the stand-ins into the private row
-    ``own``, then copied into ``fill_i`` (final values only: see ``prepare_rows``)."""
-    _fill_row(d, fallback, own)
+    ``own`` (kn: ``known_words`` scratch), then copied into ``fill_i`` (final values only: see
+    ``prepare_rows``)."""
+    _fill_row(d, fallback, own, kn)
     rxi, ryi = _rays_of_row(rays, i, ray_row)
     _project_row(d, rxi, ryi, own, c, U[i], V[i], IZ[i])
     fill_i[:] = own

@@ -174,8 +174,9 @@ def place_rows(g, rays, P, fallback, i0, i1):
     depth, fill, U, V, IZ = g.depth, g.fill, g.U, g.V, g.IZ
     c = P.copy()  # scalars below come from a private copy: no aliasing with the outputs
     row = np.empty(depth.shape[1], np.float32)  # a pinhole source's y/z, repeated along a row
+    kn = known_words(depth.shape[1])
     for i in range(i0, i1):
-        _fill_row(depth[i], fallback, fill[i])
+        _fill_row(depth[i], fallback, fill[i], kn)
         rxi, ryi = _rays_of_row(rays, i, row)
         _project_row(depth[i], rxi, ryi, fill[i], c, U[i], V[i], IZ[i])
         g.lo[i], g.hi[i] = _span(V[i])
@@ -190,25 +191,69 @@ def row_fill(depth, fallback, out, i0, i1):
     hole beside a depth edge is the far surface that one imager could not see: the nearer
     surface then hides, from the RealSense, only what lies between its own last pixel and the
     hole. Writes rows [i0, i1) of out."""
+    kn = known_words(depth.shape[1])
     for i in range(i0, i1):
-        _fill_row(depth[i], fallback, out[i])
+        _fill_row(depth[i], fallback, out[i], kn)
 
 
 @njit(cache=True, inline="always")
-def _fill_row(d, fallback, o):
-    """One row of ``row_fill``."""
+def known_words(n):
+    """Scratch for ``_fill_row``: a uint8 known-mask of a row of n pixels, padded to whole
+    8-byte words."""
+    return np.zeros((n + 7) // 8 * 8, np.uint8)
+
+
+@njit(cache=True, inline="always")
+def _fill_row(d, fallback, o, kn):
+    """One row of ``row_fill`` (kn: ``known_words``). Each scan carries its last known value
+    from pixel to pixel, a chain that costs about 2 cycles a pixel; so both scans go 8 pixels
+    at a time through a known-mask (one branch-free loop first), and an all-known word is a
+    copy, an all-unknown word a fill, without the chain. Only mixed words run pixel by pixel
+    (the same selects as the plain scan, so the same values). 1.0 -> 0.7 ms at 1280x720 with
+    75 % holes, 1.4 -> 0.6 ms on the real frame doubled (scratch timing, round 7)."""
     zero = np.float32(0.0)
     n = d.shape[0]
+    for j in range(n):
+        kn[j] = np.uint8(d[j] > zero)
+    words = kn.view(np.uint64)
+    nw = n // 8  # whole words; the rest of the row goes pixel by pixel
+    all_on, none = np.uint64(0x0101010101010101), np.uint64(0)
     last = zero
-    for j in range(n):  # last known to the left: a select, not a branch, per pixel
+    for k in range(nw):  # last known to the left
+        wv, b = words[k], 8 * k
+        if wv == all_on:
+            for q in range(8):
+                o[b + q] = d[b + q]
+            last = d[b + 7]
+        elif wv == none:
+            for q in range(8):
+                o[b + q] = last
+        else:
+            for q in range(8):
+                z = d[b + q]
+                last = z if z > zero else last
+                o[b + q] = last
+    for j in range(8 * nw, n):
         z = d[j]
         last = z if z > zero else last
         o[j] = last
-    nxt = zero
-    for j in range(n - 1, -1, -1):  # next known to the right; keep the farther
+    nxt = zero  # next known to the right; keep the farther
+    for j in range(n - 1, 8 * nw - 1, -1):
         z = d[j]
         nxt = z if z > zero else nxt
         o[j] = max(o[j], nxt)
+    for k in range(nw - 1, -1, -1):
+        wv, b = words[k], 8 * k
+        if wv == all_on:  # o is d there already
+            nxt = d[b]
+        elif wv == none:
+            for q in range(8):
+                o[b + q] = max(o[b + q], nxt)
+        else:
+            for q in range(7, -1, -1):
+                z = d[b + q]
+                nxt = z if z > zero else nxt
+                o[b + q] = max(o[b + q], nxt)
     if last == zero:  # no known pixel in this row
         for j in range(n):
             o[j] = fallback
