@@ -298,6 +298,29 @@ def test_row_stand_in_and_row_span_follow_their_definitions():
     np.testing.assert_array_equal(hi, [9.25, -np.inf, 3.0])
 
 
+def test_row_stand_in_word_by_word_matches_a_plain_scan():
+    # _fill_row skips whole words of 8 known or 8 unknown pixels: rows of long known runs,
+    # long holes, mixed words and widths that are not whole words (the rest pixel by pixel)
+    rng = np.random.default_rng(5)
+    for w in (8, 13, 37, 64, 203):
+        runs = np.repeat(rng.random(w // 3 + 1) < 0.5, rng.integers(1, 20, w // 3 + 1))[:w]
+        known = np.resize(runs, (6, w)) & (rng.random((6, w)) < 0.97)
+        known[1] = False  # an empty row takes the fallback
+        known[2] = True
+        depth = np.where(known, 0.5 + rng.random((6, w)), np.nan).astype(np.float32)
+        out = np.empty_like(depth)
+        _raster_project.row_fill(depth, np.float32(7.0), out, 0, 6)
+        for i, row in enumerate(depth):
+            idx = np.flatnonzero(row > 0)
+            if idx.size == 0:
+                np.testing.assert_array_equal(out[i], 7.0)
+                continue
+            j = np.arange(w)
+            left = row[idx[np.clip(np.searchsorted(idx, j, "right") - 1, 0, None)]]
+            right = row[idx[np.clip(np.searchsorted(idx, j, "left"), None, idx.size - 1)]]
+            np.testing.assert_array_equal(out[i], np.maximum(left, right), err_msg=f"w={w}")
+
+
 @pytest.mark.parametrize(("mono_size", "K"), [((150, 112), 2), ((240, 180), 3), ((330, 248), 4)])
 def test_vectorised_cell_rows_match_the_scalar_float64_path(mono_size, K):
     # The fast path rasterises full cells a cell row at a time in float32 lanes; the scalar
