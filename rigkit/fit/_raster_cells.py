@@ -44,6 +44,7 @@ def _cell_row(g, band, max_side, i, j0, j1, row, K, dy0, dy1):
     W = band.buf.shape[1]
     side, fk = np.float32(max_side), np.float32(K)
     xhi, ylo_, yhi_ = np.float32(W - K), np.float32(band.ylo), np.float32(band.yhi - K + 1)
+    xlast, ylast = np.float32(W - 1), np.float32(band.yhi)
     min_area = np.float32(_MIN_AREA)
     # views from column j0, indexed from 0: an index that numba cannot prove non-negative
     # gets a wraparound select, which stops LLVM vectorising the loop (16x fewer vector ops)
@@ -92,7 +93,15 @@ def _cell_row(g, band, max_side, i, j0, j1, row, K, dy0, dy1):
         if dy0 == 0:
             at[0, jv] = np.int32(x0)
             at[1, jv] = np.int32(y0)
-            state[jv] = np.uint8(CELL_DONE) if ok else np.uint8(CELL_SCALAR)
+            # a cell wholly beside the image or the band draws and marks nothing there,
+            # whatever its kind: idle, neither painted nor sent to the scalar path (NaN
+            # corners compare False: such a cell keeps its state)
+            out = (fx1 < zero) | (fx0 > xlast) | (fy1 < ylo_) | (fy0 > ylast)
+            state[jv] = (
+                np.uint8(CELL_IDLE)
+                if out
+                else (np.uint8(CELL_DONE) if ok else np.uint8(CELL_SCALAR))
+            )
 
 
 @njit(cache=True, nogil=True)
