@@ -25,7 +25,14 @@ from numba import njit
 
 from ._jit import light_caches
 from ._raster_cells import cell_rows2, cell_rows3, cell_rows4
-from ._raster_project import _fill_row, _project_row, _rays_of_row, _span, known_words
+from ._raster_project import (
+    _fill_row,
+    _project_row,
+    _project_span,
+    _rays_of_row,
+    _span,
+    known_words,
+)
 from ._raster_scalar import cell
 from ._raster_types import (
     CELL_DONE,
@@ -162,8 +169,8 @@ def _border_row(g, corners, c, shape, inv_ratio, fp, i, s):
         rx1[k], ry1[k] = corners[i + 1, j + 1, 0], corners[i + 1, j + 1, 1]
         rx2[k], ry2[k] = corners[i, j + 1, 0], corners[i, j + 1, 1]
         z[k] = depth[i, j]
-    _project_row(z[:n], rx1[:n], ry1[:n], z[:n], c, u1[:n], v1[:n], w1[:n])
-    _project_row(z[:n], rx2[:n], ry2[:n], z[:n], c, u2[:n], v2[:n], w2[:n])
+    _project_span(z, rx1, ry1, z, c, u1, v1, w1, n)
+    _project_span(z, rx2, ry2, z, c, u2, v2, w2, n)
     m = 0
     for k in range(n):
         j = cols[k]

@@ -89,21 +89,29 @@ def _rays_of_row(rays, i, row):
 
 @njit(cache=True, nogil=True, fastmath=_FAST)
 def _project_row(d, rx, ry, fl, P, U, V, IZ):
-    """One row of ``project_grid`` (1-D float32 arrays of one length). The lens model picks
-    one of four loops: each is branch-free, so LLVM vectorises it."""
+    """One row of ``project_grid`` (1-D float32 arrays of one length)."""
+    _project_span(d, rx, ry, fl, P, U, V, IZ, d.shape[0])
+
+
+@njit(cache=True, nogil=True, fastmath=_FAST)
+def _project_span(d, rx, ry, fl, P, U, V, IZ, n):
+    """``_project_row`` on the first n entries of its rows (n <= their length). A count, not
+    views: each view passed costs a reference count increment and decrement, and a short
+    row's 8 views cost more than its pixels. The lens model picks one of four loops: each is
+    branch-free, so LLVM vectorises it."""
     if P[_HAS_DIST] == 0.0:
-        _row_loop(d, rx, ry, fl, P, U, V, IZ, False, False, False)
+        _row_loop(d, rx, ry, fl, P, U, V, IZ, False, False, False, n)
     elif P[_HAS_TILT] != 0.0:
-        _row_loop(d, rx, ry, fl, P, U, V, IZ, True, True, True)
+        _row_loop(d, rx, ry, fl, P, U, V, IZ, True, True, True, n)
     elif P[_K4] != 0.0 or P[_K5] != 0.0 or P[_K6] != 0.0:  # the rational model
-        _row_loop(d, rx, ry, fl, P, U, V, IZ, True, True, False)
+        _row_loop(d, rx, ry, fl, P, U, V, IZ, True, True, False, n)
     else:
-        _row_loop(d, rx, ry, fl, P, U, V, IZ, True, False, False)
+        _row_loop(d, rx, ry, fl, P, U, V, IZ, True, False, False, n)
 
 
 @njit(cache=True, inline="always", fastmath=_FAST)
-def _row_loop(d, rx, ry, fl, P, U, V, IZ, distorted, rational, tilted):
-    """The loop of ``_project_row``; the three flags are literals at each call, so every
+def _row_loop(d, rx, ry, fl, P, U, V, IZ, distorted, rational, tilted, n):
+    """The loop of ``_project_span``; the three flags are literals at each call, so every
     call compiles to its own loop without those branches."""
     r00, r01, r02 = P[_R], P[_R + 1], P[_R + 2]
     r10, r11, r12 = P[_R + 3], P[_R + 4], P[_R + 5]
@@ -115,7 +123,7 @@ def _row_loop(d, rx, ry, fl, P, U, V, IZ, distorted, rational, tilted):
     m0, m1, m2, m3, m4, m5, m6, m7, m8 = P[_TILT : _TILT + 9]
     r2max = P[_R2MAX]
     nan = np.float32(np.nan)
-    for j in range(d.shape[0]):
+    for j in range(n):
         z = d[j]
         known = z > 0.0  # False for NaN
         zz = z if known else fl[j]  # float32, and so are x and y (as they always were)
