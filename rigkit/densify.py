@@ -29,8 +29,11 @@ import numpy as np
 from numba import njit
 
 from . import _check
+from ._simd import prefer_wide_vectors
 from .errors import InputError
 from .support import Support
+
+prefer_wide_vectors()  # before this module's kernels compile or load (rigkit/_simd.py)
 
 DEFAULT_FILL_CODES = (Support.UNKNOWN, Support.OCCLUDED)
 MIN_WEIGHT = 0.01  # a pixel whose filtered source weight is below this has no source in reach

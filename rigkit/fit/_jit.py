@@ -25,6 +25,10 @@ from __future__ import annotations
 import hashlib
 from pathlib import Path
 
+from .._simd import prefer_wide_vectors
+
+prefer_wide_vectors()  # before any kernel compiles or loads (rigkit/_simd.py)
+
 KERNEL_FILES = "_raster*.py"  # the files whose kernels call each other (inlined across files)
 
 
