@@ -31,7 +31,7 @@ from ._raster_project import (
     _project_span,
     _rays_of_row,
     _span,
-    known_words,
+    word_mask,
 )
 from ._raster_scalar import cell
 from ._raster_types import (
@@ -103,7 +103,7 @@ def prepare_rows(g, rays, P, fallback, corners, shape, ratio, fp, i0, i1):
     c = P.copy()  # scalars from a private copy: no aliasing with the outputs
     ray_row = np.empty(w, np.float32)  # a pinhole source's y/z, repeated along a row
     fill_row = np.empty(w, np.float32)
-    kn = known_words(w)
+    kn = word_mask(w)
     s = _border_scratch(w)
     inv_ratio = 1.0 / ratio
     p0, p1 = max(i0 - 1, 0), min(i1 + 1, h)
@@ -121,7 +121,7 @@ def prepare_rows(g, rays, P, fallback, corners, shape, ratio, fp, i0, i1):
 @njit(cache=True, inline="always")
 def _place_row(d, fallback, own, kn, fill_i, rays, i, ray_row, c, U, V, IZ):
     """Source row i of ``place_rows`` without its span: the stand-ins into the private row
-    ``own`` (kn: ``known_words`` scratch), then copied into ``fill_i`` (final values only: see
+    ``own`` (kn: ``word_mask`` scratch), then copied into ``fill_i`` (final values only: see
     ``prepare_rows``)."""
     _fill_row(d, fallback, own, kn)
     rxi, ryi = _rays_of_row(rays, i, ray_row)
@@ -134,8 +134,7 @@ def _border_scratch(w):
     """Scratch rows of ``_border_row``, allocated once per kernel call: the border-pixel mask
     (uint8, padded to whole 8-byte words, which stay 0), their columns (int32) and their
     corners' rays, depths and projections (11 x w float32)."""
-    mask = np.zeros((w + 7) // 8 * 8, np.uint8)
-    return mask, np.empty(w, np.int32), np.empty((11, w), np.float32)
+    return word_mask(w), np.empty(w, np.int32), np.empty((11, w), np.float32)
 
 
 @njit(cache=True, inline="always")
@@ -274,8 +273,7 @@ def rasterise_body(g, fp, lim, band, cell_rows, K):
         np.zeros(w - 1, np.uint8),
     )
     known = np.empty(w, np.uint8)
-    w8 = (w - 1 + 7) // 8 * 8
-    act = np.zeros(w8, np.uint8)  # padded to whole 8-byte words, which stay 0
+    act = word_mask(w - 1)
     starts, stops = np.empty(w, np.int64), np.empty(w, np.int64)
     for i in range(h - 1):
         if min(lo[i], lo[i + 1]) > yhi or max(hi[i], hi[i + 1]) < ylo:

@@ -182,7 +182,7 @@ def place_rows(g, rays, P, fallback, i0, i1):
     depth, fill, U, V, IZ = g.depth, g.fill, g.U, g.V, g.IZ
     c = P.copy()  # scalars below come from a private copy: no aliasing with the outputs
     row = np.empty(depth.shape[1], np.float32)  # a pinhole source's y/z, repeated along a row
-    kn = known_words(depth.shape[1])
+    kn = word_mask(depth.shape[1])
     for i in range(i0, i1):
         _fill_row(depth[i], fallback, fill[i], kn)
         rxi, ryi = _rays_of_row(rays, i, row)
@@ -199,21 +199,22 @@ def row_fill(depth, fallback, out, i0, i1):
     hole beside a depth edge is the far surface that one imager could not see: the nearer
     surface then hides, from the RealSense, only what lies between its own last pixel and the
     hole. Writes rows [i0, i1) of out."""
-    kn = known_words(depth.shape[1])
+    kn = word_mask(depth.shape[1])
     for i in range(i0, i1):
         _fill_row(depth[i], fallback, out[i], kn)
 
 
 @njit(cache=True, inline="always")
-def known_words(n):
-    """Scratch for ``_fill_row``: a uint8 known-mask of a row of n pixels, padded to whole
-    8-byte words."""
+def word_mask(n):
+    """A zeroed uint8 mask of n entries padded to whole 8-byte words, so that a scan can view
+    it as uint64 and skip 8 entries at a time (the padding stays 0): ``_fill_row``'s
+    known-mask, and the border-pixel and active-cell masks of ``_raster``."""
     return np.zeros((n + 7) // 8 * 8, np.uint8)
 
 
 @njit(cache=True, inline="always")
 def _fill_row(d, fallback, o, kn):
-    """One row of ``row_fill`` (kn: ``known_words``). Each scan carries its last known value
+    """One row of ``row_fill`` (kn: ``word_mask``). Each scan carries its last known value
     from pixel to pixel, a chain that costs about 2 cycles a pixel; so both scans go 8 pixels
     at a time through a known-mask (one branch-free loop first), and an all-known word is a
     copy, an all-unknown word a fill, without the chain. Only mixed words run pixel by pixel
