@@ -31,11 +31,15 @@ def prefer_wide_vectors() -> bool:
         return config.CPU_FEATURES.endswith(wide)
     if config.CPU_NAME is not None or os.environ.get("RIGKIT_VECTOR_WIDTH") == "256":
         return False
-    from numba.core import registry
+    from numba.core import codegen, registry
 
-    if "_toplevel_target_context" in vars(registry.cpu_target):  # code generator built
+    # numba's private names: where another numba version lacks them, change nothing
+    target = getattr(registry, "cpu_target", None)
+    get_host_cpu_features = getattr(codegen, "get_host_cpu_features", None)
+    if target is None or get_host_cpu_features is None:
         return False
-    from numba.core.codegen import get_host_cpu_features
+    if "_toplevel_target_context" in vars(target):  # the code generator is built
+        return False
 
     features = get_host_cpu_features()
     if "+avx512f" not in features.split(","):
