@@ -211,15 +211,19 @@ def _footprint_box(centre, c1, c2, H, W):
 def _scatter_row(band, g, lim, i, j0, j1, row, K):
     """Cell row i, cells [j0, j1): paint what ``cell_rowK`` computed into ``row`` (K x K
     pixels per cell, nearest wins) and draw the cells it left one by one
-    (``_raster_scalar.cell``). ``K`` = 0: every cell one by one. A literal in each compiled
-    kernel (``rasterise``), so the K x K loop unrolls."""
+    (``_raster_scalar.cell``); returns how many it painted from ``row``. ``K`` = 0: every
+    cell one by one. A literal in each compiled kernel (``rasterise``), so the K x K loop
+    unrolls."""
     buf, reason, ylo, yhi = band.buf, band.reason, band.ylo, band.yhi
     depth, fill, U, V, IZ, full = g.depth, g.fill, g.U, g.V, g.IZ, g.full
+    done = 0
     for j in range(j0, j1):
         state = row.state[j] if K > 0 else np.uint8(CELL_SCALAR)
         if state == CELL_IDLE:
             continue
         if state == CELL_DONE:
+            if K > 2:  # only ``cell_rows3`` and ``cell_rows4`` use the count (``check``)
+                done += 1
             x0, y0 = row.at[0, j], row.at[1, j]
             for dy in range(K):
                 for dx in range(K):
@@ -228,6 +232,7 @@ def _scatter_row(band, g, lim, i, j0, j1, row, K):
                     buf[y0 + dy, x0 + dx] = max(buf[y0 + dy, x0 + dx], row.val[dy * K + dx, j])
         else:
             cell(buf, reason, ylo, yhi, depth, fill, U, V, IZ, full, lim, i, j)
+    return done
 
 
 def rasterise(g, fp, lim, K, band):
@@ -275,6 +280,7 @@ def rasterise_body(g, fp, lim, band, cell_rows, K):
     known = np.empty(w, np.uint8)
     act = word_mask(w - 1)
     starts, stops = np.empty(w, np.int64), np.empty(w, np.int64)
+    check = True  # whether the last cell row drawn had no cell in lanes (``cell_rowsK``)
     for i in range(h - 1):
         if min(lo[i], lo[i + 1]) > yhi or max(hi[i], hi[i + 1]) < ylo:
             continue
@@ -282,9 +288,11 @@ def rasterise_body(g, fp, lim, band, cell_rows, K):
         # runs, so the cost of holes follows the measured pixels, not the cells
         nr = _active_runs(g.IZ[i], g.IZ[i + 1], known, act, starts, stops)
         if K > 0:
-            cell_rows(g, band, lim, i, starts, stops, nr, row)
+            cell_rows(g, band, lim, i, starts, stops, nr, row, check)
+        done = 0
         for r in range(nr):
-            _scatter_row(band, g, lim, i, starts[r], stops[r], row, K)
+            done += _scatter_row(band, g, lim, i, starts[r], stops[r], row, K)
+        check = done == 0
     reach = lim.reach
     for i in range(h):  # footprints (``border_footprints``)
         if lo[i] - reach > yhi or hi[i] + reach < ylo:

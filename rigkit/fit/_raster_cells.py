@@ -104,6 +104,40 @@ def _cell_row(g, band, max_side, i, j0, j1, row, K, dy0, dy1):
             )
 
 
+@njit(cache=True, inline="always")
+def _none_fit(g, band, i, j0, j1, K, state):
+    """Whether no full cell of [j0, j1) of cell row i has a box of at most K pixels a side, so
+    that ``_cell_row`` would compute none of them; if so, their states are set as it would set
+    them (CELL_IDLE wholly beside the image or the band, else CELL_SCALAR). A looser test than
+    ``_cell_row``'s (no area or side limits), so a run it passes over holds no cell that
+    ``_cell_row`` would draw. One vectorised count first: into 4K, the real 640x480 frame's
+    cells are 8 pixels a side and none fits, and the K x K lanes cost 3.6 ms for nothing."""
+    U, V, fl = g.U, g.V, g.full[i + 1, j0 + 1 :]
+    u0, u1, v0, v1 = U[i, j0:], U[i + 1, j0:], V[i, j0:], V[i + 1, j0:]  # see ``_cell_row``
+    fk = np.float32(K)
+    n = 0
+    for j in range(j1 - j0):
+        ua, ub, uc, ud = u0[j], u0[j + 1], u1[j], u1[j + 1]
+        va, vb, vc, vd = v0[j], v0[j + 1], v1[j], v1[j + 1]
+        fx0, fx1 = min(min(ua, ub), min(uc, ud)), max(max(ua, ub), max(uc, ud))
+        fy0, fy1 = min(min(va, vb), min(vc, vd)), max(max(va, vb), max(vc, vd))
+        fits = (np.floor(fx1) - np.ceil(fx0) < fk) & (np.floor(fy1) - np.ceil(fy0) < fk)
+        n += np.int32(fl[j] & fits)
+    if n > 0:
+        return False
+    zero, xlast = np.float32(0.0), np.float32(band.buf.shape[1] - 1)
+    ylo, yhi = np.float32(band.ylo), np.float32(band.yhi)
+    st = state[j0:]
+    for j in range(j1 - j0):
+        ua, ub, uc, ud = u0[j], u0[j + 1], u1[j], u1[j + 1]
+        va, vb, vc, vd = v0[j], v0[j + 1], v1[j], v1[j + 1]
+        fx0, fx1 = min(min(ua, ub), min(uc, ud)), max(max(ua, ub), max(uc, ud))
+        fy0, fy1 = min(min(va, vb), min(vc, vd)), max(max(va, vb), max(vc, vd))
+        out = (fx1 < zero) | (fx0 > xlast) | (fy1 < ylo) | (fy0 > yhi)
+        st[j] = np.uint8(CELL_IDLE) if out else np.uint8(CELL_SCALAR)
+    return True
+
+
 @njit(cache=True, nogil=True)
 def idle_cells(g, i, j0, j1, ratio, state):
     """Cell row i: set ``state[j]`` (CELL_SCALAR where ``_cell_row`` left the cell) to
@@ -136,8 +170,11 @@ def idle_cells(g, i, j0, j1, ratio, state):
 # ``cell_rowsK``: ``_cell_row`` and ``idle_cells`` over every run [starts[r], stops[r]) of cell
 # row i, r < nr, in one call per row: a call per run cost about 150 ns (its arguments' reference
 # counts), more than the cells of a short run, and hole-heavy rows have many short runs.
+# ``check`` (``_raster.rasterise_body``: the previous cell row had no cell in lanes): test each
+# run with ``_none_fit`` first (K > 2), which costs about 1 ms of a clean 4K frame where cells
+# do fit, so only rows after a row where none did pay it.
 @njit(cache=True, nogil=True)
-def cell_rows2(g, band, lim, i, starts, stops, nr, row):
+def cell_rows2(g, band, lim, i, starts, stops, nr, row, check):
     """Cells of up to 2 x 2 target pixels (targets up to about 1.6x the source's density)."""
     for r in range(nr):
         j0, j1 = starts[r], stops[r]
@@ -146,26 +183,28 @@ def cell_rows2(g, band, lim, i, starts, stops, nr, row):
 
 
 @njit(cache=True, nogil=True)
-def cell_rows3(g, band, lim, i, starts, stops, nr, row):
+def cell_rows3(g, band, lim, i, starts, stops, nr, row, check):
     """Cells of up to 3 x 3 target pixels (up to about 2.5x)."""
     for r in range(nr):
         j0, j1 = starts[r], stops[r]
-        _cell_row(g, band, lim.max_side, i, j0, j1, row, 3, 0, 1)
-        _cell_row(g, band, lim.max_side, i, j0, j1, row, 3, 1, 2)
-        _cell_row(g, band, lim.max_side, i, j0, j1, row, 3, 2, 3)
+        if not (check and _none_fit(g, band, i, j0, j1, 3, row.state)):
+            _cell_row(g, band, lim.max_side, i, j0, j1, row, 3, 0, 1)
+            _cell_row(g, band, lim.max_side, i, j0, j1, row, 3, 1, 2)
+            _cell_row(g, band, lim.max_side, i, j0, j1, row, 3, 2, 3)
         idle_cells(g, i, j0, j1, lim.ratio, row.state)
 
 
 @njit(cache=True, nogil=True)
-def cell_rows4(g, band, lim, i, starts, stops, nr, row):
+def cell_rows4(g, band, lim, i, starts, stops, nr, row, check):
     """Cells of up to 4 x 4 target pixels (up to about 3.3x; denser targets take the scalar
     path more)."""
     for r in range(nr):
         j0, j1 = starts[r], stops[r]
-        _cell_row(g, band, lim.max_side, i, j0, j1, row, 4, 0, 1)
-        _cell_row(g, band, lim.max_side, i, j0, j1, row, 4, 1, 2)
-        _cell_row(g, band, lim.max_side, i, j0, j1, row, 4, 2, 3)
-        _cell_row(g, band, lim.max_side, i, j0, j1, row, 4, 3, 4)
+        if not (check and _none_fit(g, band, i, j0, j1, 4, row.state)):
+            _cell_row(g, band, lim.max_side, i, j0, j1, row, 4, 0, 1)
+            _cell_row(g, band, lim.max_side, i, j0, j1, row, 4, 1, 2)
+            _cell_row(g, band, lim.max_side, i, j0, j1, row, 4, 2, 3)
+            _cell_row(g, band, lim.max_side, i, j0, j1, row, 4, 3, 4)
         idle_cells(g, i, j0, j1, lim.ratio, row.state)
 
 

@@ -16,7 +16,7 @@ from ._raster import rasterise_body
 
 
 @njit(cache=True, nogil=True)
-def _no_cells(g, band, lim, i, starts, stops, nr, row):
+def _no_cells(g, band, lim, i, starts, stops, nr, row, check):
     """The ``cell_rowsK`` of K = 0: every cell goes through ``_raster_scalar.cell``."""
 
 
