@@ -321,7 +321,12 @@ def test_row_stand_in_word_by_word_matches_a_plain_scan():
             np.testing.assert_array_equal(out[i], np.maximum(left, right), err_msg=f"w={w}")
 
 
-@pytest.mark.parametrize(("mono_size", "K"), [((150, 112), 2), ((240, 180), 3), ((330, 248), 4)])
+@pytest.mark.parametrize(
+    ("mono_size", "K"),
+    # the last: 6x the source's density, cells of 6 pixels a side: no cell fits K = 4, so
+    # whole runs skip the vector pass (``_raster_cells._none_fit``)
+    [((150, 112), 2), ((240, 180), 3), ((330, 248), 4), ((600, 450), 4)],
+)
 def test_vectorised_cell_rows_match_the_scalar_float64_path(mono_size, K):
     # The fast path rasterises full cells a cell row at a time in float32 lanes; the scalar
     # path draws each cell in float64. Same pixels, same depth to float32 rounding, same
