@@ -21,6 +21,23 @@ _MIN_AREA = 1e-3  # px²: thinner cells take the scalar float64 path, where roun
 
 
 @njit(cache=True, inline="always")
+def _corner_box(ua, ub, uc, ud, va, vb, vc, vd):
+    """The float box (xmin, xmax, ymin, ymax) of a cell's four placed corners (NaN where a
+    corner is not placed: every comparison with it is False)."""
+    fx0, fx1 = min(min(ua, ub), min(uc, ud)), max(max(ua, ub), max(uc, ud))
+    fy0, fy1 = min(min(va, vb), min(vc, vd)), max(max(va, vb), max(vc, vd))
+    return fx0, fx1, fy0, fy1
+
+
+@njit(cache=True, inline="always")
+def _beside(box, xlast, ylo, yhi):
+    """Whether a ``_corner_box`` lies wholly left or right of columns [0, xlast] or above or
+    below rows [ylo, yhi] (float32): such a cell draws and marks nothing there."""
+    fx0, fx1, fy0, fy1 = box
+    return (fx1 < np.float32(0.0)) | (fx0 > xlast) | (fy1 < ylo) | (fy0 > yhi)
+
+
+@njit(cache=True, inline="always")
 def _cell_row(g, band, max_side, i, j0, j1, row, K, dy0, dy1):
     """Cell row i of grid ``g`` (the cells between source rows i and i + 1), cells [j0, j1)
     at once, for the full cells no larger than ``K`` x ``K`` target pixels: the 1/z each of
@@ -60,8 +77,7 @@ def _cell_row(g, band, max_side, i, j0, j1, row, K, dy0, dy1):
         ua, ub, uc, ud = u0[j], u0[j + 1], u1[j], u1[j + 1]
         va, vb, vc, vd = v0[j], v0[j + 1], v1[j], v1[j + 1]
         wa, wb, wc, wd = iz0[j], iz0[j + 1], iz1[j], iz1[j + 1]
-        fx0, fx1 = min(min(ua, ub), min(uc, ud)), max(max(ua, ub), max(uc, ud))
-        fy0, fy1 = min(min(va, vb), min(vc, vd)), max(max(va, vb), max(vc, vd))
+        fx0, fx1, fy0, fy1 = _corner_box(ua, ub, uc, ud, va, vb, vc, vd)
         xmin, xmax, ymin, ymax = np.ceil(fx0), np.floor(fx1), np.ceil(fy0), np.floor(fy1)
         e1x, e1y, e2x, e2y, area1 = edges(ua, va, ub, vb, uc, vc)
         f1x, f1y, f2x, f2y, area2 = edges(ub, vb, ud, vd, uc, vc)
@@ -96,7 +112,7 @@ def _cell_row(g, band, max_side, i, j0, j1, row, K, dy0, dy1):
             # a cell wholly beside the image or the band draws and marks nothing there,
             # whatever its kind: idle, neither painted nor sent to the scalar path (NaN
             # corners compare False: such a cell keeps its state)
-            out = (fx1 < zero) | (fx0 > xlast) | (fy1 < ylo_) | (fy0 > ylast)
+            out = _beside((fx0, fx1, fy0, fy1), xlast, ylo_, ylast)
             state[jv] = (
                 np.uint8(CELL_IDLE)
                 if out
@@ -117,23 +133,18 @@ def _none_fit(g, band, i, j0, j1, K, state):
     fk = np.float32(K)
     n = 0
     for j in range(j1 - j0):
-        ua, ub, uc, ud = u0[j], u0[j + 1], u1[j], u1[j + 1]
-        va, vb, vc, vd = v0[j], v0[j + 1], v1[j], v1[j + 1]
-        fx0, fx1 = min(min(ua, ub), min(uc, ud)), max(max(ua, ub), max(uc, ud))
-        fy0, fy1 = min(min(va, vb), min(vc, vd)), max(max(va, vb), max(vc, vd))
+        fx0, fx1, fy0, fy1 = _corner_box(
+            u0[j], u0[j + 1], u1[j], u1[j + 1], v0[j], v0[j + 1], v1[j], v1[j + 1]
+        )
         fits = (np.floor(fx1) - np.ceil(fx0) < fk) & (np.floor(fy1) - np.ceil(fy0) < fk)
         n += np.int32(fl[j] & fits)
     if n > 0:
         return False
-    zero, xlast = np.float32(0.0), np.float32(band.buf.shape[1] - 1)
-    ylo, yhi = np.float32(band.ylo), np.float32(band.yhi)
+    xlast, ylo, yhi = np.float32(band.buf.shape[1] - 1), np.float32(band.ylo), np.float32(band.yhi)
     st = state[j0:]
     for j in range(j1 - j0):
-        ua, ub, uc, ud = u0[j], u0[j + 1], u1[j], u1[j + 1]
-        va, vb, vc, vd = v0[j], v0[j + 1], v1[j], v1[j + 1]
-        fx0, fx1 = min(min(ua, ub), min(uc, ud)), max(max(ua, ub), max(uc, ud))
-        fy0, fy1 = min(min(va, vb), min(vc, vd)), max(max(va, vb), max(vc, vd))
-        out = (fx1 < zero) | (fx0 > xlast) | (fy1 < ylo) | (fy0 > yhi)
+        box = _corner_box(u0[j], u0[j + 1], u1[j], u1[j + 1], v0[j], v0[j + 1], v1[j], v1[j + 1])
+        out = _beside(box, xlast, ylo, yhi)
         st[j] = np.uint8(CELL_IDLE) if out else np.uint8(CELL_SCALAR)
     return True
 
